@@ -1,0 +1,1 @@
+# Conformance against the npm MCAP / ROS 2 CDR implementations.

@@ -1,0 +1,1 @@
+# Integration tests: real processes on a private TIDAL_DOMAIN.
