@@ -1,1 +1,11 @@
 # Integration tests: real processes on a private TIDAL_DOMAIN.
+add_executable(bus_peer bus_peer.cpp)
+target_link_libraries(bus_peer PRIVATE tidal_bus tidal_msg)
+set_target_properties(bus_peer PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+
+add_executable(integration_tests bus_processes.cpp)
+target_include_directories(integration_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(integration_tests PRIVATE TIDAL_BUS_PEER="$<TARGET_FILE:bus_peer>")
+target_link_libraries(integration_tests PRIVATE tidal_bus tidal_msg GTest::gtest_main)
+add_dependencies(integration_tests bus_peer)
+gtest_discover_tests(integration_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)

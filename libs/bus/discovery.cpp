@@ -1,0 +1,56 @@
+#include "bus/discovery.hpp"
+
+#include <algorithm>
+#include <filesystem>
+
+#include "bus/names.hpp"
+#include "bus/segment.hpp"
+
+namespace tidal::bus {
+
+TopicInfo inspect_segment(const std::string& path) {
+  TopicInfo info;
+  info.path = path;
+  std::string problem;
+  auto segment = Segment::open(path, problem);
+  if (!segment) {
+    info.problem = problem.empty() ? "removed while being read" : problem;
+    return info;
+  }
+  const SegmentHeader& h = segment->header();
+  info.topic = h.topic;
+  info.type_name = h.type_name;
+  info.schema_hash = h.schema_hash;
+  const Owner publisher = h.publisher.load();
+  info.publisher_pid = publisher == kReclaiming ? 0 : pid_of(publisher);
+  info.publisher_alive = publisher != kReclaiming && is_alive(publisher);
+  info.published = seq_of(h.latest.load());
+  for (const auto& entry : h.readers) {
+    const Owner owner = entry.owner.load();
+    if (owner == kNoOwner || owner == kReclaiming) continue;
+    ++info.readers;
+    if (!is_alive(owner)) ++info.dead_readers;
+  }
+  info.slots = h.slot_count;
+  info.payload_bytes = h.slot_stride - sizeof(SlotHeader);
+  info.segment_bytes = h.segment_bytes;
+  return info;
+}
+
+std::vector<TopicInfo> list_topics(std::string_view domain) {
+  std::vector<TopicInfo> topics;
+  std::error_code error;
+  for (const auto& file : std::filesystem::directory_iterator(kShmDir, error)) {
+    const std::string name = file.path().filename().string();
+    auto topic = topic_of_file(name, domain);
+    if (!topic) continue;
+    TopicInfo info = inspect_segment(file.path().string());
+    if (info.topic.empty()) info.topic = *topic;
+    topics.push_back(std::move(info));
+  }
+  std::sort(topics.begin(), topics.end(),
+            [](const TopicInfo& a, const TopicInfo& b) { return a.topic < b.topic; });
+  return topics;
+}
+
+}  // namespace tidal::bus

@@ -1,0 +1,64 @@
+#include "bus/names.hpp"
+
+#include <cstdlib>
+
+namespace tidal::bus {
+namespace {
+
+bool is_word_char(char c) {
+  return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_';
+}
+
+}  // namespace
+
+std::string domain() {
+  const char* value = std::getenv("TIDAL_DOMAIN");
+  if (value == nullptr || *value == '\0') return "0";
+  std::string d = value;
+  for (char c : d) {
+    if (!is_word_char(c) && c != '-') return "invalid";  // a name no segment will ever have
+  }
+  return d;
+}
+
+std::string topic_error(std::string_view topic) {
+  constexpr std::size_t kMaxTopic = 100;
+  if (topic.empty() || topic.front() != '/')
+    return "a topic starts with '/', e.g. /breathing/surrogate";
+  if (topic.size() > kMaxTopic) return "a topic has at most 100 characters";
+  bool word_started = false;
+  for (std::size_t i = 1; i < topic.size(); ++i) {
+    char c = topic[i];
+    if (c == '/') {
+      if (!word_started) return "a topic has no empty parts ('//' or a trailing '/')";
+      word_started = false;
+    } else if (is_word_char(c)) {
+      word_started = true;
+    } else {
+      return "a topic has only letters, digits, '_' and '/'";
+    }
+  }
+  if (!word_started) return "a topic has no empty parts ('//' or a trailing '/')";
+  return {};
+}
+
+std::string segment_prefix(std::string_view domain) {
+  return "tidal." + std::string(domain) + ".";
+}
+
+std::string segment_path(std::string_view topic, std::string_view domain) {
+  std::string path = std::string(kShmDir) + "/" + segment_prefix(domain);
+  for (std::size_t i = 1; i < topic.size(); ++i) path += topic[i] == '/' ? '.' : topic[i];
+  return path;
+}
+
+std::optional<std::string> topic_of_file(std::string_view file_name, std::string_view domain) {
+  std::string prefix = segment_prefix(domain);
+  if (!file_name.starts_with(prefix)) return std::nullopt;
+  std::string topic = "/";
+  for (char c : file_name.substr(prefix.size())) topic += c == '.' ? '/' : c;
+  if (!topic_error(topic).empty()) return std::nullopt;
+  return topic;
+}
+
+}  // namespace tidal::bus
