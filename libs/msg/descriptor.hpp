@@ -3,6 +3,7 @@
 // tools, MCAP, DDS) walks a Descriptor; one implementation of each serves every message.
 #pragma once
 
+#include <concepts>
 #include <cstddef>
 #include <cstdint>
 #include <span>
@@ -34,7 +35,8 @@ struct Field {
   std::uint32_t element_bytes;    // sizeof one element in memory (a BoundedString, a nested struct)
   std::uint32_t elements_offset;  // Bounded: offset of data_ within the BoundedVector member
   const Descriptor* nested;       // for Primitive::Message
-  std::string_view ros_type;      // as written in the schema, e.g. "float64", "string<=32", "Header"
+  std::string_view ros_type;      // as written in the schema, e.g. "float64[3]", "string<=32",
+                                  // "tidal_msgs/Header", "tidal_msgs/ProcessEntry[<=16]"
 };
 
 struct Constant {
@@ -47,16 +49,34 @@ struct Descriptor {
   std::string_view name;         // short name, e.g. "SurrogateSample"
   std::string_view type_name;    // ROS 2 full name, e.g. "tidal_msgs/msg/SurrogateSample"
   std::string_view schema_text;  // canonical ros2msg text, dependencies appended (MCAP schema)
-  std::uint64_t schema_hash;     // 64-bit hash of schema_text
+  std::uint64_t schema_hash;     // fnv1a_64(schema_text)
   std::uint32_t size;            // sizeof the struct
   std::uint32_t align;           // alignof the struct
   std::span<const Field> fields;
   std::span<const Constant> constants;
   const Field* trailing;         // the TrailingArray field, or nullptr
+  // A default-constructed message (the .msg defaults), `size` bytes: copy it to make one.
+  const void* default_message = nullptr;
 
   // Bytes of a message in memory with room for `trailing_capacity` trailing elements.
   std::size_t bytes_with(std::size_t trailing_capacity) const;
 };
+
+// The C++ message types the generator emits.
+template <typename T>
+concept Message = requires {
+  { T::descriptor() } -> std::same_as<const Descriptor&>;
+};
+
+// 64-bit FNV-1a: the schema hash, so equal schemas give equal hashes in every process.
+constexpr std::uint64_t fnv1a_64(std::string_view text) {
+  std::uint64_t hash = 0xcbf29ce484222325;
+  for (const char c : text) {
+    hash ^= static_cast<unsigned char>(c);
+    hash *= 0x100000001b3;
+  }
+  return hash;
+}
 
 // All generated message types, sorted by name.
 std::span<const Descriptor* const> all_descriptors();
