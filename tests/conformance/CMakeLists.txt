@@ -1,1 +1,27 @@
-# Conformance against the npm MCAP / ROS 2 CDR implementations.
+# Conformance against the npm MCAP / ROS 2 CDR implementations (node_modules comes from
+# scripts/install-deps.sh: `npm ci` here).
+
+# Test-only messages that use every type and shape the generator knows, since the station's
+# own messages use only some of them. The unit tests use them too.
+add_library(tidal_test_msgs STATIC)
+target_link_libraries(tidal_test_msgs PUBLIC tidal_msg)
+file(GLOB test_msg_files CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/messages/*.msg)
+tidal_add_messages(tidal_test_msgs
+  PACKAGE tidal_test_msgs
+  NAMESPACE tidal::msg::test
+  INCLUDE_PREFIX test_msgs
+  OUTPUT_ROOT ${CMAKE_CURRENT_BINARY_DIR}/generated
+  MSG_FILES ${test_msg_files})
+
+# A test helper, so it stays out of build/bin with the tools.
+add_executable(cdr_vectors cdr_vectors.cpp)
+target_link_libraries(cdr_vectors PRIVATE tidal_test_msgs tidal_msg fmt::fmt)
+set_target_properties(cdr_vectors PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+
+find_program(NODE_EXECUTABLE NAMES node nodejs)
+if(NOT NODE_EXECUTABLE)
+  message(WARNING "node not found: the conformance tests will fail; run scripts/install-deps.sh")
+endif()
+add_test(NAME conformance.cdr
+         COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cdr.mjs $<TARGET_FILE:cdr_vectors>)
+set_tests_properties(conformance.cdr PROPERTIES LABELS conformance)
