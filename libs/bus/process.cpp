@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <unistd.h>
+#include <atomic>
 #include <cerrno>
 #include <csignal>
 #include <cstdio>
@@ -41,12 +42,16 @@ Owner pack(pid_t pid, std::uint64_t start_ticks) {
 }  // namespace
 
 Owner self_owner() {
-  static const Owner owner = [] {
-    std::uint64_t start = 0;
-    char state = 0;
-    read_stat(::getpid(), start, state);
-    return pack(::getpid(), start);
-  }();
+  // Cached, but per pid: a forked child is another process with its own identity.
+  static std::atomic<Owner> cached{kNoOwner};
+  const pid_t pid = ::getpid();
+  Owner owner = cached.load(std::memory_order_relaxed);
+  if (owner != kNoOwner && pid_of(owner) == pid) return owner;
+  std::uint64_t start = 0;
+  char state = 0;
+  read_stat(pid, start, state);
+  owner = pack(pid, start);
+  cached.store(owner, std::memory_order_relaxed);
   return owner;
 }
 

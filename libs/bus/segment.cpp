@@ -165,7 +165,7 @@ std::shared_ptr<Segment> Segment::open(const std::string& path, std::string& pro
         fmt::format("{} is not a Tidal segment ({}); `tidal doctor --clean` removes it", path, why);
     return nullptr;
   };
-  if (size < sizeof(SegmentHeader)) return bad(fmt::format("only {} bytes", size));
+  if (size < sizeof(SegmentHeader)) return bad(fmt::format("truncated: only {} bytes", size));
   void* base = ::mmap(nullptr, size, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
   if (base == MAP_FAILED) return bad(fmt::format("cannot map it: {}", std::strerror(errno)));
   const auto& h = *static_cast<const SegmentHeader*>(base);

@@ -90,7 +90,10 @@ TEST_F(BusProcesses, AReaderKilledWhileHoldingABorrowDoesNotStopThePublisherAndI
          std::chrono::steady_clock::now() < deadline)
     std::this_thread::sleep_for(10ms);
   EXPECT_NE(segment->slot(*held_slot).seq.load(), held_seq) << "the dead reader's slot stayed held";
-  EXPECT_GT(seq_of(h.latest.load()), published_at_kill + 10) << "the publisher stopped";
+  while (seq_of(h.latest.load()) < published_at_kill + 20 &&
+         std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(10ms);
+  EXPECT_GE(seq_of(h.latest.load()), published_at_kill + 20) << "the publisher stopped";
   TopicInfo info = inspect_segment(segment_path("/test/data"));
   EXPECT_EQ(info.readers, 0u);
   EXPECT_EQ(info.dead_readers, 0u);

@@ -4,7 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <fmt/format.h>
 #include <unistd.h>
+#include <cctype>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
@@ -17,7 +19,7 @@ inline std::vector<std::string> files_of_domain(const std::string& domain) {
   std::error_code error;
   for (const auto& file : std::filesystem::directory_iterator("/dev/shm", error)) {
     std::string name = file.path().filename().string();
-    if (name.starts_with("tidal." + domain + ".")) names.push_back(name);
+    if (name.starts_with(fmt::format("tidal.{}.", domain))) names.push_back(name);
   }
   return names;
 }
@@ -26,16 +28,16 @@ class PrivateDomain : public ::testing::Test {
  protected:
   void SetUp() override {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    domain_ =
-        "t" + std::to_string(::getpid()) + "-" + std::to_string(counter()++) + "-" + info->name();
+    // t<pid>-<n>-<test name>, cut to 32 characters of [A-Za-z0-9-].
+    domain_ = fmt::format("t{}-{}-{}", ::getpid(), counter()++, info->name()).substr(0, 32);
     for (char& c : domain_)
       if (!std::isalnum(static_cast<unsigned char>(c)) && c != '-') c = '-';
-    domain_ = domain_.substr(0, 32);
     ::setenv("TIDAL_DOMAIN", domain_.c_str(), 1);
   }
   void TearDown() override {
     EXPECT_TRUE(files_of_domain(domain_).empty()) << "segments left in /dev/shm";
-    for (const auto& name : files_of_domain(domain_)) std::filesystem::remove("/dev/shm/" + name);
+    for (const auto& name : files_of_domain(domain_))
+      std::filesystem::remove(std::filesystem::path("/dev/shm") / name);
     ::unsetenv("TIDAL_DOMAIN");
   }
   static int& counter() {
