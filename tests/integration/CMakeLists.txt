@@ -9,3 +9,10 @@ target_compile_definitions(integration_tests PRIVATE TIDAL_BUS_PEER="$<TARGET_FI
 target_link_libraries(integration_tests PRIVATE tidal_bus tidal_msg GTest::gtest_main)
 add_dependencies(integration_tests bus_peer)
 gtest_discover_tests(integration_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+
+add_executable(tool_tests tidal_topic.cpp)
+target_include_directories(tool_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(tool_tests PRIVATE TIDAL_EXE="$<TARGET_FILE:tidal>")
+target_link_libraries(tool_tests PRIVATE tidal_bus tidal_msg GTest::gtest_main nlohmann_json::nlohmann_json)
+add_dependencies(tool_tests tidal)
+gtest_discover_tests(tool_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)

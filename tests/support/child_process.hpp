@@ -13,6 +13,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 extern char** environ;
@@ -21,14 +22,17 @@ namespace tidal::testing {
 
 class ChildProcess {
  public:
-  // Starts `argv[0]` with the current environment (TIDAL_DOMAIN included); stderr goes to the
-  // test's stderr so failures show up in ctest's output.
-  explicit ChildProcess(std::vector<std::string> argv) {
+  enum class Stderr { Inherit, IntoStdout };
+  // Starts `argv[0]` with the current environment (TIDAL_DOMAIN included). Its stderr goes
+  // to the test's stderr (so failures show in ctest's output), or is read with its stdout.
+  explicit ChildProcess(std::vector<std::string> argv, Stderr stderr_to = Stderr::Inherit) {
     int fds[2];
     if (::pipe2(fds, O_CLOEXEC) != 0) throw std::runtime_error("pipe failed");
     posix_spawn_file_actions_t actions;
     posix_spawn_file_actions_init(&actions);
     posix_spawn_file_actions_adddup2(&actions, fds[1], STDOUT_FILENO);
+    if (stderr_to == Stderr::IntoStdout)
+      posix_spawn_file_actions_adddup2(&actions, fds[1], STDERR_FILENO);
     std::vector<char*> args;
     for (auto& a : argv) args.push_back(a.data());
     args.push_back(nullptr);
@@ -90,6 +94,13 @@ class ChildProcess {
       if (got->starts_with(key + "=")) return got->substr(key.size() + 1);
     }
     return std::nullopt;
+  }
+
+  // Everything it still writes, until it closes its output.
+  std::string read_all(std::chrono::milliseconds timeout = std::chrono::seconds(60)) {
+    std::string all;
+    while (auto line = read_line(timeout)) all += *line + "\n";
+    return all + std::exchange(buffer_, {});
   }
 
   void signal(int sig) { ::kill(pid_, sig); }

@@ -97,6 +97,7 @@ int doctor(bool clean, bool as_json) {
       fmt::print("{} {}: {}\n", f.cleaned ? "removed" : "found  ", f.path, f.what);
     if (left > 0 && !clean) fmt::print("`tidal doctor --clean` removes them\n");
   }
+  std::fflush(stdout);  // before the failure line on stderr
   return left == 0 ? 0 : 1;
 }
 

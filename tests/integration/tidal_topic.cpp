@@ -1,0 +1,189 @@
+// `tidal topic` and `tidal doctor` as a user runs them: real processes, exit codes, output.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "bus/names.hpp"
+#include "bus/publisher.hpp"
+#include "bus/segment.hpp"
+#include "bus/subscriber.hpp"
+#include "msg/clock.hpp"
+#include "msg/surrogate_sample.hpp"
+#include "support/child_process.hpp"
+#include "support/domain.hpp"
+
+namespace tidal {
+namespace {
+
+using namespace std::chrono_literals;
+using testing::ChildProcess;
+using TidalTool = testing::PrivateDomain;
+
+const std::string kTidal = TIDAL_EXE;
+
+struct Result {
+  int exit_code;
+  std::string output;  // stdout and stderr
+};
+
+Result tidal(std::vector<std::string> args) {
+  args.insert(args.begin(), kTidal);
+  ChildProcess child(args, ChildProcess::Stderr::IntoStdout);
+  std::string output = child.read_all();
+  return {child.wait(), output};
+}
+
+bool contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
+TEST_F(TidalTool, PubThenEchoDecodesWhatWasPublished) {
+  bus::Subscriber<msg::SurrogateSample> reader{"/breathing/surrogate"};
+  ChildProcess publisher({kTidal, "topic", "pub", "/breathing/surrogate", "SurrogateSample",
+                          R"({"volume_ml": 312.5, "flow_ml_s": -40, "source": "sim"})", "--rate",
+                          "200", "-n", "1000"});
+  ASSERT_EQ(reader.wait(20s), bus::WaitResult::Ready) << reader.error();
+  auto sample = reader.latest();
+  ASSERT_TRUE(sample);
+  EXPECT_EQ(sample->volume_ml, 312.5);
+  EXPECT_EQ(sample->flow_ml_s, -40.0);
+  EXPECT_EQ(sample->source.view(), "sim");
+  EXPECT_GT(sample->header.stamp_ns, 0u);  // left out, so stamped by pub
+  EXPECT_EQ(sample->header.seq, sample.seq());
+
+  Result echo = tidal({"topic", "echo", "/breathing/surrogate", "-n", "3", "--json"});
+  ASSERT_EQ(echo.exit_code, 0) << echo.output;
+  std::istringstream lines(echo.output);
+  std::string line;
+  int count = 0;
+  while (std::getline(lines, line)) {
+    auto value = nlohmann::json::parse(line);
+    EXPECT_EQ(value["volume_ml"], 312.5);
+    EXPECT_EQ(value["source"], "sim");
+    ++count;
+  }
+  EXPECT_EQ(count, 3);
+
+  Result list = tidal({"topic", "list", "--json"});
+  ASSERT_EQ(list.exit_code, 0) << list.output;
+  auto topics = nlohmann::json::parse(list.output);
+  ASSERT_EQ(topics.size(), 1u);
+  EXPECT_EQ(topics[0]["topic"], "/breathing/surrogate");
+  EXPECT_EQ(topics[0]["type"], "tidal_msgs/msg/SurrogateSample");
+  EXPECT_EQ(topics[0]["publisher_pid"], publisher.pid());
+  EXPECT_EQ(topics[0]["publisher_alive"], true);
+  EXPECT_GE(topics[0]["readers"].get<int>(), 1);
+
+  publisher.signal(SIGINT);
+  EXPECT_EQ(publisher.wait(), 0);
+}
+
+TEST_F(TidalTool, HzMeasuresThePublishingRate) {
+  ChildProcess publisher(
+      {kTidal, "topic", "pub", "/station/clock", "Clock", "{}", "--rate", "100"});
+  Result hz =
+      tidal({"topic", "hz", "/station/clock", "--duration", "2.5", "--wait", "10", "--json"});
+  ASSERT_EQ(hz.exit_code, 0) << hz.output;
+  std::istringstream lines(hz.output);
+  std::string line, last;
+  while (std::getline(lines, line)) last = line;
+  auto report = nlohmann::json::parse(last);
+  // Stamps come from the publisher, so the rate is the publisher's, scheduling aside.
+  EXPECT_NEAR(report["rate_hz"].get<double>(), 100.0, 15.0) << last;
+  publisher.signal(SIGTERM);
+  EXPECT_EQ(publisher.wait(), 0);
+}
+
+TEST_F(TidalTool, BadInputGetsAClearErrorAndExitCode) {
+  Result bad_json = tidal({"topic", "pub", "/a", "Clock", "{\"time_ns\": ", "-n", "1"});
+  EXPECT_EQ(bad_json.exit_code, 2);
+  EXPECT_TRUE(contains(bad_json.output, "not valid JSON")) << bad_json.output;
+
+  Result bad_type = tidal({"topic", "pub", "/a", "Klock", "{}", "-n", "1"});
+  EXPECT_EQ(bad_type.exit_code, 2);
+  EXPECT_TRUE(contains(bad_type.output, "no message type 'Klock'")) << bad_type.output;
+  EXPECT_TRUE(contains(bad_type.output, "Clock")) << bad_type.output;
+
+  Result bad_field = tidal({"topic", "pub", "/a", "Clock", R"({"time": 1})", "-n", "1"});
+  EXPECT_EQ(bad_field.exit_code, 2);
+  EXPECT_TRUE(contains(bad_field.output, "time: no such field")) << bad_field.output;
+
+  Result bad_value = tidal({"topic", "pub", "/a", "Clock", R"({"time_ns": -5})", "-n", "1"});
+  EXPECT_EQ(bad_value.exit_code, 2);
+  EXPECT_TRUE(contains(bad_value.output, "time_ns")) << bad_value.output;
+
+  Result unknown = tidal({"topic", "echo", "/no/such/topic", "-n", "1"});
+  EXPECT_EQ(unknown.exit_code, 1);
+  EXPECT_TRUE(contains(unknown.output, "no topic /no/such/topic")) << unknown.output;
+
+  Result bad_name = tidal({"topic", "info", "no-slash"});
+  EXPECT_EQ(bad_name.exit_code, 2);
+
+  Result no_verb = tidal({"topic"});
+  EXPECT_EQ(no_verb.exit_code, 2);
+}
+
+TEST_F(TidalTool, AForeignOrTruncatedFileNamedLikeASegmentIsReportedAndCleaned) {
+  const std::string foreign = bus::segment_path("/station/clock");
+  std::ofstream(foreign) << "hello";
+  {
+    bus::Publisher<msg::SurrogateSample> p{"/breathing/surrogate"};
+    std::filesystem::copy_file(bus::segment_path("/breathing/surrogate"),
+                               bus::segment_path("/cut"));
+  }
+  std::filesystem::resize_file(bus::segment_path("/cut"), sizeof(bus::SegmentHeader) + 64);
+
+  Result list = tidal({"topic", "list"});
+  EXPECT_EQ(list.exit_code, 0) << list.output;
+  EXPECT_TRUE(contains(list.output, "not a Tidal segment")) << list.output;
+  EXPECT_TRUE(contains(list.output, "truncated")) << list.output;
+
+  Result echo = tidal({"topic", "echo", "/station/clock", "-n", "1"});
+  EXPECT_EQ(echo.exit_code, 1);
+  EXPECT_TRUE(contains(echo.output, foreign)) << echo.output;
+
+  Result pub = tidal({"topic", "pub", "/station/clock", "Clock", "{}", "-n", "1"});
+  EXPECT_EQ(pub.exit_code, 1);
+  EXPECT_TRUE(contains(pub.output, "tidal doctor --clean")) << pub.output;
+
+  Result found = tidal({"doctor", "--json"});
+  EXPECT_EQ(found.exit_code, 1);
+  const std::size_t array = found.output.find('[');  // stderr's summary line may come first
+  ASSERT_NE(array, std::string::npos) << found.output;
+  auto findings =
+      nlohmann::json::parse(found.output.substr(array, found.output.find('\n', array) - array));
+  int ours = 0;
+  for (const auto& f : findings)
+    if (f["path"] == foreign || f["path"] == bus::segment_path("/cut")) ++ours;
+  EXPECT_EQ(ours, 2) << found.output;
+
+  Result cleaned = tidal({"doctor", "--clean"});
+  EXPECT_FALSE(std::filesystem::exists(foreign)) << cleaned.output;
+  EXPECT_FALSE(std::filesystem::exists(bus::segment_path("/cut"))) << cleaned.output;
+}
+
+TEST_F(TidalTool, DoctorRemovesTheSegmentOfAKilledPublisherButNotALiveOne) {
+  bus::Publisher<msg::Clock> alive{"/alive"};
+  ChildProcess doomed({kTidal, "topic", "pub", "/doomed", "Clock", "{}", "--rate", "100"});
+  bus::Subscriber<msg::Clock> reader{"/doomed"};
+  ASSERT_EQ(reader.wait(20s), bus::WaitResult::Ready);
+  doomed.signal(SIGKILL);
+  doomed.wait();
+  ASSERT_TRUE(std::filesystem::exists(bus::segment_path("/doomed")));
+
+  Result found = tidal({"doctor"});
+  EXPECT_EQ(found.exit_code, 1);
+  EXPECT_TRUE(contains(found.output, "/doomed")) << found.output;
+  EXPECT_FALSE(contains(found.output, "/alive")) << found.output;
+
+  Result cleaned = tidal({"doctor", "--clean"});
+  EXPECT_FALSE(std::filesystem::exists(bus::segment_path("/doomed"))) << cleaned.output;
+  EXPECT_TRUE(std::filesystem::exists(bus::segment_path("/alive")));
+  EXPECT_FALSE(reader.latest());  // the removed topic is gone for its readers too
+}
+
+}  // namespace
+}  // namespace tidal
