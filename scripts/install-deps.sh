@@ -9,7 +9,10 @@ packages=(
   clang-format
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev libfmt-dev
+  libglm-dev zlib1g-dev libpng-dev
+  libnifti2-dev libgdcm-dev libopenvdb-dev   # NIfTI, DICOM, the patient package
   iceoryx libiceoryx-posh-dev   # peer in bench/bus_latency
+  plastimatch dcmtk             # interoperability peers in tests
   socat                          # Modbus RTU pty pairs in tests
 )
 

@@ -20,7 +20,12 @@ struct BadUsage : std::runtime_error {
 // Set by SIGINT / SIGTERM: long-running verbs stop cleanly (topics removed, files closed).
 extern std::atomic<bool> interrupted;
 
-void add_topic_commands(CLI::App& app);
-void add_doctor_command(CLI::App& app);
+// Each verb's file registers itself, so adding a verb touches no other file:
+//   static const Verb doctor_verb{"doctor", add_doctor_command};
+// main() adds the registered verbs in order of their names.
+struct Verb {
+  Verb(const char* name, void (*add)(CLI::App&));
+};
+void add_registered_verbs(CLI::App& app);
 
 }  // namespace tidal::cli

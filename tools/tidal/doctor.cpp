@@ -101,8 +101,6 @@ int doctor(bool clean, bool as_json) {
   return left == 0 ? 0 : 1;
 }
 
-}  // namespace
-
 void add_doctor_command(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "doctor",
@@ -115,5 +113,9 @@ void add_doctor_command(CLI::App& app) {
     if (doctor(clean, as_json) != 0) throw Failure("stale shared memory found");
   });
 }
+
+const Verb doctor_verb{"doctor", add_doctor_command};
+
+}  // namespace
 
 }  // namespace tidal::cli

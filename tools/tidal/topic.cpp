@@ -276,8 +276,6 @@ void pub(const std::string& topic, const std::string& type_name, const std::stri
   }
 }
 
-}  // namespace
-
 void add_topic_commands(CLI::App& app) {
   CLI::App* topic = app.add_subcommand("topic", "Inspect, print and publish shared-memory topics");
   topic->require_subcommand(1);
@@ -331,5 +329,9 @@ void add_topic_commands(CLI::App& app) {
   pub_cmd->add_option("-n,--count", pub_count, "Stop after N messages (default: until Ctrl-C)");
   pub_cmd->callback([] { pub(pub_topic, pub_type, pub_json, pub_rate, pub_count); });
 }
+
+const Verb topic_verb{"topic", add_topic_commands};
+
+}  // namespace
 
 }  // namespace tidal::cli
