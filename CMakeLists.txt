@@ -32,6 +32,8 @@ enable_testing()
 add_subdirectory(tools/msggen)   # the message generator, run at build time
 add_subdirectory(libs/msg)       # generated message types, CDR and JSON
 add_subdirectory(libs/bus)       # shared-memory topics
+add_subdirectory(libs/volume)    # grids, fields, sampling, volume files
+add_subdirectory(libs/motion)    # field algebra, regression model, phantom
 add_subdirectory(tools/tidal)    # the `tidal` command
 add_subdirectory(tests)
 if(TIDAL_BENCH)

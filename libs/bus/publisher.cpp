@@ -139,7 +139,16 @@ RawLoan RawPublisher::loan() {
       }
       loaned_[s] = 1;
       std::byte* data = segment_->payload(s);
-      std::memset(data, 0, spec_.message_bytes);
+      // The .msg defaults (not the trailing elements: those are the writer's to fill).
+      if (type_.default_message != nullptr)
+        std::memcpy(data, type_.default_message, spec_.message_bytes);
+      else
+        std::memset(data, 0, spec_.message_bytes);
+      if (type_.trailing != nullptr) {
+        const auto capacity = static_cast<std::uint32_t>(spec_.trailing_capacity);
+        std::memcpy(data + type_.trailing->offset + sizeof(std::uint32_t), &capacity,
+                    sizeof capacity);
+      }
       return RawLoan(this, s, data);
     }
     // Every slot is held. Readers that died keep theirs until someone notices: look now.

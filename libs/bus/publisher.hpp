@@ -68,8 +68,8 @@ class RawPublisher {
   RawPublisher(const RawPublisher&) = delete;
   RawPublisher& operator=(const RawPublisher&) = delete;
 
-  // A zeroed message with its trailing capacity set. Empty when every slot is borrowed or
-  // loaned (readers hold too many samples): never waits for readers.
+  // A message with its .msg defaults and trailing capacity set. Empty when every slot is borrowed
+  // or loaned (readers hold too many samples): never waits for readers.
   RawLoan loan();
   // Makes the loaned sample the topic's newest and wakes waiting readers. Returns its
   // sequence number, or 0 for an empty loan.
@@ -127,7 +127,7 @@ class Publisher {
     RawLoan raw = raw_.loan();
     if (!raw) return {};
     new (raw.data()) T();
-    if (const msg::Field* trailing = T::descriptor().trailing) {
+    if (const msg::Field* trailing = T::descriptor().trailing) {  // the raw loan had set it
       auto* array = reinterpret_cast<msg::TrailingArray<std::byte>*>(raw.data() + trailing->offset);
       array->capacity_ = static_cast<std::uint32_t>(raw_.trailing_capacity());
     }
