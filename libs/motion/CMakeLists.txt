@@ -1,0 +1,1 @@
+# Field algebra, the regression motion model and the phantom.
