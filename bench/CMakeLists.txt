@@ -1,0 +1,30 @@
+# Benchmarks: plain programs that print tables. docs/performance.md says how to read them.
+
+# bus_latency: Tidal's bus side by side with iceoryx (when installed) and a Unix socket pair.
+add_executable(bus_latency
+  bus_latency/main.cpp
+  bus_latency/harness.cpp
+  bus_latency/tidal_transport.cpp
+  bus_latency/uds_transport.cpp)
+target_link_libraries(bus_latency PRIVATE tidal_bus tidal_msg fmt::fmt)
+
+find_package(iceoryx_posh CONFIG QUIET)
+if(iceoryx_posh_FOUND)
+  message(STATUS "bus_latency: with iceoryx ${iceoryx_posh_VERSION}")
+  target_sources(bus_latency PRIVATE bus_latency/iceoryx_transport.cpp)
+  target_link_libraries(bus_latency PRIVATE iceoryx_posh::iceoryx_posh)
+  target_compile_definitions(bus_latency PRIVATE TIDAL_BENCH_ICEORYX=1)
+  set(bus_latency_iceoryx ON)
+else()
+  message(STATUS "bus_latency: iceoryx_posh not found; it will have no iceoryx rows")
+  set(bus_latency_iceoryx OFF)
+endif()
+
+# Smoke test: `--quick --json` runs, every line is a row with the documented keys and sane
+# statistics, and every transport, payload and mode is there. Timings are not checked.
+add_test(NAME bench.bus_latency.rows
+         COMMAND ${CMAKE_COMMAND} -DBENCH=$<TARGET_FILE:bus_latency>
+                 -DEXPECT_ICEORYX=${bus_latency_iceoryx}
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/bus_latency/check_rows.cmake)
+# Alone: it measures, and RouDi is one per machine.
+set_tests_properties(bench.bus_latency.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 180)
