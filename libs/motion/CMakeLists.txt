@@ -1,1 +1,9 @@
 # Field algebra, the regression motion model and the phantom.
+add_library(tidal_motion STATIC
+  field_algebra.cpp
+  regression_model.cpp
+)
+target_link_libraries(tidal_motion PUBLIC tidal_volume Threads::Threads fmt::fmt)
+# The model's evaluation must vectorise to run at memory bandwidth (ARCHITECTURE §5) whatever
+# the build type; GCC's -O2 vectorises only trivially cheap loops.
+set_source_files_properties(regression_model.cpp PROPERTIES COMPILE_OPTIONS "-O3")

@@ -1,0 +1,83 @@
+// Displacement-field algebra on the grids of libs/volume: composition, inversion, the
+// Jacobian determinant, and warping images and labels. A field u maps x to x + u(x) (mm, LPS);
+// fields are sampled trilinearly with their border values continuing outside their grid.
+// Every function here is multi-threaded over slices (`threads` 0: one per core) and may be
+// called from any thread; none keeps state.
+#pragma once
+
+#include <cstddef>
+#include <optional>
+#include <stdexcept>
+#include <string>
+
+#include "volume/volume.hpp"
+
+namespace tidal::motion {
+
+// Input the algebra cannot work with: an unusable grid, mismatched grids, non-finite values.
+struct FieldError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// The first voxel (in memory order) holding NaN or infinity, if any.
+std::optional<glm::ivec3> find_non_finite(const volume::DisplacementField& field);
+std::optional<glm::ivec3> find_non_finite(const volume::Image& image);
+// Throws FieldError naming `what` if the grid is unusable or a value is not finite.
+void require_usable(const volume::DisplacementField& field, const std::string& what);
+
+// (u∘w)(x) = w(x) + u(x + w(x)): first w, then u. The result lies on w's grid; u may lie on
+// another grid. This is plastimatch's `compose w u`.
+volume::DisplacementField compose(const volume::DisplacementField& u,
+                                  const volume::DisplacementField& w, unsigned threads = 0);
+
+struct InverseOptions {
+  int max_iterations = 100;    // fixed-point iterations at most
+  double tolerance_mm = 1e-3;  // stop when no voxel's inverse moves by more than this
+  unsigned threads = 0;
+};
+
+// How far v is from inverting u: |u(x + v(x)) + v(x)| over v's voxels, that is |(u∘v)(x)|.
+struct InverseConsistency {
+  double mean_mm = 0;
+  double max_mm = 0;
+};
+
+struct Inverse {
+  volume::DisplacementField field;  // v on u's grid, so that x + v(x) + u(x + v(x)) ≈ x
+  int iterations = 0;
+  bool converged = false;  // reached tolerance_mm within max_iterations
+  InverseConsistency error;
+};
+
+// The inverse v of u by the fixed-point iteration v(x) ← -u(x + v(x)), which converges where
+// the map x ↦ x + u(x) folds nowhere and u changes by less than a voxel per voxel. Returns
+// the result after the last iteration with its inverse-consistency error whether or not it
+// converged; the caller decides whether the error is small enough.
+Inverse invert(const volume::DisplacementField& u, const InverseOptions& options = {});
+
+InverseConsistency inverse_consistency(const volume::DisplacementField& u,
+                                       const volume::DisplacementField& v, unsigned threads = 0);
+
+struct JacobianDeterminant {
+  volume::Image determinant;  // det(I + ∂u/∂x) per voxel, on u's grid
+  double min = 0;
+  double max = 0;
+  std::size_t folded_voxels = 0;  // determinant ≤ 0: the map folds or tears there
+  double folded_fraction = 0;
+};
+
+// The Jacobian determinant of x ↦ x + u(x), by central differences in physical space (one-sided
+// at the border; spacing and direction honoured). Exact for affine maps up to the float
+// rounding of u.
+JacobianDeterminant jacobian_determinant(const volume::DisplacementField& u, unsigned threads = 0);
+
+// The image seen through the field: out(x) = image(x + u(x)) on u's grid, trilinear, and
+// `outside` where x + u(x) leaves the image (further than half a voxel past its border).
+volume::Image warp_image(const volume::Image& image, const volume::DisplacementField& u,
+                         float outside = 0.0f, unsigned threads = 0);
+
+// The same for a label map, by nearest voxel; 0 (background) outside.
+volume::Labels warp_labels(const volume::Labels& labels, const volume::DisplacementField& u,
+                           unsigned threads = 0);
+
+}  // namespace tidal::motion
