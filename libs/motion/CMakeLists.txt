@@ -2,6 +2,7 @@
 add_library(tidal_motion STATIC
   field_algebra.cpp
   regression_model.cpp
+  surrogate_table.cpp
 )
 target_link_libraries(tidal_motion PUBLIC tidal_volume Threads::Threads fmt::fmt)
 # The model's evaluation must vectorise to run at memory bandwidth (ARCHITECTURE §5) whatever

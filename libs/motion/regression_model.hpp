@@ -11,6 +11,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "motion/breathing_state.hpp"
 #include "volume/volume.hpp"
 
 namespace tidal::motion {
@@ -18,12 +19,6 @@ namespace tidal::motion {
 // A fit that cannot be made (a degenerate surrogate, mismatched or unusable fields).
 struct ModelError : std::runtime_error {
   using std::runtime_error::runtime_error;
-};
-
-// The surrogate at one moment: what the spirometer says.
-struct BreathingState {
-  double volume_ml = 0;
-  double flow_ml_s = 0;
 };
 
 // The (v, v') the model was fitted on; outside it the model extrapolates.
