@@ -28,3 +28,11 @@ add_test(NAME bench.bus_latency.rows
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/bus_latency/check_rows.cmake)
 # Alone: it measures, and RouDi is one per machine.
 set_tests_properties(bench.bus_latency.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 180)
+
+# model_eval: the motion model's evaluation next to memcpy of the same bytes, 1 and 2 threads.
+add_executable(model_eval model_eval/main.cpp)
+target_link_libraries(model_eval PRIVATE tidal_motion fmt::fmt)
+# Smoke test: `--quick --json` runs and prints rows with the documented keys; no timing is checked.
+add_test(NAME bench.model_eval.rows COMMAND model_eval --quick --json)
+set_tests_properties(bench.model_eval.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 120
+                     PASS_REGULAR_EXPRESSION "\"grid\":128,\"threads\":2,\"eval_ms\":[0-9.]+,\"memcpy_ms\":[0-9.]+,\"bandwidth_ratio\":[0-9.]+")

@@ -25,8 +25,10 @@ std::span<const float> flat(const DisplacementField& field) {
 }
 
 // The kernel the model exists for: four streams, no dependencies, so that -O3 vectorises it
-// and it runs at memory bandwidth (bench/model_eval measures that).
-void evaluate_span(const float* __restrict a1, const float* __restrict a2,
+// and it runs at memory bandwidth (bench/model_eval measures that). Cloned for wider vectors,
+// picked at load time by the CPU: with 16-byte SSE2 alone it stays well below memcpy, which
+// glibc runs with the widest vectors the CPU has, when the arrays sit in a large L3.
+__attribute__((target_clones("avx512f", "avx2", "default"))) void evaluate_span(const float* __restrict a1, const float* __restrict a2,
                    const float* __restrict a3, float volume_ml, float flow_ml_s,
                    float* __restrict out, std::size_t count) {
   for (std::size_t n = 0; n < count; ++n) out[n] = a1[n] * volume_ml + a2[n] * flow_ml_s + a3[n];
