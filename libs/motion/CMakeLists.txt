@@ -1,6 +1,7 @@
 # Field algebra, the regression motion model and the phantom.
 add_library(tidal_motion STATIC
   field_algebra.cpp
+  phantom.cpp
   regression_model.cpp
   surrogate_table.cpp
 )
