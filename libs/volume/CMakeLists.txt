@@ -2,7 +2,26 @@
 add_library(tidal_volume STATIC
   geometry.cpp
   picture.cpp
+  io.cpp
+  nifti.cpp
+  metaimage.cpp
+  dicom.cpp
+  patient.cpp
 )
 target_include_directories(tidal_volume PUBLIC ${PROJECT_SOURCE_DIR}/libs)
 find_package(PNG REQUIRED)
-target_link_libraries(tidal_volume PUBLIC fmt::fmt PRIVATE PNG::PNG)
+find_package(ZLIB REQUIRED)
+find_package(GDCM REQUIRED)
+# Debian's NIFTIConfig.cmake names files that the package does not ship: find the library.
+find_path(NIFTI_INCLUDE_DIR nifti2_io.h PATH_SUFFIXES nifti REQUIRED)
+find_library(NIFTI2_LIBRARY nifti2 REQUIRED)
+find_library(ZNZ_LIBRARY znz REQUIRED)
+# OpenVDB ships its find module, not a config; it needs Imath linked explicitly (PLATFORM.md).
+list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
+find_package(OpenVDB REQUIRED)
+find_library(IMATH_LIBRARY Imath-3_1 REQUIRED)
+target_include_directories(tidal_volume PRIVATE ${NIFTI_INCLUDE_DIR})
+target_link_libraries(tidal_volume
+  PUBLIC fmt::fmt
+  PRIVATE PNG::PNG ZLIB::ZLIB gdcmMSFF ${NIFTI2_LIBRARY} ${ZNZ_LIBRARY} OpenVDB::openvdb
+          ${IMATH_LIBRARY})
