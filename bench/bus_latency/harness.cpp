@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <immintrin.h>
 #include <linux/futex.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/mman.h>
 #include <sys/prctl.h>
@@ -35,6 +36,8 @@ constexpr auto kPatience = 20s;
 // benchmark waits for one turn (the first one writes every slot or chunk).
 constexpr auto kTurnPatience = 300s;
 constexpr auto kBatchPatience = 120s;
+// Marks a recorded latency of a message the reader read on another CPU than the publisher's.
+constexpr std::uint64_t kCrossCpu = std::uint64_t{1} << 63;
 
 void futex_wait(std::atomic<std::uint32_t>& word, std::uint32_t expected,
                 std::chrono::nanoseconds timeout) {
@@ -57,15 +60,15 @@ void publish_counter(std::atomic<std::uint32_t>& word, std::uint32_t value) {
 
 // Sleeps (futex) until `word` reaches `target`; false when the row failed or it took too long.
 bool sleep_until_reaches(Control& control, std::atomic<std::uint32_t>& word, std::uint32_t target,
-                         const char* what) {
+                         const char* what, std::chrono::seconds patience = kTurnPatience) {
   const std::uint64_t deadline_ns =
-      monotonic_ns() + static_cast<std::uint64_t>(std::chrono::nanoseconds(kTurnPatience).count());
+      monotonic_ns() + static_cast<std::uint64_t>(std::chrono::nanoseconds(patience).count());
   while (true) {
     const std::uint32_t now = word.load();
     if (now >= target) return true;
     if (control.failed.load() != 0) return false;
     if (monotonic_ns() > deadline_ns) {
-      control.fail(fmt::format("{} took more than {} s", what, kTurnPatience.count()));
+      control.fail(fmt::format("{} took more than {} s", what, patience.count()));
       return false;
     }
     futex_wait(word, now, 100ms);
@@ -109,11 +112,10 @@ void publish_all(Transport& transport, const Run& run, Control& control) {
     if (!sleep_until_reaches(control, control.reader_turn, turn + 1, "the reader's turn")) return;
     for (std::uint64_t i = run.batch_begin(turn); i < run.batch_end(turn); ++i) {
       if (run.measure == Measure::Latency) {
-        // One message in flight: the next one goes out `gap` after the reader is done with this
-        // one (the publisher sleeps meanwhile), so that an event-driven reader sleeps again.
-        if (!wait_until(
-                control, [&] { return control.handled.load() >= i; },
-                "a message's acknowledgement"))
+        // One message in flight: the publisher sleeps until the reader is done with the last
+        // one, and `gap` more, so that an event-driven reader sleeps again when this one comes.
+        if (!sleep_until_reaches(control, control.acks, static_cast<std::uint32_t>(i),
+                                 "a message's acknowledgement", kPatience))
           return;
         std::this_thread::sleep_for(run.gap);
       } else if (!wait_until(
@@ -151,15 +153,20 @@ void read_all(Transport& transport, const Run& run, Control& control) {
         return;
       }
       if (run.measure == Measure::Latency) {
-        if (i >= run.warmup)
-          latencies[i - run.warmup] =
+        if (i >= run.warmup) {
+          const std::uint64_t ns =
               got.receive_ns > got.stamp_ns ? got.receive_ns - got.stamp_ns : 0;
+          const bool cross = got.reader_cpu != got.publisher_cpu;
+          latencies[i - run.warmup] = ns | (cross ? kCrossCpu : 0);
+        }
+        control.handled.store(i + 1);
+        publish_counter(control.acks, static_cast<std::uint32_t>(i + 1));
       } else {
         if (i == first_recorded) control.turn_first_stamp_ns = got.stamp_ns;
         if (i + 1 == run.batch_end(turn))
           control.throughput_ns += got.receive_ns - control.turn_first_stamp_ns;
+        control.handled.store(i + 1);
       }
-      control.handled.store(i + 1);
     }
   }
 }
@@ -290,12 +297,19 @@ Outcome evaluate(Pair& pair) {
                         ? describe_status("the reader", pair.reader_status)
                         : describe_status("the publisher", pair.publisher_status);
   } else if (run.measure == Measure::Latency) {
-    outcome.latencies_ns.assign(control.latencies_ns(), control.latencies_ns() + run.count);
+    std::uint64_t cross_cpu = 0;
+    for (std::uint64_t k = 0; k < run.count; ++k) {
+      const std::uint64_t value = control.latencies_ns()[k];
+      outcome.latencies_ns.push_back(value & ~kCrossCpu);
+      outcome.cross_cpu.push_back((value & kCrossCpu) != 0);
+      cross_cpu += (value & kCrossCpu) != 0;
+    }
     std::vector<std::uint64_t> sorted = outcome.latencies_ns;
     std::sort(sorted.begin(), sorted.end());
     outcome.p50_us = percentile_us(sorted, 0.50);
     outcome.p99_us = percentile_us(sorted, 0.99);
     outcome.max_us = static_cast<double>(sorted.back()) / 1000.0;
+    outcome.cross_cpu_share = static_cast<double>(cross_cpu) / static_cast<double>(run.count);
     outcome.ok = true;
   } else {
     outcome.msgs_per_s =
@@ -349,6 +363,8 @@ void write_tail(std::byte* payload, std::size_t bytes, std::uint64_t seq) {
 
 void write_head(std::byte* payload, std::uint64_t seq) {
   std::memcpy(payload + 8, &seq, sizeof seq);
+  const auto cpu = static_cast<std::uint64_t>(::sched_getcpu());
+  std::memcpy(payload + 16, &cpu, sizeof cpu);
   const std::uint64_t stamp = monotonic_ns();
   std::memcpy(payload, &stamp, sizeof stamp);
 }
@@ -358,6 +374,10 @@ void read_payload(const std::byte* payload, std::size_t bytes, Received& out) {
   std::memcpy(&out.seq, payload + 8, sizeof out.seq);
   std::memcpy(&out.tail_seq, payload + bytes - sizeof out.tail_seq, sizeof out.tail_seq);
   out.receive_ns = monotonic_ns();
+  std::uint64_t cpu = 0;
+  std::memcpy(&cpu, payload + 16, sizeof cpu);
+  out.publisher_cpu = static_cast<int>(cpu);
+  out.reader_cpu = ::sched_getcpu();  // after the stamp: not part of the latency
 }
 
 void block_signals() {

@@ -11,6 +11,7 @@
 // Payload layout, the same for every transport (tidal puts it in MotionField's trailing array):
 //   bytes 0..7    CLOCK_MONOTONIC ns, written by the publisher just before it publishes
 //   bytes 8..15   the message's number in the run, from 0
+//   bytes 16..23  the CPU the publisher ran on (the reader notes whether it runs on another)
 //   last 8 bytes  the message's number again (the reader checks both: a torn or stale
 //                 message fails the run)
 #pragma once
@@ -66,9 +67,11 @@ struct Control {
   std::atomic<std::uint32_t> reader_turn;          // turns the reader has started
   std::atomic<std::uint32_t> done;                 // turns the publisher finished (futex word)
   alignas(64) std::atomic<std::uint64_t> handled;  // messages the reader is done with
-  alignas(64) std::uint64_t turn_first_stamp_ns;   // throughput: first recorded of this turn
-  std::uint64_t throughput_ns;                     // throughput: sum over turns, first to last
-  // Latency: `count` one-way latencies in ns follow this struct.
+  std::atomic<std::uint32_t> acks;  // latency: `handled` as a futex word the publisher sleeps on
+  alignas(64) std::uint64_t turn_first_stamp_ns;  // throughput: first recorded of this turn
+  std::uint64_t throughput_ns;                    // throughput: sum over turns, first to last
+  // Latency: `count` one-way latencies in ns follow this struct (the top bit set: the reader
+  // read it on another CPU than the publisher's).
   std::uint64_t* latencies_ns() { return reinterpret_cast<std::uint64_t*>(this + 1); }
 
   // Records the first failure of either process (later ones are dropped).
@@ -95,6 +98,8 @@ struct Received {
   std::uint64_t seq = 0;         // head
   std::uint64_t tail_seq = 0;    // last 8 bytes
   std::uint64_t receive_ns = 0;  // after reading head and tail, before giving it back
+  int publisher_cpu = -1;        // head
+  int reader_cpu = -1;
 };
 
 // Writes the head and tail of a payload; the stamp last, right before publishing.
@@ -153,6 +158,7 @@ struct Result {
   Mode mode = Mode::Event;
   double p50_us = 0, p99_us = 0, max_us = 0;
   std::uint64_t samples = 0;
+  double cross_cpu_share = 0;  // of messages read on another CPU than the publisher's
   std::optional<double> msgs_per_s;
 };
 
@@ -161,8 +167,10 @@ struct Outcome {
   bool interrupted = false;  // SIGINT or SIGTERM arrived while it ran
   std::string error;
   double p50_us = 0, p99_us = 0, max_us = 0;  // latency runs
+  double cross_cpu_share = 0;                 // latency runs
   double msgs_per_s = 0;                      // throughput runs
   std::vector<std::uint64_t> latencies_ns;    // latency runs: every one, in order
+  std::vector<bool> cross_cpu;                // latency runs: read on another CPU, in order
 };
 
 // Blocks SIGINT, SIGTERM and SIGCHLD in the benchmark process: perform() looks for them with

@@ -67,7 +67,8 @@ constexpr const char* kUsage =
     "  --quick            fewer messages (the whole run takes well under 30 s)\n"
     "  --transport NAME   only this transport (repeatable): tidal, iceoryx, uds\n"
     "  --payload BYTES    only this payload size (repeatable): 64, 1048576, 25165824, 201326592\n"
-    "  --raw DIR          also write each row's latencies, in ns and in order, to DIR/<row>.txt\n"
+    "  --raw DIR          also write each row's latencies (ns, in order; 1: read on another\n"
+    "                     CPU than the publisher's) to DIR/<transport>_<bytes>_<mode>_latency.txt\n"
     "  --help             this text\n";
 
 std::string payload_text(std::size_t bytes) {
@@ -89,8 +90,8 @@ void note(const Options& options, const std::string& text) {
 
 void print_header(const Options& options) {
   if (options.json) return;
-  std::printf("%-8s %-8s %-5s %9s %9s %9s %12s %7s\n", "transport", "payload", "mode", "p50_us",
-              "p99_us", "max_us", "msgs/s", "samples");
+  std::printf("%-8s %-8s %-5s %9s %9s %9s %12s %7s %6s\n", "transport", "payload", "mode", "p50_us",
+              "p99_us", "max_us", "msgs/s", "samples", "xcpu");
 }
 
 void print_row(const Options& options, const Result& row) {
@@ -103,10 +104,10 @@ void print_row(const Options& options, const Result& row) {
         row.transport.c_str(), row.payload_bytes, std::string(name_of(row.mode)).c_str(),
         row.p50_us, row.p99_us, row.max_us, rate.c_str());
   } else {
-    std::printf("%-9s %-8s %-5s %9.2f %9.2f %9.2f %12s %7llu\n", row.transport.c_str(),
+    std::printf("%-9s %-8s %-5s %9.2f %9.2f %9.2f %12s %7llu %5.0f%%\n", row.transport.c_str(),
                 payload_text(row.payload_bytes).c_str(), std::string(name_of(row.mode)).c_str(),
                 row.p50_us, row.p99_us, row.max_us, rate.c_str(),
-                static_cast<unsigned long long>(row.samples));
+                static_cast<unsigned long long>(row.samples), 100 * row.cross_cpu_share);
   }
   std::fflush(stdout);
 }
@@ -124,7 +125,9 @@ std::vector<std::filesystem::path> leftover_segments(const std::string& domain) 
 void write_raw(const std::string& dir, const std::string& name, const Outcome& outcome) {
   std::filesystem::create_directories(dir);
   std::ofstream out(dir + "/" + name + ".txt");
-  for (std::uint64_t ns : outcome.latencies_ns) out << ns << '\n';
+  out << "# latency_ns cross_cpu\n";
+  for (std::size_t k = 0; k < outcome.latencies_ns.size(); ++k)
+    out << outcome.latencies_ns[k] << ' ' << (outcome.cross_cpu[k] ? 1 : 0) << '\n';
 }
 
 // What the numbers mean, above the table (docs/performance.md says more).
@@ -142,8 +145,10 @@ void describe_method(const Options& options, const std::string& domain) {
       "  event: the reader sleeps until notified (tidal wait(), iceoryx WaitSet, blocking read);",
       "    poll: the reader spins (tidal latest(), iceoryx take(), non-blocking read)",
       fmt::format(
-          "  one message in flight; the publisher sleeps {} us after each ack of the reader",
+          "  one message in flight: the publisher sleeps until the reader's ack, then {} us",
           std::chrono::microseconds(kGap).count()),
+      "  xcpu: messages read on another CPU than the publisher's; on this kind of VM a reader",
+      "    woken on the other, idle CPU waits tens of us for that CPU to wake",
       "  the transports of one payload and mode take turns, a tenth of their messages at a time",
       fmt::format("  msgs/s (64 B): the publisher at most {} messages ahead, all received in order",
                   kThroughputWindow),
@@ -245,6 +250,7 @@ int run_benchmark(const Options& options) {
         row.p99_us = latency.p99_us;
         row.max_us = latency.max_us;
         row.samples = run.count;
+        row.cross_cpu_share = latency.cross_cpu_share;
         if (!throughput_runs.empty()) row.msgs_per_s = throughputs[k].msgs_per_s;
         print_row(options, row);
       }
