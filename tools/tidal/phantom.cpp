@@ -1,0 +1,374 @@
+// tidal phantom --out DIR: a breathing 4D CT patient and a breath-hold 3D CT patient, both
+// with their true motion, as ground truth for registration and the motion model (docs/phantom.md).
+#include <fmt/format.h>
+#include <fmt/os.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <filesystem>
+#include <functional>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "cli.hpp"
+#include "motion/phantom.hpp"
+#include "volume/io.hpp"
+#include "volume/picture.hpp"
+
+namespace tidal::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+struct Options {
+  std::string out;
+  std::uint64_t seed = 1;
+  int size = 128;
+  double spacing_mm = 0;  // 0: the field of view is 384 mm whatever the size
+  int phases = 14;
+  unsigned threads = 2;
+};
+
+constexpr double kFieldOfViewMm = 384;
+
+// A cube of voxels centred on the body's axis, LPS axes.
+volume::Geometry phantom_grid(const Options& options) {
+  const double spacing =
+      options.spacing_mm > 0 ? options.spacing_mm : kFieldOfViewMm / options.size;
+  volume::Geometry grid;
+  grid.size = glm::ivec3(options.size);
+  grid.spacing_mm = glm::dvec3(spacing);
+  grid.origin_mm = glm::dvec3(-0.5 * (options.size - 1) * spacing);
+  return grid;
+}
+
+std::string numbered(const char* stem, int phase, const char* extension) {
+  return fmt::format("{}-{:02}{}", stem, phase, extension);
+}
+
+// Serialised progress lines on stderr, with the time since the start.
+class Progress {
+ public:
+  explicit Progress(int total) : total_(total), start_(Clock::now()) {}
+  void done(const std::string& what) {
+    std::lock_guard lock(mutex_);
+    ++finished_;
+    fmt::print(stderr, "[{:3}/{}] {:5.1f} s  {}\n", finished_, total_, seconds(), what);
+  }
+  double seconds() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
+
+ private:
+  std::mutex mutex_;
+  int total_;
+  int finished_ = 0;
+  Clock::time_point start_;
+};
+
+// Runs jobs on `threads` threads, each job on one; stops at the first failure or interrupt
+// and rethrows it.
+void run_jobs(const std::vector<std::function<void()>>& jobs, unsigned threads) {
+  std::atomic<std::size_t> next{0};
+  std::atomic<bool> failed{false};
+  std::exception_ptr failure;
+  std::mutex failure_mutex;
+  auto work = [&] {
+    for (std::size_t n; !failed && !interrupted && (n = next++) < jobs.size();) {
+      try {
+        jobs[n]();
+      } catch (...) {
+        std::lock_guard lock(failure_mutex);
+        if (!failure) failure = std::current_exception();
+        failed = true;
+      }
+    }
+  };
+  std::vector<std::thread> helpers;
+  for (unsigned t = 1; t < threads; ++t) helpers.emplace_back(work);
+  work();
+  for (auto& helper : helpers) helper.join();
+  if (failure) std::rethrow_exception(failure);
+  if (interrupted) throw Failure("interrupted; the output folder is incomplete");
+}
+
+void write_labels_json(const fs::path& path) {
+  nlohmann::ordered_json names;
+  for (const auto& [tissue, name] : motion::tissue_names())
+    names[std::to_string(static_cast<int>(tissue))] = std::string(name);
+  auto file = fmt::output_file(path.string());
+  file.print("{}\n", names.dump(2));
+}
+
+void write_surrogate_csv(const fs::path& path, const motion::Acquisition& acquisition) {
+  auto file = fmt::output_file(path.string());
+  file.print("phase,time_s,volume_ml,flow_ml_s,reference\n");
+  for (const auto& p : acquisition.phases)
+    file.print("{},{:.4f},{:.3f},{:.3f},{}\n", p.phase, p.time_s, p.state.volume_ml,
+               p.state.flow_ml_s, p.phase == acquisition.reference ? 1 : 0);
+}
+
+// The whole spirometer trace at 25 Hz: what a simulated spirometer replays.
+void write_spirometry_csv(const fs::path& path, const motion::SpirometrySignal& signal) {
+  auto file = fmt::output_file(path.string());
+  file.print("time_s,volume_ml,flow_ml_s\n");
+  for (int n = 0; n <= 60 * 25; ++n) {
+    const double t = n / 25.0;
+    file.print("{:.2f},{:.3f},{:.3f}\n", t, signal.volume_ml(t), signal.flow_ml_s(t));
+  }
+}
+
+// The phase of deepest exhalation: the largest motion, the one the pictures show.
+int exhale_phase(const motion::Acquisition& acquisition) {
+  int deepest = 0;
+  for (const auto& p : acquisition.phases)
+    if (p.state.volume_ml < acquisition.phases[deepest].state.volume_ml) deepest = p.phase;
+  return deepest;
+}
+
+// The coronal plane through the tumour, where lungs, liver, heart and the domes all show.
+int picture_plane(const motion::Phantom& phantom) {
+  const glm::dvec3 ijk = phantom.grid().to_ijk(phantom.patient().anatomy.tumour_centre_mm);
+  return std::clamp(static_cast<int>(std::lround(ijk.y)), 0, phantom.grid().size.y - 1);
+}
+
+volume::Picture with_labels(const volume::Image& ct, const volume::Labels& labels, int plane) {
+  volume::Picture picture = volume::coronal(ct, plane);
+  volume::overlay_labels(picture, labels, plane);
+  return picture;
+}
+
+// --- A plot drawn with the Picture type: curves and dots in a box, no text (docs/phantom.md
+// says what the axes are).
+
+class Plot {
+ public:
+  Plot(double x_low, double x_high, double y_low, double y_high)
+      : x_low_(x_low), x_high_(x_high), y_low_(y_low), y_high_(y_high) {}
+
+  void dot(double x, double y, int radius, volume::Rgb colour) {
+    disc(to_pixel(x, y), radius, colour);
+  }
+  void line(double x0, double y0, double x1, double y1, volume::Rgb colour, int radius = 0) {
+    const glm::dvec2 a = to_pixel(x0, y0), b = to_pixel(x1, y1);
+    const int steps = std::max(1, static_cast<int>(glm::length(b - a)));
+    for (int n = 0; n <= steps; ++n) disc(a + (b - a) * (double(n) / steps), radius, colour);
+  }
+  // The box, and the zero line when zero is in range.
+  void axes() {
+    const volume::Rgb grey{160, 160, 160};
+    line(x_low_, y_low_, x_high_, y_low_, grey);
+    line(x_low_, y_high_, x_high_, y_high_, grey);
+    line(x_low_, y_low_, x_low_, y_high_, grey);
+    line(x_high_, y_low_, x_high_, y_high_, grey);
+    if (y_low_ < 0 && y_high_ > 0) line(x_low_, 0, x_high_, 0, grey);
+  }
+  const volume::Picture& picture() const { return picture_; }
+
+ private:
+  static constexpr int kMargin = 24;
+  glm::dvec2 to_pixel(double x, double y) const {
+    return {kMargin + (x - x_low_) / (x_high_ - x_low_) * (picture_.width - 2 * kMargin),
+            picture_.height - kMargin -
+                (y - y_low_) / (y_high_ - y_low_) * (picture_.height - 2 * kMargin)};
+  }
+  void disc(glm::dvec2 centre, int radius, volume::Rgb colour) {
+    const int cx = static_cast<int>(std::lround(centre.x));
+    const int cy = static_cast<int>(std::lround(centre.y));
+    for (int dy = -radius; dy <= radius; ++dy)
+      for (int dx = -radius; dx <= radius; ++dx) {
+        const int x = cx + dx, y = cy + dy;
+        if (dx * dx + dy * dy <= radius * radius && x >= 0 && y >= 0 && x < picture_.width &&
+            y < picture_.height)
+          picture_.at(x, y) = colour;
+      }
+  }
+  volume::Picture picture_{480, 360, {255, 255, 255}};
+  double x_low_, x_high_, y_low_, y_high_;
+};
+
+constexpr volume::Rgb kInhale{214, 39, 40}, kExhale{31, 119, 180}, kInk{0, 0, 0};
+
+// Left: flow v' against volume v over the acquired cycle, the phases as dots (red inhaling,
+// blue exhaling), the reference ringed. Right: the true cranio-caudal displacement at the
+// tumour against v: two branches at the same volume, the motion's hysteresis.
+volume::Picture breathing_picture(const motion::Phantom& phantom,
+                                  const motion::SpirometrySignal& signal,
+                                  const motion::Acquisition& acquisition) {
+  const double start = acquisition.phases.front().time_s;
+  const double length = signal.time_of_cycle(signal.cycles(start) + 1.0) - start;
+  const glm::dvec3 tumour = phantom.patient().anatomy.tumour_centre_mm;
+  struct Sample {
+    double volume, flow, shift;
+  };
+  std::vector<Sample> samples;
+  for (int n = 0; n <= 400; ++n) {
+    const motion::BreathingState state = signal.at(start + length * n / 400.0);
+    samples.push_back({state.volume_ml, state.flow_ml_s, phantom.displacement(tumour, state).z});
+  }
+  auto range = [&](auto member, double pad) {
+    auto [low, high] = std::minmax_element(samples.begin(), samples.end(),
+                                           [&](auto& a, auto& b) { return a.*member < b.*member; });
+    const double span = std::max(1e-6, (*high).*member - (*low).*member);
+    return std::pair{(*low).*member - pad * span, (*high).*member + pad * span};
+  };
+  const auto [v_low, v_high] = range(&Sample::volume, 0.08);
+  const auto [f_low, f_high] = range(&Sample::flow, 0.08);
+  const auto [s_low, s_high] = range(&Sample::shift, 0.08);
+  Plot loop(v_low, v_high, f_low, f_high);
+  Plot motion(v_low, v_high, s_low, s_high);
+  loop.axes();
+  motion.axes();
+  for (std::size_t n = 1; n < samples.size(); ++n) {
+    const Sample &a = samples[n - 1], &b = samples[n];
+    const volume::Rgb colour = b.flow >= 0 ? kInhale : kExhale;
+    loop.line(a.volume, a.flow, b.volume, b.flow, {150, 150, 150}, 1);
+    motion.line(a.volume, a.shift, b.volume, b.shift, colour, 1);
+  }
+  for (const auto& p : acquisition.phases) {
+    const double shift = phantom.displacement(tumour, p.state).z;
+    if (p.phase == acquisition.reference) {
+      loop.dot(p.state.volume_ml, p.state.flow_ml_s, 8, kInk);
+      motion.dot(p.state.volume_ml, shift, 8, kInk);
+    }
+    const volume::Rgb colour = p.state.flow_ml_s >= 0 ? kInhale : kExhale;
+    loop.dot(p.state.volume_ml, p.state.flow_ml_s, 5, colour);
+    motion.dot(p.state.volume_ml, shift, 5, colour);
+  }
+  return volume::beside({loop.picture(), motion.picture()});
+}
+
+struct PatientRun {
+  motion::Patient patient;
+  motion::SpirometrySignal signal;
+  motion::Acquisition acquisition;
+  motion::Phantom phantom;
+  fs::path folder;
+
+  PatientRun(std::uint64_t seed, const Options& options, const volume::Geometry& grid,
+             fs::path where)
+      : patient(motion::Patient::from_seed(seed)),
+        signal(patient),
+        acquisition(motion::acquire_cycle(signal, options.phases)),
+        phantom(patient, grid, acquisition.phases[acquisition.reference].state),
+        folder(std::move(where)) {}
+  motion::BreathingState state(int phase) const { return acquisition.phases[phase].state; }
+};
+
+void phantom(const Options& options) {
+  if (options.out.empty()) throw BadUsage("--out DIR is required");
+  if (options.size < 16 || options.size > 512)
+    throw BadUsage(fmt::format("--size {} is outside 16..512", options.size));
+  if (options.spacing_mm < 0) throw BadUsage("--spacing must be positive (mm)");
+  if (options.phases < 3 || options.phases > 100)
+    throw BadUsage(fmt::format("--phases {} is outside 3..100 (a motion model needs at least 3)",
+                               options.phases));
+  const volume::Geometry grid = phantom_grid(options);
+  const fs::path out = options.out;
+  std::error_code error;
+  fs::create_directories(out / "patient-a", error);
+  if (!error) fs::create_directories(out / "patient-b", error);
+  if (error)
+    throw Failure(fmt::format("cannot create {}: {}. Choose a folder you can write to.",
+                              out.string(), error.message()));
+
+  fmt::print(stderr, "tidal phantom: {} in {} (seed {}, patient-b seed {})\n", grid.describe(),
+             out.string(), options.seed, options.seed + 1);
+  const PatientRun a(options.seed, options, grid, out / "patient-a");
+  const PatientRun b(options.seed + 1, options, grid, out / "patient-b");
+  const int exhale_a = exhale_phase(a.acquisition), exhale_b = exhale_phase(b.acquisition);
+
+  // What the pictures need is kept from the jobs that compute it.
+  motion::Phantom::Frame reference_a, exhale_frame_a, reference_b;
+  volume::DisplacementField exhale_field_b;
+
+  std::vector<std::function<void()>> jobs;
+  Progress progress(2 * options.phases + 1);
+  for (int phase = 0; phase < options.phases; ++phase) {
+    jobs.push_back([&, phase] {
+      motion::Phantom::Frame frame = a.phantom.frame(a.state(phase), 1);
+      volume::write_image(a.folder / numbered("phase", phase, ".nii.gz"), frame.ct);
+      volume::write_labels(a.folder / numbered("labels", phase, ".nii.gz"), frame.labels);
+      volume::write_field(a.folder / numbered("true-field", phase, ".nii.gz"), frame.field);
+      progress.done(fmt::format("patient-a phase {:02}", phase));
+      if (phase == a.acquisition.reference)
+        reference_a = std::move(frame);
+      else if (phase == exhale_a)
+        exhale_frame_a = std::move(frame);
+    });
+  }
+  jobs.push_back([&] {
+    motion::Phantom::Frame frame = b.phantom.frame(b.state(b.acquisition.reference), 1);
+    volume::write_image(b.folder / "ct.nii.gz", frame.ct);
+    volume::write_labels(b.folder / "labels.nii.gz", frame.labels);
+    progress.done("patient-b breath-hold CT");
+    reference_b = std::move(frame);
+  });
+  for (int phase = 0; phase < options.phases; ++phase) {
+    jobs.push_back([&, phase] {
+      volume::DisplacementField field = b.phantom.field(b.state(phase), 1);
+      volume::write_field(b.folder / numbered("true-field", phase, ".nii.gz"), field);
+      progress.done(fmt::format("patient-b true field {:02}", phase));
+      if (phase == exhale_b) exhale_field_b = std::move(field);
+    });
+  }
+  try {
+    write_labels_json(out / "labels.json");
+    for (const PatientRun* run : {&a, &b}) {
+      write_surrogate_csv(run->folder / "surrogate.csv", run->acquisition);
+      write_spirometry_csv(run->folder / "spirometry.csv", run->signal);
+    }
+    run_jobs(jobs, options.threads);
+
+    const int plane_a = picture_plane(a.phantom), plane_b = picture_plane(b.phantom);
+    volume::write_png(
+        a.folder / "phases.png",
+        volume::beside({with_labels(reference_a.ct, reference_a.labels, plane_a),
+                        with_labels(exhale_frame_a.ct, exhale_frame_a.labels, plane_a)}));
+    volume::write_png(a.folder / numbered("true-field", exhale_a, ".png"),
+                      volume::coronal_field(exhale_frame_a.field, plane_a, 0, &reference_a.ct));
+    volume::write_png(a.folder / "breathing.png",
+                      breathing_picture(a.phantom, a.signal, a.acquisition));
+    volume::write_png(b.folder / "ct.png",
+                      with_labels(reference_b.ct, reference_b.labels, plane_b));
+    volume::write_png(b.folder / numbered("true-field", exhale_b, ".png"),
+                      volume::coronal_field(exhale_field_b, plane_b, 0, &reference_b.ct));
+    volume::write_png(b.folder / "breathing.png",
+                      breathing_picture(b.phantom, b.signal, b.acquisition));
+  } catch (const volume::IoError& e) {
+    throw Failure(e.what());
+  } catch (const std::system_error& e) {  // fmt::output_file
+    throw Failure(fmt::format("cannot write in {}: {}. Check the folder and free space.",
+                              out.string(), e.what()));
+  } catch (const std::runtime_error& e) {  // write_png
+    throw Failure(e.what());
+  }
+  fmt::print(
+      "{}: patient-a {} phases (reference {:02}, deepest exhale {:02}), patient-b "
+      "breath-hold CT and {} true fields, in {:.1f} s\n",
+      out.string(), options.phases, a.acquisition.reference, exhale_a, options.phases,
+      progress.seconds());
+}
+
+void add_phantom_command(CLI::App& app) {
+  static Options options;
+  auto* cmd = app.add_subcommand(
+      "phantom",
+      "Write a breathing 4D CT phantom and a breath-hold 3D CT phantom with their true "
+      "motion (docs/phantom.md)");
+  cmd->add_option("--out", options.out, "Folder to write (created if missing)")->required();
+  cmd->add_option("--seed", options.seed, "Patient-a's seed; patient-b gets seed + 1 (default 1)");
+  cmd->add_option("--size", options.size, "Voxels along each axis (default 128)");
+  cmd->add_option("--spacing", options.spacing_mm,
+                  "Voxel size in mm (default: 384 mm field of view / size)");
+  cmd->add_option("--phases", options.phases, "Phases of the 4D CT (default 14, as in the paper)");
+  cmd->add_option("--threads", options.threads, "Threads (default 2)")->check(CLI::Range(1, 64));
+  cmd->callback([] { phantom(options); });
+}
+
+const Verb phantom_verb{"phantom", add_phantom_command};
+
+}  // namespace
+}  // namespace tidal::cli
