@@ -16,3 +16,11 @@ target_compile_definitions(tool_tests PRIVATE TIDAL_EXE="$<TARGET_FILE:tidal>")
 target_link_libraries(tool_tests PRIVATE tidal_bus tidal_msg GTest::gtest_main nlohmann_json::nlohmann_json)
 add_dependencies(tool_tests tidal)
 gtest_discover_tests(tool_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+
+# The motion verbs (model, warp, field) on small volumes in a private folder.
+add_executable(motion_tool_tests tidal_motion.cpp)
+target_include_directories(motion_tool_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(motion_tool_tests PRIVATE TIDAL_EXE="$<TARGET_FILE:tidal>")
+target_link_libraries(motion_tool_tests PRIVATE tidal_volume GTest::gtest_main nlohmann_json::nlohmann_json fmt::fmt)
+add_dependencies(motion_tool_tests tidal)
+gtest_discover_tests(motion_tool_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
