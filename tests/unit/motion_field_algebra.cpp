@@ -8,6 +8,7 @@
 #include <random>
 
 #include "motion/field_algebra.hpp"
+#include "motion/phantom.hpp"
 #include "volume/sampling.hpp"
 
 namespace tidal::motion {
@@ -174,6 +175,21 @@ TEST(FieldAlgebra, WarpAgreesWithPhysicalSamplingAcrossGrids) {
         const glm::dvec3 x = field_grid.to_xyz(glm::dvec3(i, j, k)) + glm::dvec3(u.at(i, j, k));
         EXPECT_NEAR(warped.at(i, j, k), volume::sample_linear(image, x, -1000.0f), 1e-3);
       }
+}
+
+// The phantom's fields are smooth except where the lungs slide along the chest wall (a true
+// discontinuity of the tangential motion): the inverse is consistent on average.
+TEST(FieldAlgebra, InverseOfPhantomFieldsIsConsistentWithinFiftyMicrometresOnAverage) {
+  const Patient patient = Patient::from_seed(3);
+  const Acquisition acquisition = acquire_cycle(SpirometrySignal(patient), 14);
+  Geometry g = grid({40, 40, 40}, {9.0, 9.0, 9.0});
+  g.origin_mm = glm::dvec3(-0.5 * 39 * 9.0);
+  const Phantom phantom(patient, g, acquisition.phases[acquisition.reference].state);
+  for (int phase : {4, 8, 11}) {
+    const DisplacementField u = phantom.field(acquisition.phases[phase].state, 2);
+    const Inverse inverse = invert(u, {.max_iterations = 100, .tolerance_mm = 1e-3, .threads = 2});
+    EXPECT_LE(inverse.error.mean_mm, 0.05) << "phase " << phase;
+  }
 }
 
 TEST(FieldAlgebra, RefusesNonFiniteFields) {

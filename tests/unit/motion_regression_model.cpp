@@ -8,6 +8,7 @@
 #include <numbers>
 #include <random>
 
+#include "motion/phantom.hpp"
 #include "motion/regression_model.hpp"
 
 namespace tidal::motion {
@@ -103,6 +104,37 @@ TEST(RegressionModel, FitRecoversKnownCoefficientsToFloatPrecision) {
       ASSERT_LT(glm::length(phi.voxels[n] - u.voxels[n]), 2e-6 * scale) << n;
     }
   }
+}
+
+// The phantom breathes mildly non-linearly, so the linear model has an error of its own: it
+// must stay small next to the motion (centimetres at the diaphragm).
+TEST(RegressionModel, FitToThePhantomLeavesOnlyTheNonLinearPart) {
+  const Patient patient = Patient::from_seed(2);
+  const Acquisition acquisition = acquire_cycle(SpirometrySignal(patient), 14);
+  Geometry g;
+  g.size = glm::ivec3(36);
+  g.spacing_mm = glm::dvec3(10.0);
+  g.origin_mm = glm::dvec3(-175.0);
+  const Phantom phantom(patient, g, acquisition.phases[acquisition.reference].state);
+  std::vector<BreathingState> states;
+  for (const PhaseSample& sample : acquisition.phases) states.push_back(sample.state);
+  const RegressionModel model =
+      fit_regression_model(states, [&](std::size_t j) { return phantom.field(states[j], 2); },
+                           {.threads = 2, .progress = {}});
+  double error_sum = 0, motion_sum = 0, largest_motion = 0;
+  for (const BreathingState& s : states) {
+    const DisplacementField u = phantom.field(s, 2), phi = model.evaluate(s);
+    for (std::size_t n = 0; n < u.voxels.size(); ++n) {
+      error_sum += glm::length(phi.voxels[n] - u.voxels[n]);
+      motion_sum += glm::length(u.voxels[n]);
+      largest_motion = std::max(largest_motion, double(glm::length(u.voxels[n])));
+    }
+  }
+  const double samples = double(states.size() * g.voxel_count());
+  const double mean_error = error_sum / samples, mean_motion = motion_sum / samples;
+  EXPECT_GT(largest_motion, 20.0);            // it does breathe
+  EXPECT_LT(mean_error, 0.1 * mean_motion);   // measured: 0.10 mm of 2.8 mm
+  EXPECT_GT(mean_error, 1e-3 * mean_motion);  // and the non-linearity is measurable
 }
 
 TEST(RegressionModel, LoadsEachPhaseOnceInOrder) {
