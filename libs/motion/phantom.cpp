@@ -268,7 +268,7 @@ Patient Patient::from_seed(std::uint64_t seed) {
   b.drift_ml_min = draw.uniform(-40, 40);
   b.inhale_fraction = draw.uniform(0.36, 0.45);
   b.diaphragm_mm = draw.uniform(18, 28);
-  b.nonlinearity = draw.uniform(0.12, 0.25);
+  b.nonlinearity = draw.uniform(0.22, 0.35);
   b.hysteresis = draw.uniform(0.10, 0.20);
   b.abdomen_ap_mm = draw.uniform(5, 10);
   b.hysteresis_ap_mm = draw.uniform(2, 4);

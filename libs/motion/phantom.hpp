@@ -81,7 +81,7 @@ struct Breathing {
   double drift_ml_min = 30;          // baseline drift of the spirometer's zero
   double inhale_fraction = 0.4;      // inhalation is shorter than exhalation
   double diaphragm_mm = 22;          // cranio-caudal excursion of the domes per tidal volume
-  double nonlinearity = 0.18;        // excursion ∝ s + nonlinearity·s² (s in tidal volumes)
+  double nonlinearity = 0.28;        // excursion ∝ s + nonlinearity·s² (s in tidal volumes)
   double hysteresis = 0.15;     // extra excursion per peak flow: inhale and exhale paths differ
   double abdomen_ap_mm = 8;     // anterior motion of the abdomen per tidal volume
   double hysteresis_ap_mm = 3;  // anterior motion per peak flow (opens the loop in AP)
