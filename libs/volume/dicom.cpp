@@ -166,8 +166,8 @@ void require_one_series(const std::vector<Slice>& slices, const fs::path& folder
                         entry.first, entry.second->modality,
                         entry.second->series_description.empty() ? "" : ", ",
                         entry.second->series_description);
-  throw IoError(folder, fmt::format("it holds {} series:{}\n", series.size(), list),
-                "Put each series in a folder of its own and import the CT's folder");
+  throw IoError(folder, fmt::format("it holds {} series", series.size()),
+                "Put each series in a folder of its own and import the CT's folder:" + list);
 }
 
 void require_same_frames(const std::vector<Slice>& slices, const fs::path& folder) {

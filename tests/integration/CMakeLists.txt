@@ -10,6 +10,15 @@ target_link_libraries(integration_tests PRIVATE tidal_bus tidal_msg GTest::gtest
 add_dependencies(integration_tests bus_peer)
 gtest_discover_tests(integration_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
 
+# `tidal phantom`: the folder layout, read back with Tidal's readers.
+add_executable(phantom_tool_tests tidal_phantom.cpp)
+target_include_directories(phantom_tool_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(phantom_tool_tests PRIVATE TIDAL_EXE="$<TARGET_FILE:tidal>")
+target_link_libraries(phantom_tool_tests PRIVATE tidal_motion tidal_volume GTest::gtest_main
+                                                 nlohmann_json::nlohmann_json)
+add_dependencies(phantom_tool_tests tidal)
+gtest_discover_tests(phantom_tool_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+
 add_executable(tool_tests tidal_topic.cpp)
 target_include_directories(tool_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(tool_tests PRIVATE TIDAL_EXE="$<TARGET_FILE:tidal>")
@@ -24,3 +33,11 @@ target_compile_definitions(motion_tool_tests PRIVATE TIDAL_EXE="$<TARGET_FILE:ti
 target_link_libraries(motion_tool_tests PRIVATE tidal_volume GTest::gtest_main nlohmann_json::nlohmann_json fmt::fmt)
 add_dependencies(motion_tool_tests tidal)
 gtest_discover_tests(motion_tool_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+
+# Volume files against plastimatch and DCMTK, and `tidal import dicom`.
+add_executable(volume_peer_tests volume_peers.cpp)
+target_include_directories(volume_peer_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(volume_peer_tests PRIVATE TIDAL_EXE="$<TARGET_FILE:tidal>")
+target_link_libraries(volume_peer_tests PRIVATE tidal_volume GTest::gtest_main fmt::fmt)
+add_dependencies(volume_peer_tests tidal)
+gtest_discover_tests(volume_peer_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
