@@ -19,15 +19,6 @@ target_link_libraries(phantom_tool_tests PRIVATE tidal_motion tidal_volume GTest
 add_dependencies(phantom_tool_tests tidal)
 gtest_discover_tests(phantom_tool_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
 
-# `tidal phantom`: the folder layout, read back with Tidal's readers.
-add_executable(phantom_tool_tests tidal_phantom.cpp)
-target_include_directories(phantom_tool_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
-target_compile_definitions(phantom_tool_tests PRIVATE TIDAL_EXE="$<TARGET_FILE:tidal>")
-target_link_libraries(phantom_tool_tests PRIVATE tidal_motion tidal_volume GTest::gtest_main
-                                                 nlohmann_json::nlohmann_json)
-add_dependencies(phantom_tool_tests tidal)
-gtest_discover_tests(phantom_tool_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
-
 add_executable(tool_tests tidal_topic.cpp)
 target_include_directories(tool_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(tool_tests PRIVATE TIDAL_EXE="$<TARGET_FILE:tidal>")
