@@ -17,7 +17,7 @@ tidal=build/bin/tidal
 
 echo "== publishing a breathing surrogate on /breathing/surrogate (50 Hz, 5 s)"
 "$tidal" topic pub /breathing/surrogate SurrogateSample \
-  '{"header": {"stamp_ns": 1, "seq": 1}, "volume_ml": 250.0, "flow_ml_s": 120.0, "source": "sim"}' \
+  '{"volume_ml": 250.0, "flow_ml_s": 120.0, "source": "sim"}' \
   --rate 50 -n 250 &
 publisher=$!
 trap 'kill $publisher 2>/dev/null || true; "$tidal" doctor --clean >/dev/null 2>&1 || true' EXIT
@@ -30,13 +30,12 @@ wait $publisher
 
 echo "== bus latency benchmark (quick)"
 build/bin/bus_latency --quick | tee "$out/bus_latency.txt"
-build/bin/bus_latency --quick --json >"$out/bus_latency.jsonl"
 
 "$tidal" doctor >"$out/doctor.txt"
 
 echo
 echo "== summary"
-echo "surrogate samples read back: $(wc -l <"$out/surrogate.jsonl") (first: $(head -c 120 "$out/surrogate.jsonl"))"
+echo "surrogate samples read back: $(wc -l <"$out/surrogate.jsonl") (first: $(head -n 1 "$out/surrogate.jsonl" | cut -c 1-160))"
 echo "measured rate: $(tail -n 1 "$out/surrogate-rate.jsonl")"
 echo "shared memory afterwards: $(cat "$out/doctor.txt")"
 echo "files:"
