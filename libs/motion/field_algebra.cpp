@@ -105,6 +105,7 @@ InverseConsistency inverse_consistency(const DisplacementField& u, const Displac
   parallel_for_chunks(
       slices, threads, [&](std::size_t chunk, std::size_t k_begin, std::size_t k_end) {
         double sum = 0, max = 0;
+        std::size_t inconsistent = 0;
         for (int k = int(k_begin); k < int(k_end); ++k)
           for (int j = 0; j < grid.size.y; ++j) {
             std::size_t index = grid.index(0, j, k);
@@ -114,14 +115,16 @@ InverseConsistency inverse_consistency(const DisplacementField& u, const Displac
                   glm::dvec3(back + detail::interpolate_clamped(u, v_into_u(i, j, k, back))));
               sum += error;
               max = std::max(max, error);
+              if (error > kInconsistentMm) ++inconsistent;
             }
           }
-        partial[chunk] = {sum, max};
+        partial[chunk] = {sum, max, inconsistent};
       });
   InverseConsistency total;
   for (const InverseConsistency& part : partial) {
     total.mean_mm += part.mean_mm;
     total.max_mm = std::max(total.max_mm, part.max_mm);
+    total.inconsistent_voxels += part.inconsistent_voxels;
   }
   total.mean_mm /= double(grid.voxel_count());
   return total;

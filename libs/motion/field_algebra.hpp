@@ -40,7 +40,12 @@ struct InverseOptions {
 struct InverseConsistency {
   double mean_mm = 0;
   double max_mm = 0;
+  // Voxels off by more than kInconsistentMm: where the map folds or tears (the lungs sliding
+  // along the chest wall), so that no inverse exists and the iteration cannot settle.
+  std::size_t inconsistent_voxels = 0;
 };
+// A tenth of a millimetre: far below a voxel, far above the iteration's tolerance.
+inline constexpr double kInconsistentMm = 0.1;
 
 struct Inverse {
   volume::DisplacementField field;  // v on u's grid, so that x + v(x) + u(x + v(x)) ≈ x

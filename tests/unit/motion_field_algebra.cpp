@@ -95,6 +95,7 @@ TEST(FieldAlgebra, InverseOfSmoothFieldIsConsistentWithinFiftyMicrometres) {
   EXPECT_TRUE(inverse.converged) << inverse.iterations << " iterations";
   EXPECT_LE(inverse.error.mean_mm, 0.05);
   EXPECT_LE(inverse.error.max_mm, 0.05);
+  EXPECT_EQ(inverse.error.inconsistent_voxels, 0u);
   // The report is what inverse_consistency measures.
   const InverseConsistency measured = inverse_consistency(u, inverse.field);
   EXPECT_NEAR(measured.mean_mm, inverse.error.mean_mm, 1e-9);

@@ -33,14 +33,19 @@ void invert_file(const std::string& input, const std::string& out, int iteration
     const motion::Inverse inverse = motion::invert(
         u, {.max_iterations = iterations, .tolerance_mm = tolerance_mm, .threads = 0});
     volume::write_field(out, inverse.field);
+    const std::size_t voxels = inverse.field.voxels.size();
     fmt::print(
         "{}: inverse of {} after {} iterations; inverse-consistency error mean {:.4f} mm, "
-        "max {:.4f} mm\n",
-        out, input, inverse.iterations, inverse.error.mean_mm, inverse.error.max_mm);
+        "max {:.4f} mm; {} of {} voxels ({:.3f} %) off by more than {:g} mm\n",
+        out, input, inverse.iterations, inverse.error.mean_mm, inverse.error.max_mm,
+        inverse.error.inconsistent_voxels, voxels,
+        100.0 * double(inverse.error.inconsistent_voxels) / double(voxels),
+        motion::kInconsistentMm);
     if (!inverse.converged)
       fmt::print(stderr,
-                 "tidal field invert: warning: no convergence to {} mm within {} iterations; "
-                 "the field may fold (see `tidal field jacobian {}`) or need --iterations\n",
+                 "tidal field invert: warning: not every voxel settled to {:g} mm within {} "
+                 "iterations; where the field folds or tears (sliding organs; see `tidal field "
+                 "jacobian {}`) it has no inverse, elsewhere more --iterations may help\n",
                  tolerance_mm, iterations, input);
     write_picture(out, volume::coronal_field(inverse.field));
   });
