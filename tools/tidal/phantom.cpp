@@ -325,14 +325,17 @@ void phantom(const Options& options) {
     const int plane_a = picture_plane(a.phantom), plane_b = picture_plane(b.phantom);
     volume::write_png(
         a.folder / "phases.png",
-        volume::beside({with_labels(reference_a.ct, reference_a.labels, plane_a),
+        volume::beside({volume::coronal(reference_a.ct, plane_a),
+                        volume::coronal(exhale_frame_a.ct, plane_a),
+                        with_labels(reference_a.ct, reference_a.labels, plane_a),
                         with_labels(exhale_frame_a.ct, exhale_frame_a.labels, plane_a)}));
     volume::write_png(a.folder / numbered("true-field", exhale_a, ".png"),
                       volume::coronal_field(exhale_frame_a.field, plane_a, 0, &reference_a.ct));
     volume::write_png(a.folder / "breathing.png",
                       breathing_picture(a.phantom, a.signal, a.acquisition));
     volume::write_png(b.folder / "ct.png",
-                      with_labels(reference_b.ct, reference_b.labels, plane_b));
+                      volume::beside({volume::coronal(reference_b.ct, plane_b),
+                                      with_labels(reference_b.ct, reference_b.labels, plane_b)}));
     volume::write_png(b.folder / numbered("true-field", exhale_b, ".png"),
                       volume::coronal_field(exhale_field_b, plane_b, 0, &reference_b.ct));
     volume::write_png(b.folder / "breathing.png",
