@@ -4,7 +4,8 @@
 // Per voxel the evaluation reads a1, a2, a3 and writes u: 4 × 12 B = 48 B moved. The reference
 // is memcpy of 24 B per voxel (24 B read + 24 B written: the same 48 B), split over the same
 // threads the same way, timed in the same run with the rounds interleaved, so that cache
-// residency (these arrays largely fit a large L3) and other load affect both alike.
+// residency (these arrays largely fit a large L3) and other load affect both alike; each
+// time is the fastest of its rounds.
 // bandwidth_ratio = evaluation bytes/s ÷ memcpy bytes/s = memcpy_ms ÷ eval_ms.
 #include <fmt/format.h>
 #include <algorithm>
@@ -30,9 +31,10 @@ struct Row {
   double bytes;  // moved by either, per round
 };
 
-double median(std::vector<double> values) {
-  std::sort(values.begin(), values.end());
-  return values[values.size() / 2];
+// The best round: other processes on a shared 2-core machine only ever add time, so the
+// fastest of many interleaved rounds is the closest to what the hardware does.
+double fastest(const std::vector<double>& values) {
+  return *std::min_element(values.begin(), values.end());
 }
 
 RegressionModel make_model(int n) {
@@ -79,7 +81,7 @@ Row measure(const RegressionModel& model, int n, unsigned threads, int rounds) {
   }
   // Keep the results observable so that neither loop can be dropped.
   if (out[floats / 2] == 12345.0f && target[7] == 3) std::puts("");
-  return {n, threads, median(eval_ms), median(memcpy_ms), 4.0 * double(floats) * sizeof(float)};
+  return {n, threads, fastest(eval_ms), fastest(memcpy_ms), 4.0 * double(floats) * sizeof(float)};
 }
 
 }  // namespace
