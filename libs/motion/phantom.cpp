@@ -361,7 +361,8 @@ struct Phantom::Shape {
   dvec3 aorta;                      // x, y and radius
   dvec3 trachea;                    // x, y and radius
   dvec3 hilum_left, hilum_right, porta;
-  static constexpr double kRibPitch = 22, kRibDrop = 42, kRibCount = 12;
+  static constexpr double kRibPitch = 22, kRibDrop = 42;
+  static constexpr int kRibPairs = 12;
 
   explicit Shape(const Patient& patient) : a(patient.anatomy), seed(patient.seed) {
     cavity_width = cavity_half_width(a);
@@ -463,7 +464,8 @@ struct Phantom::Shape {
     return std::hypot(n1, n2) * feature_mm / 1.3 - radius_mm;
   }
 
-  double rib_distance(const dvec3& p, Tissue* which, double* cartilage) const {
+  // Distance to the nearest rib; `cartilage` tells whether that part is costal cartilage.
+  double rib_distance(const dvec3& p, bool& cartilage) const {
     const double y = p.y - cavity_y;
     const double ring = ellipse_distance(p.x, y, cavity_width, cavity_depth);
     const double radial = std::abs(ring - 6.0) - 4.5;  // ribs lie 1.5 to 10.5 mm outside
@@ -474,7 +476,7 @@ struct Phantom::Shape {
     const double lifted = p.z + kRibDrop * (1.0 - posterior) / 2.0;
     const double top = a.lung_apex_z_mm - 5.0;
     const double index = std::round((top - lifted) / kRibPitch);
-    if (index < 0 || index >= kRibCount) return 20.0;
+    if (index < 0 || index >= kRibPairs) return 20.0;
     const double height = std::abs(lifted - (top - index * kRibPitch)) - 4.5;
     double d = std::max(radial, height);
     d = std::max(d, 3.0 - spine_block(p));  // ribs end at the transverse processes
@@ -482,8 +484,7 @@ struct Phantom::Shape {
     // cartilage.
     const double front_end = index < 7 ? -1.0 : -0.75 + 0.2 * (index - 7);
     d = std::max(d, (front_end - posterior) * 60.0);
-    *cartilage = posterior < -0.82 ? 1.0 : 0.0;
-    *which = Tissue::ribs;
+    cartilage = posterior < -0.82;
     return d;
   }
 
@@ -506,15 +507,14 @@ struct Phantom::Shape {
     const double inner_d = inner(p);
     if (inner_d < edge_mm) paint_cavity(p, inner_d, paint);
     paint_spine_block(p, paint);
-    Tissue rib = Tissue::ribs;
-    double cartilage = 0;
-    const double rib_d = rib_distance(p, &rib, &cartilage);
+    bool cartilage = false;
+    const double rib_d = rib_distance(p, cartilage);
     if (rib_d < edge_mm) {
-      if (cartilage > 0) {
-        paint.layer(rib_d, 130, rib);
+      if (cartilage) {
+        paint.layer(rib_d, 130, Tissue::ribs);
       } else {
-        paint.layer(rib_d, 700, rib);
-        paint.layer(rib_d + 1.5, 260, rib);  // marrow inside the cortex
+        paint.layer(rib_d, 700, Tissue::ribs);
+        paint.layer(rib_d + 1.5, 260, Tissue::ribs);  // marrow inside the cortex
       }
     }
     const double sternum_d = sternum(p);
@@ -573,12 +573,6 @@ struct Phantom::Shape {
       paint.layer(std::max(liver_d, vessels(p, 30.0, radius, kLiverVesselsA, kLiverVesselsB)), 175,
                   Tissue::liver);
     }
-    const double tumour_d = glm::length(p - a.tumour_centre_mm) - a.tumour_radius_mm +
-                            2.0 * gradient_noise(p / 9.0, mix(seed ^ kTumourShape));
-    if (tumour_d < edge) {
-      paint.layer(tumour_d, 80, Tissue::tumour);        // enhancing rim
-      paint.layer(tumour_d + 3.0, 45, Tissue::tumour);  // hypodense core
-    }
     const double stomach_d = organ(stomach.distance(p));
     if (stomach_d < edge) {
       paint.layer(stomach_d, 55, Tissue::stomach);
@@ -599,6 +593,13 @@ struct Phantom::Shape {
         paint.layer(kidney_d, 165, label);
         paint.layer(std::max(kidney_d, sinus.distance(p)), -40, label);
       }
+    }
+    // Last, so that no neighbouring organ covers any of it.
+    const double tumour_d = glm::length(p - a.tumour_centre_mm) - a.tumour_radius_mm +
+                            2.0 * gradient_noise(p / 9.0, mix(seed ^ kTumourShape));
+    if (tumour_d < edge) {
+      paint.layer(tumour_d, 80, Tissue::tumour);        // enhancing rim
+      paint.layer(tumour_d + 3.0, 45, Tissue::tumour);  // hypodense core
     }
   }
 
