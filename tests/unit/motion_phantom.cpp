@@ -102,6 +102,22 @@ TEST(Phantom, EveryLabelIsPresentWithAPlausibleVolume) {
   }
 }
 
+TEST(Phantom, TumourLiesInsideTheLiverForEverySeed) {
+  const volume::Geometry grid = cube(16, 24.0);
+  for (std::uint64_t seed = 1; seed <= 30; ++seed) {
+    const Patient patient = Patient::from_seed(seed);
+    const Phantom phantom(patient, grid, {});
+    const dvec3 centre = patient.anatomy.tumour_centre_mm;
+    EXPECT_EQ(phantom.anatomy_at(centre).label, id(Tissue::tumour)) << "seed " << seed;
+    const double beyond = patient.anatomy.tumour_radius_mm + 6.0;  // past the lobulation
+    for (const dvec3 direction : {dvec3(1, 0, 0), dvec3(-1, 0, 0), dvec3(0, 1, 0), dvec3(0, -1, 0),
+                                  dvec3(0, 0, 1), dvec3(0, 0, -1)})
+      EXPECT_EQ(phantom.anatomy_at(centre + beyond * direction).label, id(Tissue::liver))
+          << "seed " << seed << " towards " << direction.x << "," << direction.y << ","
+          << direction.z;
+  }
+}
+
 TEST(Phantom, LabelNamesAreUniqueWithFixedIds) {
   std::set<std::string_view> names;
   std::int32_t expected_id = 0;
