@@ -184,6 +184,122 @@ Ellipsoid liver_right_lobe(const Anatomy& a) {
       glm::dmat3(1.0)};
 }
 
+// Vessels as a tree of straight segments grown from a root (a hilum, the porta): each branch
+// splits in two thinner, shorter ones turned by 20–40° and bent away from the root, until the
+// branches are thinner than `thinnest_mm` or would leave the organ. Distances are looked up
+// through a grid of cells listing the segments near them.
+class VesselTree {
+ public:
+  struct Sprout {
+    dvec3 start, direction;
+    double length_mm, radius_mm;
+  };
+
+  VesselTree() = default;
+  template <typename OrganDistance>
+  VesselTree(const std::vector<Sprout>& roots, OrganDistance organ_distance, std::uint64_t seed,
+             double thinnest_mm) {
+    Draw draw(seed);
+    std::vector<Sprout> growing(roots.rbegin(), roots.rend());
+    while (!growing.empty() && segments_.size() < kMaxSegments) {
+      Sprout sprout = growing.back();
+      growing.pop_back();
+      // A branch that would leave the organ turns back along its surface, or grows shorter.
+      auto fits = [&](const Sprout& branch) {
+        return organ_distance(branch.start + branch.direction * branch.length_mm) <
+               -branch.radius_mm;
+      };
+      if (!fits(sprout)) {
+        constexpr double h = 1.0;
+        const dvec3 p = sprout.start;
+        const dvec3 gradient(
+            organ_distance(p + dvec3(h, 0, 0)) - organ_distance(p - dvec3(h, 0, 0)),
+            organ_distance(p + dvec3(0, h, 0)) - organ_distance(p - dvec3(0, h, 0)),
+            organ_distance(p + dvec3(0, 0, h)) - organ_distance(p - dvec3(0, 0, h)));
+        if (glm::length(gradient) > 1e-9) {
+          const dvec3 outward = glm::normalize(gradient);
+          const double out = std::max(0.0, glm::dot(sprout.direction, outward));
+          sprout.direction = glm::normalize(sprout.direction - 1.5 * out * outward + dvec3(1e-9));
+        }
+      }
+      if (!fits(sprout)) sprout.length_mm *= 0.5;
+      if (!fits(sprout)) continue;
+      const dvec3 end = sprout.start + sprout.direction * sprout.length_mm;
+      segments_.push_back({sprout.start, end, sprout.radius_mm});
+      if (sprout.radius_mm * 0.85 < thinnest_mm) continue;
+      // A random axis perpendicular to the branch; the children turn either way about it.
+      const dvec3 helper = std::abs(sprout.direction.z) < 0.9 ? dvec3(0, 0, 1) : dvec3(1, 0, 0);
+      const dvec3 e1 = glm::normalize(glm::cross(sprout.direction, helper));
+      const dvec3 e2 = glm::cross(sprout.direction, e1);
+      const double around = draw.uniform(0, 2 * kPi);
+      const dvec3 axis = std::cos(around) * e1 + std::sin(around) * e2;
+      const dvec3 outward = glm::normalize(end - roots.front().start + dvec3(1e-9));
+      for (int side : {1, -1}) {
+        const double turn = draw.uniform(20, 40) * kPi / 180.0;
+        const dvec3 direction = glm::normalize(std::cos(turn) * sprout.direction +
+                                               side * std::sin(turn) * axis + 0.25 * outward);
+        growing.push_back({end, direction, sprout.length_mm * draw.uniform(0.78, 0.92),
+                           sprout.radius_mm * (side > 0 ? 0.85 : 0.75)});
+      }
+    }
+    index_segments();
+  }
+
+  // Distance to the nearest vessel wall in mm (negative inside); beyond kReachMm of every
+  // vessel, some value larger than kReachMm.
+  double distance(const dvec3& p) const {
+    const glm::ivec3 cell = glm::ivec3(glm::floor((p - low_) / kCellMm));
+    if (segments_.empty() || glm::any(glm::lessThan(cell, glm::ivec3(0))) ||
+        glm::any(glm::greaterThanEqual(cell, cells_)))
+      return 2 * kReachMm;
+    double nearest = 2 * kReachMm;
+    for (std::uint32_t n : near_[(std::size_t(cell.z) * cells_.y + cell.y) * cells_.x + cell.x]) {
+      const Segment& s = segments_[n];
+      const dvec3 along = s.b - s.a;
+      const double t = std::clamp(glm::dot(p - s.a, along) / glm::dot(along, along), 0.0, 1.0);
+      nearest = std::min(nearest, glm::length(p - (s.a + t * along)) - s.radius_mm);
+    }
+    return nearest;
+  }
+
+ private:
+  struct Segment {
+    dvec3 a, b;
+    double radius_mm;
+  };
+  static constexpr double kCellMm = 12;
+  static constexpr double kReachMm = 8;  // past half the widest partial-volume edge used
+  static constexpr std::size_t kMaxSegments = 20000;
+
+  void index_segments() {
+    if (segments_.empty()) return;
+    dvec3 low(1e300), high(-1e300);
+    for (const Segment& s : segments_) {
+      low = glm::min(low, glm::min(s.a, s.b) - s.radius_mm - kReachMm);
+      high = glm::max(high, glm::max(s.a, s.b) + s.radius_mm + kReachMm);
+    }
+    low_ = low;
+    cells_ = glm::ivec3(glm::ceil((high - low) / kCellMm));
+    near_.assign(std::size_t(cells_.x) * cells_.y * cells_.z, {});
+    for (std::uint32_t n = 0; n < segments_.size(); ++n) {
+      const Segment& s = segments_[n];
+      const double reach = s.radius_mm + kReachMm;
+      const glm::ivec3 first =
+          glm::ivec3(glm::floor((glm::min(s.a, s.b) - reach - low_) / kCellMm));
+      const glm::ivec3 last = glm::ivec3(glm::floor((glm::max(s.a, s.b) + reach - low_) / kCellMm));
+      for (int k = std::max(first.z, 0); k <= std::min(last.z, cells_.z - 1); ++k)
+        for (int j = std::max(first.y, 0); j <= std::min(last.y, cells_.y - 1); ++j)
+          for (int i = std::max(first.x, 0); i <= std::min(last.x, cells_.x - 1); ++i)
+            near_[(std::size_t(k) * cells_.y + j) * cells_.x + i].push_back(n);
+    }
+  }
+
+  std::vector<Segment> segments_;
+  dvec3 low_{0.0};
+  glm::ivec3 cells_{0};
+  std::vector<std::vector<std::uint32_t>> near_;  // per cell, the segments within reach
+};
+
 // Painter's composition with partial volume: each layer covers the voxel by the fraction of
 // an edge one voxel wide that lies inside it; the label is that of the last layer the point
 // is inside of.
@@ -200,16 +316,14 @@ struct Paint {
 };
 
 // Seeds of the independent textures, mixed with the patient's seed.
-enum TextureSeed : std::uint64_t {
-  kLungVesselsA = 11,
-  kLungVesselsB,
-  kLiverVesselsA,
-  kLiverVesselsB,
-  kAbdominalFat,
-  kBowelGas,
-  kTumourShape,
-  kCtNoise,
-  kSignalWaves,
+enum TextureSeed : std::uint64_t {  // explicit, so that patients stay the same when one goes
+  kLungVessels = 11,
+  kLiverVessels = 13,
+  kAbdominalFat = 15,
+  kBowelGas = 16,
+  kTumourShape = 17,
+  kCtNoise = 18,
+  kSignalWaves = 19,
 };
 
 }  // namespace
@@ -361,6 +475,7 @@ struct Phantom::Shape {
   dvec3 aorta;                      // x, y and radius
   dvec3 trachea;                    // x, y and radius
   dvec3 hilum_left, hilum_right, porta;
+  VesselTree lung_vessels_left, lung_vessels_right, liver_vessels;
   static constexpr double kRibPitch = 22, kRibDrop = 42;
   static constexpr int kRibPairs = 12;
 
@@ -400,6 +515,26 @@ struct Phantom::Shape {
     hilum_left = dvec3(0.3 * cavity_width, cavity_y, dome_left_z + 60.0);
     hilum_right = dvec3(-0.3 * cavity_width, cavity_y, a.dome_right_z_mm + 55.0);
     porta = liver_right.centre + dvec3(0.5 * liver_right.radii.x, 0.0, 0.2 * liver_right.radii.z);
+    for (int side : {1, -1}) {
+      const dvec3 hilum = side > 0 ? hilum_left : hilum_right;
+      std::vector<VesselTree::Sprout> roots;
+      for (const dvec3 towards :
+           {dvec3(side, 0, 0), dvec3(0, 0, 1), dvec3(0.5 * side, 0, 0.85), dvec3(0, 0, -1),
+            dvec3(0.6 * side, 0, -0.8), dvec3(0.3 * side, -1, 0), dvec3(0.3 * side, 1, -0.2),
+            dvec3(0, 0.7, 0.7), dvec3(0, -0.7, -0.7)})
+        roots.push_back({hilum, glm::normalize(towards), 30.0, 6.5});
+      VesselTree tree(
+          roots, [&](const dvec3& p) { return lung_distance(p); },
+          mix(seed ^ kLungVessels ^ std::uint64_t(side + 2)), 1.3);
+      (side > 0 ? lung_vessels_left : lung_vessels_right) = std::move(tree);
+    }
+    std::vector<VesselTree::Sprout> liver_roots;
+    for (const dvec3 towards : {dvec3(-1, 0, 0), dvec3(-0.7, 0, 0.7), dvec3(-0.7, 0, -0.7),
+                                dvec3(0, -1, 0.3), dvec3(0, 1, 0.2), dvec3(0.8, -0.3, 0.2)})
+      liver_roots.push_back({porta, glm::normalize(towards), 32.0, 6.0});
+    liver_vessels = VesselTree(
+        liver_roots, [&](const dvec3& p) { return liver_distance(p); }, mix(seed ^ kLiverVessels),
+        0.8);
   }
 
   double body(const dvec3& p) const {
@@ -454,14 +589,26 @@ struct Phantom::Shape {
     return (p.z - z) / std::sqrt(1.0 + slope * slope);
   }
 
-  // A network of tubes: where two independent noises are both near zero. Radius in mm.
-  double vessels(const dvec3& p, double feature_mm, double radius_mm, std::uint64_t seed_a,
-                 std::uint64_t seed_b) const {
-    const dvec3 q = p / feature_mm;
-    const double n1 = gradient_noise(q, mix(seed ^ seed_a));
-    const double n2 = gradient_noise(q + dvec3(17.3, -4.1, 9.7), mix(seed ^ seed_b));
-    // The noises change by about 1.3 per feature length, which turns values into mm.
-    return std::hypot(n1, n2) * feature_mm / 1.3 - radius_mm;
+  double heart_distance(const dvec3& p, double above) const {
+    return std::max(heart.distance(p), 3.0 - above);  // resting on the diaphragm
+  }
+
+  // The lungs fill the cavity above the diaphragm, less the mediastinum and the heart.
+  double lung_distance(const dvec3& p, double inner_d, double above, double heart_d) const {
+    return std::max({inner_d + 1.0, 4.0 - above, 18.0 - std::abs(p.x), 3.0 - heart_d});
+  }
+  double lung_distance(const dvec3& p) const {
+    const double above = above_diaphragm(p);
+    return lung_distance(p, inner(p), above, heart_distance(p, above));
+  }
+
+  // Below the diaphragm muscle (about 4 mm thick), inside the cavity.
+  double liver_distance(const dvec3& p, double inner_d, double above) const {
+    return std::max({smooth_min(liver_right.distance(p), liver_left.distance(p), 12.0), above + 4.0,
+                     inner_d + 1.0});
+  }
+  double liver_distance(const dvec3& p) const {
+    return liver_distance(p, inner(p), above_diaphragm(p));
   }
 
   // Distance to the nearest rib; `cartilage` tells whether that part is costal cartilage.
@@ -538,19 +685,16 @@ struct Phantom::Shape {
         paint.layer(std::max(abdomen, gas), -900, Tissue::body);
       }
     }
-    const double heart_d = std::max(heart.distance(p), 3.0 - above);
+    const double heart_d = heart_distance(p, above);
     if (above > -edge) {
-      const double lung_d =
-          std::max({inner_d + 1.0, 4.0 - above, 18.0 - std::abs(p.x), 3.0 - heart_d});
+      const double lung_d = lung_distance(p, inner_d, above, heart_d);
       if (lung_d < edge) {
         const Tissue lung = p.x > 0 ? Tissue::lung_left : Tissue::lung_right;
         // Dependent (posterior) lung is denser in a supine patient.
         const double gravity = 40.0 * std::clamp((p.y - cavity_y) / cavity_depth, -1.0, 1.0);
         paint.layer(lung_d, -850 + gravity, lung);
-        const dvec3& hilum = p.x > 0 ? hilum_left : hilum_right;
-        const double radius = 0.7 + 3.3 * std::exp(-glm::length(p - hilum) / 55.0);
-        const double vessel = vessels(p, 26.0, radius, kLungVesselsA, kLungVesselsB);
-        paint.layer(std::max(lung_d, vessel), 40, lung);
+        const VesselTree& vessels = p.x > 0 ? lung_vessels_left : lung_vessels_right;
+        paint.layer(std::max(lung_d, vessels.distance(p)), 40, lung);
       }
       const double airway = std::max(std::hypot(p.x - trachea.x, p.y - trachea.y) - trachea.z,
                                      a.dome_right_z_mm + 70.0 - p.z);
@@ -566,12 +710,10 @@ struct Phantom::Shape {
     if (above > edge) return;
     const double below = above + 4.0;  // the diaphragm muscle is about 4 mm thick
     auto organ = [&](double d) { return std::max({d, below, inner_d + 1.0}); };
-    const double liver_d = organ(smooth_min(liver_right.distance(p), liver_left.distance(p), 12.0));
+    const double liver_d = liver_distance(p, inner_d, above);
     if (liver_d < edge) {
       paint.layer(liver_d, 105, Tissue::liver);
-      const double radius = 1.0 + 3.0 * std::exp(-glm::length(p - porta) / 45.0);
-      paint.layer(std::max(liver_d, vessels(p, 30.0, radius, kLiverVesselsA, kLiverVesselsB)), 175,
-                  Tissue::liver);
+      paint.layer(std::max(liver_d, liver_vessels.distance(p)), 175, Tissue::liver);
     }
     const double stomach_d = organ(stomach.distance(p));
     if (stomach_d < edge) {
