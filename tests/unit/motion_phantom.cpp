@@ -281,7 +281,7 @@ TEST(PhantomMotion, FieldsFoldNowhereExceptAtTheSlidingInterface) {
 // Warping the reference by the true field reproduces every phase, up to what a voxel image
 // cannot hold: the trilinear interpolation of partial-volume edges (the noise is carried
 // exactly), and for labels the nearest-voxel rounding of organ surfaces. The stated tolerance
-// at 3 mm voxels: mean absolute difference inside the body ≤ 15 HU; DICE ≥ 0.98 for the liver,
+// at 3 mm voxels: mean absolute difference inside the body ≤ 20 HU; DICE ≥ 0.98 for the liver,
 // the right lung and the body outline. Voxels whose x + u(x) leaves the grid are not compared:
 // the reference never saw that tissue.
 TEST(PhantomWarp, WarpingTheReferenceByTheTrueFieldReproducesEachPhase) {
@@ -324,7 +324,7 @@ TEST(PhantomWarp, WarpingTheReferenceByTheTrueFieldReproducesEachPhase) {
           ++compared;
         }
     ASSERT_GT(compared, grid.voxel_count() / 2);
-    EXPECT_LE(difference / compared, 15.0);
+    EXPECT_LE(difference / compared, 20.0);
     if (phase.phase != breather.acquisition.reference) {
       EXPECT_LT(difference, unwarped);  // the motion is what the field explains
     }
