@@ -10,3 +10,4 @@ gtest_discover_tests(unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 
 add_subdirectory(integration)
 add_subdirectory(conformance)
+add_subdirectory(fuzz)           # libFuzzer targets, built with Clang only

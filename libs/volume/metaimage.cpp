@@ -13,7 +13,6 @@
 #include <limits>
 #include <map>
 #include <optional>
-#include <sstream>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -73,9 +72,15 @@ std::string read_whole(const fs::path& path) {
   if (!in)
     throw IoError(path, fmt::format("cannot open it ({})", std::strerror(errno)),
                   "Check the path and the file's permissions");
-  std::ostringstream content;
-  content << in.rdbuf();
-  return std::move(content).str();
+  std::error_code error;
+  const std::uintmax_t size = fs::file_size(path, error);
+  if (error)  // a folder or a device: nothing a volume can be read from
+    throw IoError(path, fmt::format("cannot read it ({})", error.message()),
+                  "Give a regular MetaImage file");
+  std::string content(size, '\0');
+  in.read(content.data(), static_cast<std::streamsize>(content.size()));
+  content.resize(static_cast<std::size_t>(in.gcount()));
+  return content;
 }
 
 std::string_view trim(std::string_view text) {
@@ -257,10 +262,17 @@ MetaFile read_meta(const fs::path& path) {
                   "Store the voxels as MET_UCHAR … MET_DOUBLE");
   if (header.find("ElementNumberOfChannels"))
     file.channels = header.numbers<int>("ElementNumberOfChannels", 1)[0];
-  if (file.channels < 1)
+  if (file.channels < 1 || file.channels > 4096)
     throw IoError(path,
                   fmt::format("line {}: ElementNumberOfChannels is {}",
                               header.require("ElementNumberOfChannels").line, file.channels),
+                  kRewrite);
+  // Checked before any multiplication can overflow; no volume is this big.
+  constexpr double kMostBytes = double(std::uint64_t{1} << 42);
+  if (double(g.size.x) * g.size.y * g.size.z * file.channels * file.element.bytes > kMostBytes)
+    throw IoError(path,
+                  fmt::format("DimSize {}×{}×{} of {} promises more than {} bytes", g.size.x,
+                              g.size.y, g.size.z, file.element.name, kMostBytes),
                   kRewrite);
   if (!header.flag("BinaryData", true))
     throw IoError(path, "its voxels are stored as text (BinaryData = False)",

@@ -24,6 +24,7 @@ namespace fs = std::filesystem;
 constexpr int kHeaderBytes = 348;
 constexpr int kNifti2HeaderBytes = 540;
 constexpr int kFirstVoxelByte = 352;  // the header, then 4 bytes of extension flags
+constexpr std::uint64_t kMostValues = std::uint64_t{1} << 40;
 // NIfTI is RAS, Tidal LPS: the same point has x and y negated.
 constexpr glm::dvec3 kRasFromLps{-1.0, -1.0, 1.0};
 
@@ -129,6 +130,12 @@ void check_header(const fs::path& path) {
                     fmt::format("dim[{}] is {}; every dimension must be at least 1", a, dim[a]),
                     kRewrite);
     values *= static_cast<std::uint64_t>(dim[a]);
+    // Beyond this a product of seven int16 dimensions could overflow; no volume is that big.
+    if (values > kMostValues)
+      throw IoError(path,
+                    fmt::format("its dimensions ({} of them) promise more than {} values", dim[0],
+                                kMostValues),
+                    kRewrite);
   }
   const int datatype = header_i16(bytes, 70, swapped);
   const int value_bytes = bytes_per_value(datatype);
@@ -139,14 +146,14 @@ void check_header(const fs::path& path) {
                   "Store the voxels as an integer or float scalar type (uint8 … float64)");
   const float vox_offset = std::bit_cast<float>(header_u32(bytes, 108, swapped));
   if (!std::isfinite(vox_offset) || vox_offset < kFirstVoxelByte ||
-      vox_offset != std::floor(vox_offset))
+      vox_offset != std::floor(vox_offset) || vox_offset > float(kMostValues))
     throw IoError(path,
                   fmt::format("vox_offset is {} but voxels of a .nii file start at a whole byte "
                               "number of at least {}",
                               vox_offset, kFirstVoxelByte),
                   kRewrite);
-  // Only an uncompressed file can be measured without decompressing it; libnifti's own
-  // short-read check covers .nii.gz.
+  // Only an uncompressed file can be measured without decompressing it; load() finds a
+  // .nii.gz short while it reads the voxels.
   if (direct) {
     const std::uint64_t needed =
         static_cast<std::uint64_t>(vox_offset) + values * static_cast<std::uint64_t>(value_bytes);

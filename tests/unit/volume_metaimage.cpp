@@ -127,6 +127,15 @@ TEST_F(MetaImage, NamesTheLineOfABadHeader) {
   EXPECT_IO_ERROR(read_metaimage_image(file("absent.mha")), file("absent.mha"), "cannot open");
 }
 
+TEST_F(MetaImage, RefusesImplausibleSizesAndDataFiles) {
+  write_bytes(file("huge.mha"),
+              "NDims = 3\nDimSize = 2000000 2000000 2000000\n"
+              "ElementType = MET_FLOAT\nElementDataFile = LOCAL\n");
+  EXPECT_IO_ERROR(read_metaimage_image(file("huge.mha")), file("huge.mha"), "promises more than");
+  write_bytes(file("folder.mhd"), kHeader4x3x2 + "ElementType = MET_FLOAT\nElementDataFile = .\n");
+  EXPECT_IO_ERROR(read_metaimage_image(file("folder.mhd")), folder_, "cannot read it");
+}
+
 TEST_F(MetaImage, RefusesUnsupportedElementTypesAndChannels) {
   write_bytes(file("rgb.mha"), kHeader4x3x2 +
                                    "ElementType = MET_UCHAR_ARRAY\n"

@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -34,7 +35,9 @@ struct HandMadeHeader {
   char magic[4] = {'n', '+', '1', '\0'};
 
   std::string bytes() const {
-    std::string out(static_cast<std::size_t>(std::max<float>(vox_offset, 352)), '\0');
+    // Padding up to the voxels, within reason: tests also give absurd offsets.
+    const float padded = std::clamp<float>(vox_offset, 352, 4096);
+    std::string out(static_cast<std::size_t>(padded), '\0');
     const auto put = [&](std::size_t at, const void* value, std::size_t size) {
       std::memcpy(out.data() + at, value, size);
     };
@@ -201,6 +204,9 @@ TEST_F(Nifti, RefusesAVoxOffsetInsideTheHeader) {
   header.vox_offset = 200;
   write_bytes(file("offset.nii"), header.bytes() + std::string(48, '\0'));
   EXPECT_IO_ERROR(read_nifti_image(file("offset.nii")), file("offset.nii"), "vox_offset is 200");
+  header.vox_offset = 1e30f;  // found by the fuzzer: beyond any integer type
+  write_bytes(file("far.nii"), header.bytes() + std::string(48, '\0'));
+  EXPECT_IO_ERROR(read_nifti_image(file("far.nii")), file("far.nii"), "vox_offset is 1e+30");
 }
 
 TEST_F(Nifti, RefusesUnsupportedDatatypes) {
