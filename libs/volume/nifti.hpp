@@ -1,9 +1,9 @@
 // NIfTI-1 single files (.nii, .nii.gz), read and written through Debian's libnifti2.
 //
 // NIfTI positions are RAS; Tidal's are LPS like ITK and DICOM, so x and y of the origin and of
-// the direction are negated on the way in and out. Displacement vectors are stored as ITK,
-// plastimatch, ANTs and 3D Slicer store them: LPS components, unconverted, in a 5-D image
-// (dim[0]=5, dim[4]=1, dim[5]=3, intent VECTOR, components slowest).
+// the direction are negated on the way in and out. Displacement vectors are stored as ITK and
+// plastimatch store them (tests/integration/volume_peers.cpp): LPS components, unconverted,
+// in a 5-D image (dim[0]=5, dim[4]=1, dim[5]=3, intent VECTOR, components slowest).
 // The header stores spacing, origin and direction as float32: a Geometry survives a round
 // trip bit for bit when its numbers are floats (axis-aligned or permuted directions), to float
 // precision otherwise.
@@ -27,7 +27,7 @@ DisplacementField read_nifti_field(const std::filesystem::path& path);
 
 // Writes float32. Throws IoError if the file cannot be written.
 void write_nifti_image(const std::filesystem::path& path, const Image& image);
-// Writes int16 when every label fits (what ITK-SNAP and Slicer expect), int32 otherwise.
+// Writes int16 when every label fits (the usual type of label maps), int32 otherwise.
 void write_nifti_labels(const std::filesystem::path& path, const Labels& labels);
 // Writes float32 intent VECTOR, the layout ITK reads as a displacement field.
 void write_nifti_field(const std::filesystem::path& path, const DisplacementField& field);
