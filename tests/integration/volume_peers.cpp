@@ -178,6 +178,17 @@ TEST_F(Peers, ImportsAPlastimatchDicomSeriesWithItsGeometryAndValues) {
   }
 }
 
+TEST_F(Peers, ImportAppliesRescaleSlopeAndIntercept) {
+  SKIP_WITHOUT_PEERS();
+  const Image ct = integer_ct();
+  const fs::path series = export_dicom(ct, "rescaled");
+  // plastimatch stores HU + 1000 with intercept -1000; a slope of 2 doubles the stored part.
+  for (const fs::path& slice : slices_of(series)) dcmodify("(0028,1053)=2", slice);
+  const Image back = read_dicom_series(series).ct;
+  for (std::size_t n = 0; n < ct.voxels.size(); ++n)
+    ASSERT_EQ(back.voxels[n], 2 * (ct.voxels[n] + 1000) - 1000) << "voxel " << n;
+}
+
 TEST_F(Peers, ImportRefusesASeriesWithAMissingSlice) {
   SKIP_WITHOUT_PEERS();
   const fs::path series = export_dicom(integer_ct(), "gap");

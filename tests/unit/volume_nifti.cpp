@@ -162,6 +162,33 @@ TEST_F(Nifti, AppliesSlopeAndInterceptToIntegerImages) {
   EXPECT_EQ(image.geometry.direction[1], glm::dvec3(0, -1, 0));
 }
 
+TEST_F(Nifti, ReadsBigEndianFiles) {
+  HandMadeHeader header;
+  header.scl_slope = 1.0f;
+  header.scl_inter = 0.5f;
+  std::string bytes = header.bytes();
+  // Swap every header field the reader looks at, then the voxels.
+  const auto swap_at = [&](std::size_t at, std::size_t width) {
+    std::reverse(bytes.begin() + at, bytes.begin() + at + width);
+  };
+  swap_at(0, 4);
+  for (int a = 0; a < 8; ++a) swap_at(40 + 2 * a, 2);
+  swap_at(68, 2);
+  swap_at(70, 2);
+  swap_at(72, 2);
+  for (int a = 0; a < 8; ++a) swap_at(76 + 4 * a, 4);
+  for (std::size_t at : {108, 112, 116}) swap_at(at, 4);
+  for (int n = 0; n < 24; ++n) {
+    const auto value = static_cast<std::uint16_t>(300 * n - 3000);
+    bytes += static_cast<char>(value >> 8);
+    bytes += static_cast<char>(value & 0xff);
+  }
+  write_bytes(file("big.nii"), bytes);
+  const Image image = read_nifti_image(file("big.nii"));
+  ASSERT_EQ(image.geometry.size, glm::ivec3(4, 3, 2));
+  for (int n = 0; n < 24; ++n) EXPECT_EQ(image.voxels[n], 300.0f * n - 3000 + 0.5f);
+}
+
 TEST_F(Nifti, ReadsUint8Labels) {
   HandMadeHeader header;
   header.datatype = 2;
