@@ -237,6 +237,25 @@ TEST_F(Peers, ImportRefusesOtherModalitiesAndOddSlices) {
   EXPECT_IO_ERROR(read_dicom_series(ct), ct, "slice odd.dcm is 16×12 pixels but");
 }
 
+TEST_F(Peers, ImportRefusesDuplicateTurnedAndTiltedSlices) {
+  SKIP_WITHOUT_PEERS();
+  Image ct = integer_ct();
+  ct.geometry.direction = glm::dmat3(1.0);  // so that slice n lies at z = 7 + 2.5 n
+  const fs::path duplicate = export_dicom(ct, "duplicate");
+  fs::copy_file(slices_of(duplicate)[4], duplicate / "copy-of-slice-4.dcm");
+  EXPECT_IO_ERROR(read_dicom_series(duplicate), duplicate, "lie at the same position");
+
+  const fs::path turned = export_dicom(ct, "turned");
+  dcmodify("(0020,0037)=0\\1\\0\\-1\\0\\0", slices_of(turned)[9]);
+  EXPECT_IO_ERROR(read_dicom_series(turned), turned, "is oriented differently");
+
+  const fs::path tilted = export_dicom(ct, "tilted");
+  const std::vector<fs::path> slices = slices_of(tilted);
+  for (std::size_t n = 0; n < slices.size(); ++n)
+    dcmodify(fmt::format("(0020,0032)={}\\33.25\\{}", -120.5 + 0.5 * n, 7 + 2.5 * n), slices[n]);
+  EXPECT_IO_ERROR(read_dicom_series(tilted), tilted, "shift sideways by 7.50 mm");
+}
+
 TEST_F(Peers, ImportTellsBadUsageFromFailure) {
   const Result empty =
       run({kTidal, "import", "dicom", folder_.string(), "--out", file("ct.nii.gz").string()});
