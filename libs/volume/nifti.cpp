@@ -97,16 +97,12 @@ void check_header(const fs::path& path) {
   file.reset();
 
   const std::uint32_t header_size = header_u32(bytes, 0, false);
-  bool swapped = false;
-  if (header_size == kHeaderBytes) {
-    swapped = false;
-  } else if (__builtin_bswap32(header_size) == kHeaderBytes) {
-    swapped = true;
-  } else if (header_size == kNifti2HeaderBytes ||
-             __builtin_bswap32(header_size) == kNifti2HeaderBytes) {
-    throw IoError(path, "it is NIfTI-2; Tidal reads NIfTI-1",
-                  "Convert it, e.g. `plastimatch convert --input IN --output OUT.nii.gz`");
-  } else {
+  // The header size, 348, is also how NIfTI tells the writer's byte order.
+  const bool swapped = __builtin_bswap32(header_size) == kHeaderBytes;
+  if (header_size != kHeaderBytes && !swapped) {
+    if (header_size == kNifti2HeaderBytes || __builtin_bswap32(header_size) == kNifti2HeaderBytes)
+      throw IoError(path, "it is NIfTI-2; Tidal reads NIfTI-1",
+                    "Convert it, e.g. `plastimatch convert --input IN --output OUT.nii.gz`");
     throw IoError(
         path,
         fmt::format("it is not NIfTI-1: its header size field reads {}, not 348", header_size),
