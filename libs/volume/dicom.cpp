@@ -246,7 +246,8 @@ double slice_spacing_mm(const std::vector<Slice>& slices, const glm::dvec3& norm
 
 }  // namespace
 
-DicomSeries read_dicom_series(const fs::path& folder) {
+DicomSeries read_dicom_series(const fs::path& folder,
+                              const std::function<void(std::size_t, std::size_t)>& progress) {
   static std::once_flag quiet;  // GDCM would complain on stderr about every non-DICOM file
   std::call_once(quiet, [] {
     gdcm::Trace::WarningOff();
@@ -262,11 +263,12 @@ DicomSeries read_dicom_series(const fs::path& folder) {
 
   DicomSeries result;
   std::vector<Slice> slices;
-  for (const fs::path& file : files) {
-    if (auto slice = read_slice(file, folder))
+  for (std::size_t n = 0; n < files.size(); ++n) {
+    if (auto slice = read_slice(files[n], folder))
       slices.push_back(std::move(*slice));
     else
       ++result.skipped_files;
+    if (progress) progress(n + 1, files.size());
   }
   if (slices.empty())
     throw IoError(folder,

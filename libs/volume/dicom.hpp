@@ -3,6 +3,7 @@
 
 #include <cstddef>
 #include <filesystem>
+#include <functional>
 #include <string>
 
 #include "volume/io_error.hpp"
@@ -24,6 +25,9 @@ struct DicomSeries {
 // image, more than one series (naming each SeriesInstanceUID), a modality other than CT,
 // slices of different sizes, orientations or pixel spacings, two slices at one position,
 // uneven spacing (a missing slice), or slices that shift sideways (gantry tilt).
-DicomSeries read_dicom_series(const std::filesystem::path& folder);
+// `progress`, if given, is called after each file with the files read so far and in all.
+DicomSeries read_dicom_series(
+    const std::filesystem::path& folder,
+    const std::function<void(std::size_t read, std::size_t files)>& progress = {});
 
 }  // namespace tidal::volume

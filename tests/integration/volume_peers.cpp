@@ -166,6 +166,7 @@ TEST_F(Peers, ImportsAPlastimatchDicomSeriesWithItsGeometryAndValues) {
       run({kTidal, "import", "dicom", series.string(), "--out", file("imported.nii.gz").string()});
   ASSERT_EQ(imported.exit_code, 0) << imported.output;
   EXPECT_TRUE(contains(imported.output, "16 slices of series")) << imported.output;
+  EXPECT_TRUE(fs::exists(file("imported.png"))) << "no coronal picture beside the output";
   for (const Image& back : {read_dicom_series(series).ct, read_image(file("imported.nii.gz"))}) {
     const Geometry& g = back.geometry;
     EXPECT_EQ(g.size, ct.geometry.size);

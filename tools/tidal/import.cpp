@@ -1,14 +1,18 @@
 // tidal import dicom DIR --out CT.nii.gz: a CT series from a scanner or PACS export as one
-// volume file in HU, LPS, that every other verb reads.
+// volume file in HU, LPS, that every other verb reads, with a coronal picture beside it.
 #include <fmt/format.h>
 
 #include <cstdio>
 #include <filesystem>
 #include <string>
 
+#include <optional>
+
 #include "cli.hpp"
+#include "motion_cli.hpp"
 #include "volume/dicom.hpp"
 #include "volume/io.hpp"
+#include "volume/picture.hpp"
 
 namespace tidal::cli {
 namespace {
@@ -23,9 +27,16 @@ void import_dicom(const std::string& folder, const std::string& out) {
   if (!is_volume_name(out))
     throw BadUsage(
         fmt::format("--out {}: name a volume file ending in .nii.gz, .nii, .mha or .mhd", out));
-  try {
-    const volume::DicomSeries series = volume::read_dicom_series(folder);
+  run_reporting_failures([&] {
+    std::optional<Progress> progress;  // the number of files is known only once listed
+    const volume::DicomSeries series =
+        volume::read_dicom_series(folder, [&](std::size_t read, std::size_t files) {
+          if (!progress) progress.emplace("reading slices", files);
+          progress->advance(read);
+        });
+    progress.reset();
     volume::write_image(out, series.ct);
+    write_picture(out, volume::coronal(series.ct));
     const volume::Geometry& g = series.ct.geometry;
     std::printf(
         "%s\n",
@@ -37,9 +48,7 @@ void import_dicom(const std::string& folder, const std::string& out) {
     if (series.skipped_files > 0)
       std::printf("%zu other files in the folder are not DICOM images and were left out\n",
                   series.skipped_files);
-  } catch (const volume::IoError& e) {
-    throw Failure(e.what());
-  }
+  });
 }
 
 void add_import_commands(CLI::App& app) {
