@@ -100,9 +100,8 @@ bool wait_until(Control& control, Done done, const char* what) {
 
 void publish_all(Transport& transport, const Run& run, Control& control) {
   std::unique_ptr<Sender> sender = transport.open_sender(run);
-  control.publisher_ready.store(1);
-  if (!wait_until(
-          control, [&] { return control.reader_ready.load() != 0; }, "the reader's set-up"))
+  publish_counter(control.publisher_ready, 1);
+  if (!sleep_until_reaches(control, control.reader_ready, 1, "the reader's set-up", kBatchPatience))
     return;
   if (!sender->wait_for_reader(control)) return;
   publish_counter(control.connected, 1);
@@ -125,20 +124,19 @@ void publish_all(Transport& transport, const Run& run, Control& control) {
       }
       if (!sender->send(i, i < run.warmup, control)) return;
     }
-    if (!wait_until(
-            control, [&] { return control.handled.load() >= run.batch_end(turn); },
-            "the turn's last acknowledgement"))
+    if (!sleep_until_reaches(control, control.acks, static_cast<std::uint32_t>(run.batch_end(turn)),
+                             "the turn's last acknowledgement", kPatience))
       return;
     publish_counter(control.done, turn + 1);
   }
 }
 
 void read_all(Transport& transport, const Run& run, Control& control) {
-  if (!wait_until(
-          control, [&] { return control.publisher_ready.load() != 0; }, "the publisher's set-up"))
+  if (!sleep_until_reaches(control, control.publisher_ready, 1, "the publisher's set-up",
+                           kBatchPatience))
     return;
   std::unique_ptr<Receiver> receiver = transport.open_receiver(run);
-  control.reader_ready.store(1);
+  publish_counter(control.reader_ready, 1);
   std::uint64_t* latencies = control.latencies_ns();
   for (std::uint32_t turn = 0; turn < run.batches(); ++turn) {
     if (!sleep_until_reaches(control, control.go, turn + 1, "waiting for a turn")) return;
@@ -166,6 +164,8 @@ void read_all(Transport& transport, const Run& run, Control& control) {
         if (i + 1 == run.batch_end(turn))
           control.throughput_ns += got.receive_ns - control.turn_first_stamp_ns;
         control.handled.store(i + 1);
+        if (i + 1 == run.batch_end(turn))
+          publish_counter(control.acks, static_cast<std::uint32_t>(i + 1));
       }
     }
   }

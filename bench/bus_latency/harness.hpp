@@ -67,7 +67,7 @@ struct Control {
   std::atomic<std::uint32_t> reader_turn;          // turns the reader has started
   std::atomic<std::uint32_t> done;                 // turns the publisher finished (futex word)
   alignas(64) std::atomic<std::uint64_t> handled;  // messages the reader is done with
-  std::atomic<std::uint32_t> acks;  // latency: `handled` as a futex word the publisher sleeps on
+  std::atomic<std::uint32_t> acks;  // `handled` as a futex word (throughput: at a turn's end)
   alignas(64) std::uint64_t turn_first_stamp_ns;  // throughput: first recorded of this turn
   std::uint64_t throughput_ns;                    // throughput: sum over turns, first to last
   // Latency: `count` one-way latencies in ns follow this struct (the top bit set: the reader
