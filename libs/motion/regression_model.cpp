@@ -28,9 +28,9 @@ std::span<const float> flat(const DisplacementField& field) {
 // and it runs at memory bandwidth (bench/model_eval measures that). Cloned for wider vectors,
 // picked at load time by the CPU: with 16-byte SSE2 alone it stays well below memcpy, which
 // glibc runs with the widest vectors the CPU has, when the arrays sit in a large L3.
-__attribute__((target_clones("avx512f", "avx2", "default"))) void evaluate_span(const float* __restrict a1, const float* __restrict a2,
-                   const float* __restrict a3, float volume_ml, float flow_ml_s,
-                   float* __restrict out, std::size_t count) {
+__attribute__((target_clones("avx512f", "avx2", "default"))) void evaluate_span(
+    const float* __restrict a1, const float* __restrict a2, const float* __restrict a3,
+    float volume_ml, float flow_ml_s, float* __restrict out, std::size_t count) {
   for (std::size_t n = 0; n < count; ++n) out[n] = a1[n] * volume_ml + a2[n] * flow_ml_s + a3[n];
 }
 
@@ -268,6 +268,33 @@ RegressionModel fit_regression_model(std::span<const BreathingState> phases,
   }
   if (report) *report = FitReport{count, condition, std::move(p)};
   return RegressionModel(grid, std::move(a1), std::move(a2), std::move(a3), training);
+}
+
+ModelResidual model_residual(const RegressionModel& model, const BreathingState& state,
+                             const DisplacementField& u, unsigned threads) {
+  if (!u.geometry.same_grid(model.grid()) || u.voxels.size() != model.voxel_count())
+    throw ModelError(
+        fmt::format("motion model: a field on {} cannot be compared with a model on {}",
+                    u.geometry.describe(), model.grid().describe()));
+  const DisplacementField phi = model.evaluate(state, threads);
+  const std::size_t voxels = u.voxels.size();
+  std::vector<ModelResidual> partial(chunk_count(voxels, threads));
+  parallel_for_chunks(voxels, threads, [&](std::size_t chunk, std::size_t begin, std::size_t end) {
+    ModelResidual part;
+    for (std::size_t n = begin; n < end; ++n) {
+      const double error = glm::length(glm::dvec3(phi.voxels[n]) - glm::dvec3(u.voxels[n]));
+      part.mean_mm += error;
+      part.max_mm = std::max(part.max_mm, error);
+    }
+    partial[chunk] = part;
+  });
+  ModelResidual total;
+  for (const ModelResidual& part : partial) {
+    total.mean_mm += part.mean_mm;
+    total.max_mm = std::max(total.max_mm, part.max_mm);
+  }
+  total.mean_mm /= double(voxels);
+  return total;
 }
 
 }  // namespace tidal::motion

@@ -115,4 +115,13 @@ RegressionModel fit_regression_model(std::span<const BreathingState> phases,
                                      const FieldLoader& load_field, const FitOptions& options = {},
                                      FitReport* report = nullptr);
 
+// How far the model is from a field it should reproduce: |φ(x; state) − u(x)| over the voxels.
+struct ModelResidual {
+  double mean_mm = 0;
+  double max_mm = 0;
+};
+// Throws ModelError if u lies on another grid than the model or `state` is not finite.
+ModelResidual model_residual(const RegressionModel& model, const BreathingState& state,
+                             const volume::DisplacementField& u, unsigned threads = 0);
+
 }  // namespace tidal::motion

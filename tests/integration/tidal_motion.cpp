@@ -100,12 +100,13 @@ class TidalMotionTool : public ::testing::Test {
     return fields;
   }
 
-  Result fit(const std::vector<std::string>& fields) {
+  Result fit(const std::vector<std::string>& fields, const std::vector<std::string>& extra = {}) {
     std::vector<std::string> args = {"model", "fit", "--fields"};
     args.insert(args.end(), fields.begin(), fields.end());
     for (const char* arg : {"--surrogate", "surrogate.csv", "--reference", "ct.nii.gz", "--labels",
                             "labels.nii.gz", "--out", "patient.vdb"})
       args.push_back(contains(arg, "--") ? arg : path(arg));
+    args.insert(args.end(), extra.begin(), extra.end());
     return tidal(args);
   }
 
@@ -159,6 +160,13 @@ TEST_F(TidalMotionTool, FitThenWarpReproducesATrainingPhase) {
       {"warp", "--model", path("patient.vdb"), "--volume", "5000", "--out", path("beyond.nii.gz")});
   EXPECT_EQ(beyond.exit_code, 0) << beyond.output;
   EXPECT_TRUE(contains(beyond.output, "extrapolates")) << beyond.output;
+}
+
+TEST_F(TidalMotionTool, FitReportsNoResidualForLinearMotion) {
+  const Result fitted = fit(write_patient_inputs(breathing_states()), {"--residual"});
+  ASSERT_EQ(fitted.exit_code, 0) << fitted.output;
+  EXPECT_TRUE(contains(fitted.output, "|φ − u| in mm")) << fitted.output;
+  EXPECT_TRUE(contains(fitted.output, "mean residual over all phases: 0.0000 mm")) << fitted.output;
 }
 
 TEST_F(TidalMotionTool, FitRefusesADegenerateSurrogate) {

@@ -273,6 +273,19 @@ TEST(RegressionModel, CoefficientFieldsRoundTrip) {
   EXPECT_THROW(model.coefficient_values(4), std::out_of_range);
 }
 
+TEST(RegressionModel, ResidualMeasuresTheDistanceToAField) {
+  const std::vector<BreathingState> phases = breathing_phases();
+  const RegressionModel model = fit(phases, random_model(small_grid().voxel_count(), 9));
+  DisplacementField shifted = model.evaluate(phases[2]);
+  for (glm::vec3& d : shifted.voxels) d += glm::vec3(0.0f, 0.0f, 1.0f);
+  const ModelResidual residual = model_residual(model, phases[2], shifted, 2);
+  EXPECT_NEAR(residual.mean_mm, 1.0, 1e-4);
+  EXPECT_NEAR(residual.max_mm, 1.0, 1e-4);
+  Geometry other = small_grid();
+  other.size.x += 1;
+  EXPECT_THROW(model_residual(model, phases[2], DisplacementField(other)), ModelError);
+}
+
 TEST(RegressionModel, RefusesCoefficientsThatDoNotFitTheGrid) {
   const Geometry g = small_grid();
   const std::size_t n = 3 * g.voxel_count();

@@ -52,7 +52,33 @@ volume::Picture model_picture(const volume::PatientPackage& patient) {
 struct FitArguments {
   std::vector<std::string> fields;
   std::string surrogate, reference, labels, out, provenance;
+  bool residual = false;
 };
+
+// The model against every field it was fitted on: what the linear model cannot represent
+// (non-linear motion, registration noise). Reads the fields a second time.
+void print_residuals(const motion::RegressionModel& model, const FitArguments& args,
+                     const std::vector<motion::BreathingState>& states) {
+  std::vector<motion::ModelResidual> residuals;
+  {
+    Progress progress("checking", states.size());
+    for (std::size_t phase = 0; phase < states.size(); ++phase) {
+      progress.advance(phase, args.fields[phase]);
+      residuals.push_back(
+          motion::model_residual(model, states[phase], volume::read_field(args.fields[phase])));
+    }
+    progress.advance(states.size());
+  }
+  fmt::print("{:>5} {:>10} {:>10} {:>9} {:>9}   |φ − u| in mm\n", "phase", "volume_ml", "flow_ml_s",
+             "mean", "max");
+  double mean = 0;
+  for (std::size_t phase = 0; phase < states.size(); ++phase) {
+    fmt::print("{:>5} {:>10.1f} {:>10.1f} {:>9.4f} {:>9.4f}\n", phase, states[phase].volume_ml,
+               states[phase].flow_ml_s, residuals[phase].mean_mm, residuals[phase].max_mm);
+    mean += residuals[phase].mean_mm / double(states.size());
+  }
+  fmt::print("mean residual over all phases: {:.4f} mm\n", mean);
+}
 
 void fit(const FitArguments& args) {
   run_reporting_failures([&] {
@@ -116,6 +142,7 @@ void fit(const FitArguments& args) {
         args.out, states.size(), report.condition_number, range.volume_min_ml, range.volume_max_ml,
         range.flow_min_ml_s, range.flow_max_ml_s, table.reference_phase);
     write_picture(args.out, model_picture(patient));
+    if (args.residual) print_residuals(model, args, states);
   });
 }
 
@@ -200,6 +227,8 @@ void add_model_commands(CLI::App& app) {
   fit_cmd->add_option("--out", fit_args.out, "Patient package to write (.vdb)")->required();
   fit_cmd->add_option("--provenance", fit_args.provenance,
                       "Where the data came from (default: the input files)");
+  fit_cmd->add_flag("--residual", fit_args.residual,
+                    "Then compare the model with every field: mean and max |φ − u| per phase");
   fit_cmd->callback([] { fit(fit_args); });
 
   auto* info_cmd = model->add_subcommand("info", "Describe a patient package and its model");
