@@ -2,11 +2,11 @@
 #include <algorithm>
 #include <csignal>
 #include <cstdio>
+#include <exception>
 #include <string>
 #include <utility>
 #include <vector>
 
-#include "bus/error.hpp"
 #include "cli.hpp"
 
 namespace tidal::cli {
@@ -57,7 +57,7 @@ int main(int argc, char** argv) {
   } catch (const Failure& e) {
     std::fprintf(stderr, "tidal: %s\n", e.what());
     return 1;
-  } catch (const tidal::bus::Error& e) {
+  } catch (const std::exception& e) {  // bus::Error, volume::IoError, …: their messages say what to do
     std::fprintf(stderr, "tidal: %s\n", e.what());
     return 1;
   }
