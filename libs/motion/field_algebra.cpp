@@ -43,7 +43,7 @@ void require_grid(const volume::Volume<T>& volume, const std::string& what) {
                                  volume.geometry.voxel_count()));
 }
 
-void require_usable(const Image& image, const std::string& what) {
+void require_usable_image(const Image& image, const std::string& what) {
   require_grid(image, what);
   if (auto voxel = find_non_finite(image))
     throw FieldError(fmt::format("{}: voxel ({}, {}, {}) is not a finite number", what, voxel->x,
@@ -231,30 +231,56 @@ JacobianDeterminant jacobian_determinant(const DisplacementField& u, unsigned th
   return result;
 }
 
-Image warp_image(const Image& image, const DisplacementField& u, float outside, unsigned threads) {
-  require_usable(image, "warp: the image");
+namespace {
+
+// Where x + u(x) leaves the input: `outside`, or with no value given, the nearest border voxel.
+Image warp_image_with(const Image& image, const DisplacementField& u, std::optional<float> outside,
+                      unsigned threads) {
+  require_usable_image(image, "warp: the image");
   require_usable(u, "warp: the field");
   Image result(u.geometry);
   const detail::IndexMapping field_into_image(u.geometry, image.geometry);
   const glm::ivec3 image_size = image.geometry.size;
   for_each_voxel(u.geometry, threads, [&](int i, int j, int k, std::size_t index) {
     const glm::dvec3 p = field_into_image(i, j, k, u.voxels[index]);
-    result.voxels[index] =
-        detail::inside(image_size, p) ? detail::interpolate_clamped(image, p) : outside;
+    result.voxels[index] = !outside || detail::inside(image_size, p)
+                               ? detail::interpolate_clamped(image, p)
+                               : *outside;
   });
   return result;
 }
 
-Labels warp_labels(const Labels& labels, const DisplacementField& u, unsigned threads) {
+Labels warp_labels_with(const Labels& labels, const DisplacementField& u, bool extending,
+                        unsigned threads) {
   require_grid(labels, "warp: the labels");
   require_usable(u, "warp: the field");
   Labels result(u.geometry);
   const detail::IndexMapping field_into_labels(u.geometry, labels.geometry);
+  const glm::dvec3 last(labels.geometry.size - 1);
   for_each_voxel(u.geometry, threads, [&](int i, int j, int k, std::size_t index) {
-    result.voxels[index] =
-        detail::nearest(labels, field_into_labels(i, j, k, u.voxels[index]), std::int32_t{0});
+    glm::dvec3 p = field_into_labels(i, j, k, u.voxels[index]);
+    if (extending) p = glm::clamp(p, glm::dvec3(0.0), last);
+    result.voxels[index] = detail::nearest(labels, p, std::int32_t{0});
   });
   return result;
+}
+
+}  // namespace
+
+Image warp_image(const Image& image, const DisplacementField& u, float outside, unsigned threads) {
+  return warp_image_with(image, u, outside, threads);
+}
+
+Labels warp_labels(const Labels& labels, const DisplacementField& u, unsigned threads) {
+  return warp_labels_with(labels, u, false, threads);
+}
+
+Image warp_image_extending(const Image& image, const DisplacementField& u, unsigned threads) {
+  return warp_image_with(image, u, std::nullopt, threads);
+}
+
+Labels warp_labels_extending(const Labels& labels, const DisplacementField& u, unsigned threads) {
+  return warp_labels_with(labels, u, true, threads);
 }
 
 }  // namespace tidal::motion

@@ -85,4 +85,12 @@ volume::Image warp_image(const volume::Image& image, const volume::DisplacementF
 volume::Labels warp_labels(const volume::Labels& labels, const volume::DisplacementField& u,
                            unsigned threads = 0);
 
+// The same two with the input's border voxels continuing beyond it, for a patient who goes on
+// past the edge of the scan: where breathing pulls tissue in from outside the field of view,
+// the edge of the scan shows instead of a band of air.
+volume::Image warp_image_extending(const volume::Image& image, const volume::DisplacementField& u,
+                                   unsigned threads = 0);
+volume::Labels warp_labels_extending(const volume::Labels& labels,
+                                     const volume::DisplacementField& u, unsigned threads = 0);
+
 }  // namespace tidal::motion

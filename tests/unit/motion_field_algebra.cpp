@@ -159,6 +159,29 @@ TEST(FieldAlgebra, WarpByWholeVoxelShiftIsExact) {
       }
 }
 
+TEST(FieldAlgebra, ExtendingWarpRepeatsTheBorderBeyondTheInput) {
+  const Geometry g = grid({6, 5, 4}, {1.0, 1.0, 2.0});
+  Image image(g);
+  Labels labels(g);
+  for (int k = 0; k < 4; ++k)
+    for (int j = 0; j < 5; ++j)
+      for (int i = 0; i < 6; ++i)
+        image.at(i, j, k) = float(100 * k + i), labels.at(i, j, k) = k + 1;
+  // Two slices down: the lowest two rows look beyond the input.
+  const DisplacementField u(g, glm::vec3(0.0f, 0.0f, -4.0f));
+  const Image warped = warp_image_extending(image, u);
+  const Labels warped_labels = warp_labels_extending(labels, u);
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_EQ(warped.at(i, 2, 0), float(i));  // slice 0 repeated
+    EXPECT_EQ(warped.at(i, 2, 1), float(i));
+    EXPECT_EQ(warped.at(i, 2, 3), float(100 + i));
+    EXPECT_EQ(warped_labels.at(i, 2, 0), 1);
+    EXPECT_EQ(warped_labels.at(i, 2, 3), 2);
+  }
+  EXPECT_EQ(warp_image(image, u, -1000.0f).at(0, 0, 0), -1000.0f);
+  EXPECT_EQ(warp_labels(labels, u).at(0, 0, 0), 0);
+}
+
 TEST(FieldAlgebra, WarpAgreesWithPhysicalSamplingAcrossGrids) {
   // The image on one oblique grid, the field on another: the result is image(x + u(x)).
   const Geometry image_grid =

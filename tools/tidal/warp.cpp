@@ -18,8 +18,6 @@ struct WarpArguments {
   double flow_ml_s = 0;
 };
 
-constexpr float kAirHu = -1000.0f;  // what lies outside the reference CT
-
 void warp(const WarpArguments& args) {
   run_reporting_failures([&] {
     const volume::PatientPackage patient = volume::read_patient(args.model);
@@ -38,10 +36,12 @@ void warp(const WarpArguments& args) {
                  state.volume_ml, state.flow_ml_s, m.volume_min_ml, m.volume_max_ml,
                  m.flow_min_ml_s, m.flow_max_ml_s);
     const volume::DisplacementField field = model.evaluate(state);
-    const volume::Image ct = motion::warp_image(patient.ct, field, kAirHu);
+    // The patient goes on beyond the scan: where breathing pulls tissue into view, show the
+    // scan's edge rather than a band of air.
+    const volume::Image ct = motion::warp_image_extending(patient.ct, field);
     volume::write_image(args.out, ct);
     if (!args.labels_out.empty())
-      volume::write_labels(args.labels_out, motion::warp_labels(patient.labels, field));
+      volume::write_labels(args.labels_out, motion::warp_labels_extending(patient.labels, field));
     if (!args.field_out.empty()) volume::write_field(args.field_out, field);
     fmt::print("{}: {} at v = {:g} ml, v' = {:g} ml/s\n", args.out, args.model, state.volume_ml,
                state.flow_ml_s);
