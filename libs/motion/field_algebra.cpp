@@ -145,11 +145,17 @@ Inverse invert(const DisplacementField& u, const InverseOptions& options) {
   std::transform(u.voxels.begin(), u.voxels.end(), current.voxels.begin(),
                  [](const glm::vec3& d) { return -d; });
   const std::size_t slices = std::size_t(grid.size.z);
-  std::vector<double> largest_change(chunk_count(slices, options.threads));
+  struct Progress {
+    double largest_change = 0;
+    std::size_t unsettled = 0;  // voxels that moved by more than the tolerance
+  };
+  std::vector<Progress> partial(chunk_count(slices, options.threads));
+  std::size_t fewest_unsettled = std::numeric_limits<std::size_t>::max();
+  int iterations_without_progress = 0;
   for (inverse.iterations = 1; inverse.iterations <= options.max_iterations; ++inverse.iterations) {
     parallel_for_chunks(
         slices, options.threads, [&](std::size_t chunk, std::size_t k_begin, std::size_t k_end) {
-          double change = 0;
+          Progress part;
           for (int k = int(k_begin); k < int(k_end); ++k)
             for (int j = 0; j < grid.size.y; ++j) {
               std::size_t index = grid.index(0, j, k);
@@ -157,14 +163,29 @@ Inverse invert(const DisplacementField& u, const InverseOptions& options) {
                 const glm::vec3 back = current.voxels[index];
                 const glm::vec3 updated = -detail::interpolate_clamped(u, same_grid(i, j, k, back));
                 next.voxels[index] = updated;
-                change = std::max(change, double(glm::length(updated - back)));
+                const double change = glm::length(updated - back);
+                part.largest_change = std::max(part.largest_change, change);
+                if (change > options.tolerance_mm) ++part.unsettled;
               }
             }
-          largest_change[chunk] = change;
+          partial[chunk] = part;
         });
     std::swap(current, next);
-    if (*std::max_element(largest_change.begin(), largest_change.end()) <= options.tolerance_mm) {
+    Progress total;
+    for (const Progress& part : partial) {
+      total.largest_change = std::max(total.largest_change, part.largest_change);
+      total.unsettled += part.unsettled;
+    }
+    if (total.largest_change <= options.tolerance_mm) {
       inverse.converged = true;
+      break;
+    }
+    // Voxels where the map folds or tears never settle; once no more settle, stop.
+    if (total.unsettled < fewest_unsettled) {
+      fewest_unsettled = total.unsettled;
+      iterations_without_progress = 0;
+    } else if (++iterations_without_progress == kStalledIterations) {
+      inverse.stalled = true;
       break;
     }
   }

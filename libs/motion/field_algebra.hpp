@@ -51,8 +51,13 @@ struct Inverse {
   volume::DisplacementField field;  // v on u's grid, so that x + v(x) + u(x + v(x)) ≈ x
   int iterations = 0;
   bool converged = false;  // reached tolerance_mm within max_iterations
+  // Stopped early: for kStalledIterations iterations no further voxel settled. The voxels left
+  // lie where the map folds or tears, where no inverse exists.
+  bool stalled = false;
   InverseConsistency error;
 };
+
+inline constexpr int kStalledIterations = 10;
 
 // The inverse v of u by the fixed-point iteration v(x) ← -u(x + v(x)), which converges where
 // the map x ↦ x + u(x) folds nowhere and u changes by less than a voxel per voxel. Returns

@@ -101,6 +101,22 @@ TEST(FieldAlgebra, InverseOfSmoothFieldIsConsistentWithinFiftyMicrometres) {
   EXPECT_NEAR(measured.mean_mm, inverse.error.mean_mm, 1e-9);
 }
 
+TEST(FieldAlgebra, InversionStopsWhenOnlyTornVoxelsAreLeft) {
+  // The two halves move 4 mm apart: across the one voxel between them the map stretches
+  // ninefold, the iteration cannot settle where it maps to, and everywhere else it settles.
+  const Geometry g = grid({24, 4, 4}, {1.0, 1.0, 1.0});
+  DisplacementField u(g);
+  for (int k = 0; k < 4; ++k)
+    for (int j = 0; j < 4; ++j)
+      for (int i = 0; i < 24; ++i) u.at(i, j, k) = glm::vec3(i < 12 ? -4.0f : 4.0f, 0, 0);
+  const Inverse inverse = invert(u, {.max_iterations = 1000, .tolerance_mm = 1e-3, .threads = 1});
+  EXPECT_FALSE(inverse.converged);
+  EXPECT_TRUE(inverse.stalled);
+  EXPECT_LT(inverse.iterations, 100);
+  EXPECT_GT(inverse.error.inconsistent_voxels, 0u);
+  EXPECT_LT(inverse.error.inconsistent_voxels, g.voxel_count() / 2);
+}
+
 TEST(FieldAlgebra, ComposingWithTheInverseIsNearlyTheIdentity) {
   const Geometry g = grid({32, 30, 28}, {2.0, 2.0, 2.5});
   const DisplacementField u = smooth_field(g);

@@ -41,12 +41,17 @@ void invert_file(const std::string& input, const std::string& out, int iteration
         inverse.error.inconsistent_voxels, voxels,
         100.0 * double(inverse.error.inconsistent_voxels) / double(voxels),
         motion::kInconsistentMm);
-    if (!inverse.converged)
+    if (inverse.stalled)
+      fmt::print(stderr,
+                 "tidal field invert: note: stopped when no further voxel settled to {:g} mm; the "
+                 "rest lie where the field folds or tears (sliding organs; see `tidal field "
+                 "jacobian {}`), where it has no inverse\n",
+                 tolerance_mm, input);
+    else if (!inverse.converged)
       fmt::print(stderr,
                  "tidal field invert: warning: not every voxel settled to {:g} mm within {} "
-                 "iterations; where the field folds or tears (sliding organs; see `tidal field "
-                 "jacobian {}`) it has no inverse, elsewhere more --iterations may help\n",
-                 tolerance_mm, iterations, input);
+                 "iterations; more --iterations may help\n",
+                 tolerance_mm, iterations);
     write_picture(out, volume::coronal_field(inverse.field));
   });
 }
