@@ -1,8 +1,8 @@
 // Displacement-field algebra on the grids of libs/volume: composition, inversion, the
 // Jacobian determinant, and warping images and labels. A field u maps x to x + u(x) (mm, LPS);
 // fields are sampled trilinearly with their border values continuing outside their grid.
-// Every function here is multi-threaded over slices (`threads` 0: one per core) and may be
-// called from any thread; none keeps state.
+// The functions that take `threads` split their work over slices (0: one per core); any
+// function may be called from any thread, and none keeps state.
 #pragma once
 
 #include <cstddef>
@@ -14,7 +14,8 @@
 
 namespace tidal::motion {
 
-// Input the algebra cannot work with: an unusable grid, mismatched grids, non-finite values.
+// Input the algebra cannot work with: an unusable grid, voxels that do not fit their grid,
+// non-finite values. Grids may differ between the inputs of one function.
 struct FieldError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };

@@ -232,8 +232,15 @@ RegressionModel fit_regression_model(std::span<const BreathingState> phases,
   for (std::size_t j = 0; j < count; ++j) {
     const DisplacementField u = load_field(j);
     const std::string what = fmt::format("motion model: the field of phase {}", j);
+    auto require_usable_field = [&] {
+      try {
+        require_usable(u, what);
+      } catch (const FieldError& error) {
+        throw ModelError(error.what());
+      }
+    };
     if (j == 0) {
-      require_usable(u, what);
+      require_usable_field();
       grid = u.geometry;
       a1.assign(3 * grid.voxel_count(), 0.0f);
       a2.assign(a1.size(), 0.0f);
@@ -247,7 +254,7 @@ RegressionModel fit_regression_model(std::span<const BreathingState> phases,
                         what, u.geometry.describe(), u.geometry.origin_mm.x, u.geometry.origin_mm.y,
                         u.geometry.origin_mm.z, grid.describe(), grid.origin_mm.x, grid.origin_mm.y,
                         grid.origin_mm.z));
-      require_usable(u, what);
+      require_usable_field();
     }
     const float* values = flat(u).data();
     const float p1 = float(p[j][0]), p2 = float(p[j][1]), p3 = float(p[j][2]);

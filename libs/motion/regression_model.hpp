@@ -40,6 +40,7 @@ enum class EvaluateStatus {
   not_finite,         // v or v' is NaN or infinite: nothing was written
 };
 
+// Immutable once made: its const functions may be called from any number of threads at once.
 class RegressionModel {
  public:
   // Coefficients as flat arrays of 3·voxel_count() floats (x, y, z per voxel, i fastest, the
@@ -58,7 +59,8 @@ class RegressionModel {
   const SurrogateRange& training_range() const { return training_; }
   bool extrapolates(const BreathingState& state) const { return !training_.contains(state); }
 
-  // The coefficients, flat (see the constructor) and as fields (k = 1, 2, 3).
+  // The coefficients, flat (see the constructor) and as fields (k = 1, 2, 3; another k throws
+  // std::out_of_range).
   std::span<const float> coefficient_values(int k) const;
   volume::DisplacementField coefficient(int k) const;
 
@@ -84,8 +86,8 @@ struct FitReport {
   // Of SᵀS with the columns of S scaled to unit length, so that it does not depend on the
   // units of v and v': 1 for uncorrelated (v, v', 1), infinite for a degenerate surrogate.
   double condition_number = 0;
-  std::vector<std::array<double, 3>>
-      pseudo_inverse;  // P = (SᵀS)⁻¹Sᵀ: (P_1j, P_2j, P_3j) per phase j
+  // P = (SᵀS)⁻¹Sᵀ: (P_1j, P_2j, P_3j) per phase j.
+  std::vector<std::array<double, 3>> pseudo_inverse;
 };
 
 // Above this the fit is refused: the coefficients would be dominated by rounding and noise.

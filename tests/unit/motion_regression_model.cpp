@@ -234,7 +234,7 @@ TEST(RegressionModel, RefusesNonFiniteFields) {
                                       if (j == 3) u.voxels[17].z = std::nanf("");
                                       return u;
                                     }),
-               std::runtime_error);
+               ModelError);
 }
 
 TEST(RegressionModel, EvaluationIntoABufferEqualsOfflineEvaluationBitForBit) {
