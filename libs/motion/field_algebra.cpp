@@ -89,7 +89,12 @@ DisplacementField compose(const DisplacementField& u, const DisplacementField& w
   const detail::IndexMapping w_into_u(w.geometry, u.geometry);
   for_each_voxel(w.geometry, threads, [&](int i, int j, int k, std::size_t index) {
     const glm::vec3 first = w.voxels[index];
-    result.voxels[index] = first + detail::interpolate_clamped(u, w_into_u(i, j, k, first));
+    // As ITK's and plastimatch's displacement-field transforms do: no displacement beyond
+    // half a voxel past the field's outermost voxel centres.
+    const glm::dvec3 p = w_into_u(i, j, k, first);
+    result.voxels[index] =
+        first +
+        (detail::inside(u.geometry.size, p) ? detail::interpolate_clamped(u, p) : glm::vec3(0.0f));
   });
   return result;
 }

@@ -1,6 +1,7 @@
 // Displacement-field algebra on the grids of libs/volume: composition, inversion, the
-// Jacobian determinant, and warping images and labels. A field u maps x to x + u(x) (mm, LPS);
-// fields are sampled trilinearly with their border values continuing outside their grid.
+// Jacobian determinant, and warping images and labels. A field u maps x to x + u(x) (mm, LPS)
+// and is sampled trilinearly; within half a voxel past its outermost voxel centres its border
+// values continue.
 // The functions that take `threads` split their work over slices (0: one per core); any
 // function may be called from any thread, and none keeps state.
 #pragma once
@@ -27,7 +28,8 @@ std::optional<glm::ivec3> find_non_finite(const volume::Image& image);
 void require_usable(const volume::DisplacementField& field, const std::string& what);
 
 // (u∘w)(x) = w(x) + u(x + w(x)): first w, then u. The result lies on w's grid; u may lie on
-// another grid. This is plastimatch's `compose w u`.
+// another grid, and beyond it (further than half a voxel) u is 0, as in ITK's and plastimatch's
+// displacement-field transforms. This is plastimatch's `compose w u`, to float rounding.
 volume::DisplacementField compose(const volume::DisplacementField& u,
                                   const volume::DisplacementField& w, unsigned threads = 0);
 
@@ -37,7 +39,8 @@ struct InverseOptions {
   unsigned threads = 0;
 };
 
-// How far v is from inverting u: |u(x + v(x)) + v(x)| over v's voxels, that is |(u∘v)(x)|.
+// How far v is from inverting u: |u(x + v(x)) + v(x)| over v's voxels, with u extended as in
+// invert() (so, beyond u's grid, not quite |(u∘v)(x)|).
 struct InverseConsistency {
   double mean_mm = 0;
   double max_mm = 0;
@@ -60,7 +63,9 @@ struct Inverse {
 
 inline constexpr int kStalledIterations = 10;
 
-// The inverse v of u by the fixed-point iteration v(x) ← -u(x + v(x)), which converges where
+// The inverse v of u by the fixed-point iteration v(x) ← -u(x + v(x)), in which u's border
+// values continue beyond its grid (so that near the border, where the inverse reaches out of
+// the grid, the iteration settles rather than jumping between u = 0 and u ≠ 0); it converges where
 // the map x ↦ x + u(x) folds nowhere and u changes by less than a voxel per voxel. Returns
 // the result after the last iteration with its inverse-consistency error whether or not it
 // converged; the caller decides whether the error is small enough.

@@ -5,9 +5,11 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <tuple>
 
 #include "support/child_process.hpp"
 #include "volume/io.hpp"
@@ -205,8 +207,15 @@ TEST_F(TidalMotionTool, FieldVerbsOnConstantFields) {
       tidal({"field", "compose", path("a.nii.gz"), path("b.nii.gz"), "--out", path("ab.nii.gz")})
           .exit_code,
       0);
-  for (const glm::vec3& d : volume::read_field(path("ab.nii.gz")).voxels)
-    ASSERT_EQ(d, glm::vec3(2.0f, 4.0f, -2.5f));
+  // a moves one voxel along i and back one along k; beyond the grid b is 0.
+  const DisplacementField ab = volume::read_field(path("ab.nii.gz"));
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < g.size.x; ++i) {
+        const bool inside = i + 1 < g.size.x && k - 1 >= 0;
+        ASSERT_EQ(ab.at(i, j, k),
+                  inside ? glm::vec3(2.0f, 4.0f, -2.5f) : glm::vec3(2.0f, 0.0f, -2.5f));
+      }
   EXPECT_TRUE(fs::exists(path("ab.png")));
 
   const Result inverted = tidal({"field", "invert", path("a.nii.gz"), "--out", path("inv.nii.gz")});
@@ -237,6 +246,89 @@ TEST_F(TidalMotionTool, FieldVerbsOnConstantFields) {
         const bool inside = i + 1 < g.size.x && k - 1 >= 0;
         ASSERT_EQ(moved.at(i, j, k), inside ? image.at(i + 1, j, k - 1) : -1000.0f);
       }
+}
+
+// plastimatch, the peer whose verbs these are, warps the same image by the same field to the
+// same values: the field's direction (x maps to x + u(x)) and its units agree.
+TEST_F(TidalMotionTool, ApplyAgreesWithPlastimatchConvertXf) {
+  if (std::system("plastimatch --version > /dev/null 2>&1") != 0)
+    GTEST_SKIP() << "plastimatch is not installed (Debian package plastimatch)";
+  const Geometry g = small_grid();
+  volume::Image image(g);
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < g.size.x; ++i)
+        image.at(i, j, k) = float(200 * std::sin(0.7 * i) + 150 * std::cos(0.5 * j) + 90 * k);
+  volume::write_image(path("image.nii.gz"), image);
+  const std::string synth = fmt::format(
+      "plastimatch synth-vf --fixed {} --xf-gauss --gauss-center \"-1 0 12\" --gauss-mag "
+      "\"3 -2 4\" --gauss-std \"8 8 8\" --output {} > /dev/null 2>&1",
+      path("image.nii.gz"), path("vf.nii.gz"));
+  ASSERT_EQ(std::system(synth.c_str()), 0) << synth;
+  const std::string convert = fmt::format(
+      "plastimatch convert --xf {} --input {} --output-img {} --default-value -1000 > /dev/null "
+      "2>&1",
+      path("vf.nii.gz"), path("image.nii.gz"), path("plastimatch.nii.gz"));
+  ASSERT_EQ(std::system(convert.c_str()), 0) << convert;
+  const Result applied =
+      tidal({"field", "apply", "--field", path("vf.nii.gz"), "--input", path("image.nii.gz"),
+             "--output", path("tidal.nii.gz"), "--default-value", "-1000"});
+  ASSERT_EQ(applied.exit_code, 0) << applied.output;
+
+  const volume::Image theirs = volume::read_image(path("plastimatch.nii.gz"));
+  const volume::Image ours = volume::read_image(path("tidal.nii.gz"));
+  ASSERT_TRUE(theirs.geometry.same_grid(ours.geometry));
+  double largest_difference = 0, largest_change = 0;
+  for (std::size_t n = 0; n < ours.voxels.size(); ++n) {
+    largest_difference =
+        std::max(largest_difference, double(std::abs(ours.voxels[n] - theirs.voxels[n])));
+    largest_change = std::max(largest_change, double(std::abs(ours.voxels[n] - image.voxels[n])));
+  }
+  EXPECT_GT(largest_change, 50.0);      // the field does move the image
+  EXPECT_LT(largest_difference, 0.01);  // and both tools move it alike (HU)
+}
+
+// plastimatch's `compose A B C` applies A first, then B, as `tidal field compose A B` does.
+// Where x + A(x) leaves B's grid, plastimatch writes 0; Tidal keeps A(x) (B is 0 there, as in
+// ITK's displacement-field transform).
+TEST_F(TidalMotionTool, ComposeAgreesWithPlastimatchCompose) {
+  if (std::system("plastimatch --version > /dev/null 2>&1") != 0)
+    GTEST_SKIP() << "plastimatch is not installed (Debian package plastimatch)";
+  volume::write_image(path("image.nii.gz"), volume::Image(small_grid()));
+  for (const auto& [name, centre, magnitude] :
+       {std::tuple{"a", "-1 0 12", "3 -2 4"}, std::tuple{"b", "4 -3 10", "0 0 5"}}) {
+    const std::string synth = fmt::format(
+        "plastimatch synth-vf --fixed {} --xf-gauss --gauss-center \"{}\" --gauss-mag \"{}\" "
+        "--gauss-std \"8 8 8\" --output {} > /dev/null 2>&1",
+        path("image.nii.gz"), centre, magnitude, path(std::string(name) + ".nii.gz"));
+    ASSERT_EQ(std::system(synth.c_str()), 0) << synth;
+  }
+  const std::string compose =
+      fmt::format("plastimatch compose {} {} {} > /dev/null 2>&1", path("a.nii.gz"),
+                  path("b.nii.gz"), path("theirs.nii.gz"));
+  ASSERT_EQ(std::system(compose.c_str()), 0) << compose;
+  const Result ours =
+      tidal({"field", "compose", path("a.nii.gz"), path("b.nii.gz"), "--out", path("ours.nii.gz")});
+  ASSERT_EQ(ours.exit_code, 0) << ours.output;
+  const DisplacementField theirs_field = volume::read_field(path("theirs.nii.gz"));
+  const DisplacementField ours_field = volume::read_field(path("ours.nii.gz"));
+  const DisplacementField a = volume::read_field(path("a.nii.gz"));
+  ASSERT_EQ(theirs_field.voxels.size(), ours_field.voxels.size());
+  const Geometry& g = a.geometry;
+  std::size_t compared = 0;
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < g.size.x; ++i) {
+        const glm::dvec3 lands =
+            g.to_ijk(g.to_xyz(glm::dvec3(i, j, k)) + glm::dvec3(a.at(i, j, k)));
+        const bool inside_b = glm::all(glm::greaterThanEqual(lands, glm::dvec3(-0.5))) &&
+                              glm::all(glm::lessThanEqual(lands, glm::dvec3(g.size) - 0.5));
+        const glm::vec3 expected = inside_b ? theirs_field.at(i, j, k) : a.at(i, j, k);
+        ASSERT_LT(glm::length(ours_field.at(i, j, k) - expected), 1e-3f)
+            << i << " " << j << " " << k;
+        compared += inside_b;
+      }
+  EXPECT_GT(compared, g.voxel_count() * 9 / 10);
 }
 
 TEST_F(TidalMotionTool, FieldVerbsNameTheMissingFile) {

@@ -121,19 +121,23 @@ TEST(FieldAlgebra, ComposingWithTheInverseIsNearlyTheIdentity) {
   const Geometry g = grid({32, 30, 28}, {2.0, 2.0, 2.5});
   const DisplacementField u = smooth_field(g);
   const DisplacementField v = invert(u).field;
+  // u∘v cancels by construction of v; v∘u because the inverse of a smooth map is two-sided.
+  // Compared three voxels in from the border: beyond it a composition reaches out of the grid.
   for (const DisplacementField& identity : {compose(u, v), compose(v, u)}) {
     double sum = 0;
-    for (const glm::vec3& d : identity.voxels) sum += glm::length(d);
-    // u∘v cancels by construction of v; v∘u because the inverse of a smooth map is two-sided.
-    EXPECT_LE(sum / double(identity.voxels.size()), 0.05);
+    std::size_t count = 0;
+    for (int k = 3; k < g.size.z - 3; ++k)
+      for (int j = 3; j < g.size.y - 3; ++j)
+        for (int i = 3; i < g.size.x - 3; ++i, ++count) sum += glm::length(identity.at(i, j, k));
+    EXPECT_LE(sum / double(count), 0.05);
   }
 }
 
 TEST(FieldAlgebra, ComposesConstantFieldsToTheirSum) {
   const Geometry g = grid({6, 5, 4}, {1.0, 1.0, 1.0});
   const DisplacementField u(g, glm::vec3(1.0f, 0.5f, 0.0f));
-  const DisplacementField w(g, glm::vec3(0.0f, 0.25f, -1.0f));
-  for (const glm::vec3& d : compose(u, w).voxels) EXPECT_EQ(d, glm::vec3(1.0f, 0.75f, -1.0f));
+  const DisplacementField w(g, glm::vec3(0.0f, 0.25f, -0.5f));  // stays within the grid
+  for (const glm::vec3& d : compose(u, w).voxels) EXPECT_EQ(d, glm::vec3(1.0f, 0.75f, -0.5f));
 }
 
 TEST(FieldAlgebra, ComposeAppliesTheSecondFieldWhereTheFirstLeads) {
@@ -146,7 +150,11 @@ TEST(FieldAlgebra, ComposeAppliesTheSecondFieldWhereTheFirstLeads) {
   const DisplacementField w(g, glm::vec3(2.0f, 0.0f, 0.0f));
   const DisplacementField composed = compose(u, w);
   EXPECT_EQ(composed.at(3, 1, 1), glm::vec3(2.0f, 0.0f, 5.0f));
-  EXPECT_EQ(composed.at(9, 1, 1), glm::vec3(2.0f, 0.0f, 9.0f));  // border value continues
+  EXPECT_EQ(composed.at(7, 1, 1), glm::vec3(2.0f, 0.0f, 9.0f));
+  // Half a voxel past the last voxel centre u's border value continues; beyond, u is 0.
+  const DisplacementField half_voxel(g, glm::vec3(0.5f, 0.0f, 0.0f));
+  EXPECT_EQ(compose(u, half_voxel).at(9, 1, 1), glm::vec3(0.5f, 0.0f, 9.0f));
+  EXPECT_EQ(composed.at(8, 1, 1), glm::vec3(2.0f, 0.0f, 0.0f));
 }
 
 TEST(FieldAlgebra, WarpByWholeVoxelShiftIsExact) {
