@@ -134,16 +134,6 @@ class TidalTransport final : public Transport {
   std::unique_ptr<Sender> open_sender(const Run& run) override {
     return std::make_unique<TidalSender>(run);
   }
-  // A publisher killed while it created its segment leaves the bus's private file
-  // (/dev/shm/tidal-tmp.<pid>.<n>, GiBs here); segments themselves go with the domain.
-  void ended(pid_t pid, bool killed) override {
-    if (!killed) return;
-    const std::string prefix = fmt::format("tidal-tmp.{}.", pid);
-    std::error_code error;
-    for (const auto& entry : std::filesystem::directory_iterator("/dev/shm", error))
-      if (entry.path().filename().string().starts_with(prefix))
-        std::filesystem::remove(entry.path(), error);
-  }
   std::unique_ptr<Receiver> open_receiver(const Run& run) override {
     return std::make_unique<TidalReceiver>(run);
   }

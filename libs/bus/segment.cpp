@@ -91,20 +91,18 @@ std::shared_ptr<Segment> Segment::create(const std::string& path, const SegmentS
   const std::uint64_t stride = round_up(sizeof(SlotHeader) + spec.payload_capacity(), 64);
   const std::uint64_t bytes = slots_offset + stride * spec.slot_count;
 
-  // A private name first: nobody may open a segment whose header is still being written.
-  static std::atomic<unsigned> counter{0};
-  std::string temp = fmt::format("{}/tidal-tmp.{}.{}", kShmDir, ::getpid(), counter++);
-  int fd = ::open(temp.c_str(), O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
+  // A file without a name until it is complete (O_TMPFILE): nobody opens a half-written
+  // header, and a creator that dies meanwhile leaves nothing behind.
+  int fd = ::open(std::string(kShmDir).c_str(), O_TMPFILE | O_RDWR | O_CLOEXEC, 0600);
   if (fd < 0)
-    throw Error(
-        fmt::format("cannot create {} for topic {}: {}", temp, spec.topic, std::strerror(errno)));
+    throw Error(fmt::format("cannot create a segment in {} for topic {}: {}", kShmDir, spec.topic,
+                            std::strerror(errno)));
   auto fail = [&](const std::string& what) {
     ::close(fd);
-    ::unlink(temp.c_str());
     throw Error(what);
   };
   try {
-    apply_permissions(fd, temp);
+    apply_permissions(fd, path);
   } catch (const Error& e) {
     fail(e.what());
   }
@@ -116,7 +114,7 @@ std::shared_ptr<Segment> Segment::create(const std::string& path, const SegmentS
                     bytes / 1048576.0, kShmDir, spec.topic, std::strerror(rc)));
   void* base = ::mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
   if (base == MAP_FAILED)
-    fail(fmt::format("cannot map {} for topic {}: {}", temp, spec.topic, std::strerror(errno)));
+    fail(fmt::format("cannot map {} for topic {}: {}", path, spec.topic, std::strerror(errno)));
 
   auto* header = new (base) SegmentHeader{};  // fallocate zeroed the rest
   header->magic = kSegmentMagic;
@@ -136,9 +134,9 @@ std::shared_ptr<Segment> Segment::create(const std::string& path, const SegmentS
   header->publisher.store(self_owner());
 
   // link() fails if the name exists: of two publishers starting together, one creates it.
-  int linked = ::link(temp.c_str(), path.c_str());
+  const std::string self = fmt::format("/proc/self/fd/{}", fd);
+  int linked = ::linkat(AT_FDCWD, self.c_str(), AT_FDCWD, path.c_str(), AT_SYMLINK_FOLLOW);
   int link_errno = errno;
-  ::unlink(temp.c_str());
   if (linked != 0) {
     ::munmap(base, bytes);
     ::close(fd);

@@ -22,29 +22,9 @@ struct Finding {
   bool cleaned = false;
 };
 
-// A segment file of any domain, or a creator's private file (tidal-tmp.<pid>.<n>).
-bool looks_like_ours(const std::string& name) {
-  return name.starts_with("tidal.") || name.starts_with("tidal-tmp.");
-}
-
-// The pid in a creator's private file name, or 0.
-pid_t creator_of(const std::string& name) {
-  unsigned long pid = 0;
-  if (std::sscanf(name.c_str(), "tidal-tmp.%lu.", &pid) != 1) return 0;
-  return static_cast<pid_t>(pid);
-}
-
 void examine(const std::filesystem::path& file, bool clean, std::vector<Finding>& findings) {
   const std::string name = file.filename().string();
   const std::string path = file.string();
-  if (name.starts_with("tidal-tmp.")) {
-    pid_t pid = creator_of(name);
-    if (pid > 0 && (::kill(pid, 0) == 0 || errno != ESRCH)) return;  // still being created
-    Finding f{path, fmt::format("unfinished segment of process {}, which is gone", pid)};
-    f.cleaned = clean && ::unlink(path.c_str()) == 0;
-    findings.push_back(f);
-    return;
-  }
   std::string problem;
   auto segment = bus::Segment::open(path, problem);
   if (!segment) {
@@ -80,7 +60,8 @@ int doctor(bool clean, bool as_json) {
   std::vector<Finding> findings;
   std::error_code error;
   for (const auto& file : std::filesystem::directory_iterator(bus::kShmDir, error))
-    if (looks_like_ours(file.path().filename().string())) examine(file.path(), clean, findings);
+    if (file.path().filename().string().starts_with("tidal."))
+      examine(file.path(), clean, findings);
   if (error) throw Failure(fmt::format("cannot read {}: {}", bus::kShmDir, error.message()));
 
   std::size_t left = 0;
