@@ -470,6 +470,9 @@ std::vector<Outcome> perform(const std::vector<Entry>& entries) {
           },
           kPatience, "ending");
     }
+    if (pair.reader > 0) pair.transport->ended(pair.reader, WIFSIGNALED(pair.reader_status));
+    if (pair.publisher > 0)
+      pair.transport->ended(pair.publisher, WIFSIGNALED(pair.publisher_status));
     if (pair.control != nullptr) {
       outcomes.push_back(evaluate(pair));
       ::munmap(pair.control, pair.bytes);

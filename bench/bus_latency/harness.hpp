@@ -141,6 +141,9 @@ class Transport {
   // In the benchmark process: before it forks a run's two processes, and right after.
   virtual void prepare(const Run& /*run*/) {}
   virtual void forked(const Run& /*run*/) {}
+  // In the benchmark process, for each process of a row once it ended; `killed`: by a signal
+  // (the benchmark's SIGKILL, or a crash), so it could not clean up after itself.
+  virtual void ended(pid_t /*pid*/, bool /*killed*/) {}
   // Stops what it started for all runs (iceoryx: RouDi). Empty, or what went wrong.
   virtual std::string shutdown() { return {}; }
   // In the run's processes. They throw std::exception when they cannot set up.
