@@ -18,27 +18,11 @@ namespace tidal {
 namespace {
 
 namespace fs = std::filesystem;
-using testing::ChildProcess;
+using testing::contains;
+using testing::Result;
+using testing::tidal;
 using volume::DisplacementField;
 using volume::Geometry;
-
-const std::string kTidal = TIDAL_EXE;
-
-struct Result {
-  int exit_code;
-  std::string output;  // stdout and stderr
-};
-
-Result tidal(std::vector<std::string> args) {
-  args.insert(args.begin(), kTidal);
-  ChildProcess child(args, ChildProcess::Stderr::IntoStdout);
-  std::string output = child.read_all();
-  return {child.wait(), output};
-}
-
-bool contains(const std::string& text, const std::string& part) {
-  return text.find(part) != std::string::npos;
-}
 
 Geometry small_grid() {
   Geometry g;

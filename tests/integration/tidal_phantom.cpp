@@ -15,21 +15,9 @@ namespace tidal {
 namespace {
 
 namespace fs = std::filesystem;
-using testing::ChildProcess;
-
-const std::string kTidal = TIDAL_EXE;
-
-struct Result {
-  int exit_code;
-  std::string output;  // stdout and stderr
-};
-
-Result tidal(std::vector<std::string> args) {
-  args.insert(args.begin(), kTidal);
-  ChildProcess child(args, ChildProcess::Stderr::IntoStdout);
-  std::string output = child.read_all(std::chrono::seconds(120));
-  return {child.wait(), output};
-}
+using testing::contains;
+using testing::Result;
+using testing::tidal;
 
 class TidalPhantom : public ::testing::Test {
  protected:

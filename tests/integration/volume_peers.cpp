@@ -22,13 +22,11 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::ChildProcess;
+using testing::contains;
+using testing::Result;
+using testing::run;
 
 const std::string kTidal = TIDAL_EXE;
-
-struct Result {
-  int exit_code;
-  std::string output;  // stdout and stderr
-};
 
 // The program's path on PATH; empty if it is not installed.
 std::string find_program(const std::string& name) {
@@ -39,16 +37,6 @@ std::string find_program(const std::string& name) {
     if (::access(candidate.c_str(), X_OK) == 0) return candidate.string();
   }
   return {};
-}
-
-Result run(std::vector<std::string> args) {
-  ChildProcess child(std::move(args), ChildProcess::Stderr::IntoStdout);
-  std::string output = child.read_all();
-  return {child.wait(), output};
-}
-
-bool contains(const std::string& text, const std::string& part) {
-  return text.find(part) != std::string::npos;
 }
 
 class Peers : public testing::ScratchFolder {

@@ -118,4 +118,31 @@ class ChildProcess {
   std::string buffer_;
 };
 
+// What a command printed (stdout and stderr together) and how it ended.
+struct Result {
+  int exit_code;
+  std::string output;
+};
+
+// Runs a command to its end, as a user would from a shell.
+inline Result run(std::vector<std::string> argv,
+                  std::chrono::milliseconds timeout = std::chrono::seconds(120)) {
+  ChildProcess child(std::move(argv), ChildProcess::Stderr::IntoStdout);
+  std::string output = child.read_all(timeout);
+  return {child.wait(), output};
+}
+
+#ifdef TIDAL_EXE
+// `tidal ARGS...`, the build's own tidal command.
+inline Result tidal(std::vector<std::string> args,
+                    std::chrono::milliseconds timeout = std::chrono::seconds(120)) {
+  args.insert(args.begin(), TIDAL_EXE);
+  return run(std::move(args), timeout);
+}
+#endif
+
+inline bool contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
 }  // namespace tidal::testing
