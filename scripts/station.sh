@@ -1,8 +1,13 @@
 #!/usr/bin/env bash
 # The main job. Installs what is missing, builds Release into build/, and runs the most
-# complete pipeline that exists today on this machine's shared memory: a breathing surrogate
-# published at 50 Hz on /breathing/surrogate, read back by the topic tools, and the bus
-# latency benchmark. Results go to out/; the summary at the end lists them.
+# complete pipeline that exists today:
+#   1. the built-in phantom patient (128³, 14 breathing phases, known true motion);
+#   2. its regression motion model, fitted on the phantom's true phase fields (registration,
+#      which will estimate those fields from the images, is not built yet), and the patient
+#      warped to a breathing state by the model;
+#   3. on shared memory, a breathing surrogate at 50 Hz on /breathing/surrogate read back by the
+#      topic tools, and the bus latency benchmark.
+# Results go to out/; the summary at the end lists them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
@@ -10,10 +15,22 @@ cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build build
 
 out=out
+rm -rf "$out"
 mkdir -p "$out"
-rm -f "$out"/*
 export TIDAL_DOMAIN="station-$$"
 tidal=build/bin/tidal
+
+echo "== the phantom patient (128³, 14 phases)"
+"$tidal" phantom --out "$out/phantom" --size 128
+a="$out/phantom/patient-a"
+echo "== the regression motion model a1·v + a2·v' + a3, fitted on the true phase fields"
+"$tidal" model fit --fields "$a"/true-field-*.nii.gz --surrogate "$a/surrogate.csv" \
+  --reference "$a/phase-00.nii.gz" --labels "$a/labels-00.nii.gz" --out "$out/patient-a.vdb" \
+  --residual | tee "$out/model-fit.txt"
+"$tidal" model info "$out/patient-a.vdb" | tee "$out/model-info.txt"
+"$tidal" model info "$out/patient-a.vdb" --json >"$out/model-info.json"
+echo "== patient A at mid-exhale (v = 300 ml, v' = -200 ml/s), warped by the model"
+"$tidal" warp --model "$out/patient-a.vdb" --volume 300 --flow -200 --out "$out/patient-a-300ml.nii.gz"
 
 echo "== publishing a breathing surrogate on /breathing/surrogate (50 Hz, 5 s)"
 "$tidal" topic pub /breathing/surrogate SurrogateSample \
@@ -38,5 +55,8 @@ echo "== summary"
 echo "surrogate samples read back: $(wc -l <"$out/surrogate.jsonl") (first: $(head -n 1 "$out/surrogate.jsonl" | cut -c 1-160))"
 echo "measured rate: $(tail -n 1 "$out/surrogate-rate.jsonl")"
 echo "shared memory afterwards: $(cat "$out/doctor.txt")"
+echo "model: $(grep -m1 'mean residual' "$out/model-fit.txt" || true)"
+echo "pictures: $(cd "$out" && find . -name '*.png' | sort | tr '\n' ' ')"
 echo "files:"
-for f in "$out"/*; do printf '  %s (%s bytes)\n' "$f" "$(stat -c %s "$f")"; done
+find "$out" -maxdepth 1 -type f | sort | while read -r f; do printf '  %s (%s bytes)\n' "$f" "$(stat -c %s "$f")"; done
+echo "  $out/phantom/ ($(find "$out/phantom" -type f | wc -l) files, $(du -sh "$out/phantom" | cut -f1))"
