@@ -41,3 +41,11 @@ target_compile_definitions(volume_peer_tests PRIVATE TIDAL_EXE="$<TARGET_FILE:ti
 target_link_libraries(volume_peer_tests PRIVATE tidal_volume GTest::gtest_main fmt::fmt)
 add_dependencies(volume_peer_tests tidal)
 gtest_discover_tests(volume_peer_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+
+# tidal-model (services/model) as a real process, and its library.
+add_executable(model_service_tests model_service.cpp)
+target_include_directories(model_service_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(model_service_tests PRIVATE TIDAL_MODEL_EXE="$<TARGET_FILE:tidal-model>")
+target_link_libraries(model_service_tests PRIVATE tidal_model_service GTest::gtest_main fmt::fmt)
+add_dependencies(model_service_tests tidal-model)
+gtest_discover_tests(model_service_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,64 @@
+// tidal-model: the model service. Flags, signals and wiring; the logic is model_service.cpp.
+#include <fmt/format.h>
+#include <CLI/CLI.hpp>
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <exception>
+
+#include "services/model/model_service.hpp"
+
+namespace {
+std::atomic<bool> stop_requested{false};
+}  // namespace
+
+int main(int argc, char** argv) {
+  using tidal::services::model::ModelService;
+  using tidal::services::model::ModelServiceOptions;
+
+  ModelServiceOptions options;
+  CLI::App app{"tidal-model: turns /breathing/surrogate samples into /model/field motion fields",
+               "tidal-model"};
+  app.add_option("--patient", options.patient, "patient package (.vdb) with a motion model")
+      ->required();
+  app.add_option("--grid", options.grid,
+                 "voxels per axis of the published field, coarser than the model's (default: "
+                 "the model's grid)");
+  app.add_option("--surrogate-topic", options.surrogate_topic, "SurrogateSample topic to read")
+      ->capture_default_str();
+  app.add_option("--field-topic", options.field_topic, "MotionField topic to publish")
+      ->capture_default_str();
+  app.add_option("--info-topic", options.info_topic, "ModelInfo topic to publish (latched)")
+      ->capture_default_str();
+  app.add_option("--threads", options.threads, "evaluation threads (0: one per core)")
+      ->capture_default_str();
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    const int code = app.exit(error);
+    return code == 0 ? 0 : 2;  // --help is 0; bad usage is 2 (ARCHITECTURE §4)
+  }
+
+  // Handlers only set a flag: the service's wait wakes at least every 100 ms to see it.
+  std::signal(SIGINT, [](int) { stop_requested = true; });
+  std::signal(SIGTERM, [](int) { stop_requested = true; });
+  try {
+    ModelService service(options);
+    const auto size = service.model().grid().size;
+    fmt::print("tidal-model: ready, {}×{}×{} field on {}, model hash {:016x}\n", size.x, size.y,
+               size.z, options.field_topic, service.hash());
+    std::fflush(stdout);
+    service.run(stop_requested);
+    const auto& counters = service.counters();
+    fmt::print(stderr,
+               "tidal-model: stopped after {} fields ({} extrapolated); skipped {} non-finite "
+               "samples and {} for want of a free slot; {} samples missed\n",
+               counters.fields_published, counters.extrapolated, counters.skipped_not_finite,
+               counters.skipped_no_slot, counters.missed);
+    return 0;
+  } catch (const std::exception& error) {  // ModelServiceError, bus::Error: they say what to do
+    fmt::print(stderr, "tidal-model: {}\n", error.what());
+    return 1;
+  }
+}

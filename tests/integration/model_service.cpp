@@ -1,0 +1,327 @@
+// tidal-model as a real process on a private TIDAL_DOMAIN: surrogate samples published here,
+// motion fields read back and checked against the model evaluated here.
+#include <gtest/gtest.h>
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstring>
+#include <filesystem>
+#include <limits>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "bus/publisher.hpp"
+#include "bus/subscriber.hpp"
+#include "msg/model_info.hpp"
+#include "msg/motion_field.hpp"
+#include "msg/surrogate_sample.hpp"
+#include "services/model/model_service.hpp"
+#include "support/child_process.hpp"
+#include "support/domain.hpp"
+#include "volume/patient.hpp"
+
+namespace tidal::services::model {
+namespace {
+
+using namespace std::chrono_literals;
+using testing::ChildProcess;
+
+const std::string kModelExe = TIDAL_MODEL_EXE;
+
+// 12×10×8 voxels turned 90° about z (i along +y, j along -x), so that a transposed direction
+// or swapped axes show in the messages.
+volume::Geometry test_grid() {
+  volume::Geometry g;
+  g.size = {12, 10, 8};
+  g.spacing_mm = {1.5, 2.0, 2.5};
+  g.origin_mm = {-40.0, 12.5, 3.0};
+  g.direction = glm::dmat3(glm::dvec3(0, 1, 0), glm::dvec3(-1, 0, 0), glm::dvec3(0, 0, 1));
+  return g;
+}
+
+// Known coefficients that differ in every voxel and component.
+glm::vec3 a1_at(int i, int j, int k) {
+  return {0.01f * i, -0.02f * j, 0.005f * (k + 1)};
+}
+glm::vec3 a2_at(int i, int j, int k) {
+  return {0.001f * (j + k), 0.002f * i, -0.003f * k};
+}
+glm::vec3 a3_at(int i, int j, int k) {
+  return {0.5f * k - 1.0f, 0.25f * i, 0.125f * (i + j)};
+}
+
+constexpr double kVolumeMin = 0, kVolumeMax = 800, kFlowMin = -600, kFlowMax = 900;
+
+volume::PatientPackage package_on(const volume::Geometry& g, bool with_model) {
+  volume::PatientPackage patient;
+  patient.ct = volume::Image(g, -1000.0f);
+  patient.labels = volume::Labels(g);
+  if (with_model) {
+    patient.a1.emplace(g);
+    patient.a2.emplace(g);
+    patient.a3.emplace(g);
+    for (int k = 0; k < g.size.z; ++k)
+      for (int j = 0; j < g.size.y; ++j)
+        for (int i = 0; i < g.size.x; ++i) {
+          patient.a1->at(i, j, k) = a1_at(i, j, k);
+          patient.a2->at(i, j, k) = a2_at(i, j, k);
+          patient.a3->at(i, j, k) = a3_at(i, j, k);
+        }
+    patient.meta.phase_count = 14;
+  }
+  patient.meta.volume_min_ml = kVolumeMin;
+  patient.meta.volume_max_ml = kVolumeMax;
+  patient.meta.flow_min_ml_s = kFlowMin;
+  patient.meta.flow_max_ml_s = kFlowMax;
+  patient.meta.reference_phase = 3;
+  patient.meta.provenance = "model service integration test";
+  return patient;
+}
+
+class ModelServiceProcess : public testing::PrivateDomain {
+ protected:
+  void SetUp() override {
+    PrivateDomain::SetUp();
+    folder_ = std::filesystem::temp_directory_path() / fmt::format("tidal-model-test-{}", domain_);
+    std::filesystem::create_directories(folder_);
+  }
+  void TearDown() override {
+    std::filesystem::remove_all(folder_);
+    PrivateDomain::TearDown();
+  }
+  std::string write_package(const std::string& name, bool with_model = true) {
+    const std::string path = (folder_ / name).string();
+    volume::write_patient(path, package_on(test_grid(), with_model));
+    return path;
+  }
+  std::filesystem::path folder_;
+};
+
+// Starts tidal-model and waits for it to say it is ready (its topics exist then).
+std::unique_ptr<ChildProcess> start_service(std::vector<std::string> args) {
+  args.insert(args.begin(), kModelExe);
+  auto service = std::make_unique<ChildProcess>(args);
+  while (auto line = service->read_line()) {
+    if (line->starts_with("tidal-model: ready")) return service;
+  }
+  ADD_FAILURE() << "tidal-model did not get ready";
+  return service;
+}
+
+std::uint64_t publish(bus::Publisher<msg::SurrogateSample>& surrogate, std::uint64_t seq,
+                      double volume_ml, double flow_ml_s) {
+  msg::SurrogateSample sample;
+  sample.header.seq = seq;
+  sample.header.stamp_ns = 1'700'000'000'000'000'000ull + seq * 1000;
+  sample.volume_ml = volume_ml;
+  sample.flow_ml_s = flow_ml_s;
+  sample.source = "test";
+  return surrogate.publish(sample);
+}
+
+bus::Sample<msg::MotionField> next_field(bus::Subscriber<msg::MotionField>& fields,
+                                         std::chrono::milliseconds timeout = 10s) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (auto field = fields.next()) return field;
+    fields.wait(deadline - std::chrono::steady_clock::now());
+  }
+  return {};
+}
+
+// The field the service must publish for (v, v'), by the same code path: equal bit for bit.
+std::vector<float> expected_field(const motion::RegressionModel& model, double v, double dv) {
+  std::vector<float> out(3 * model.voxel_count());
+  EXPECT_EQ(model.evaluate_into({v, dv}, out, 1), motion::EvaluateStatus::ok);
+  return out;
+}
+
+void expect_matches(const msg::MotionField& field, const motion::RegressionModel& model, double v,
+                    double dv) {
+  ASSERT_EQ(field.displacement_mm.size(), 3 * model.voxel_count());
+  const std::vector<float> expected = expected_field(model, v, dv);
+  EXPECT_EQ(std::memcmp(field.displacement_mm.data(), expected.data(), expected.size() * 4), 0)
+      << "field for v = " << v << ", v' = " << dv << " differs from the model";
+}
+
+TEST_F(ModelServiceProcess, PublishesTheModelsFieldForEverySurrogateSample) {
+  const std::string patient = write_package("patient.vdb");
+  bus::Subscriber<msg::MotionField> fields{"/model/field"};
+  bus::Subscriber<msg::ModelInfo> infos{"/model/info"};
+  auto service = start_service({"--patient", patient, "--threads", "2"});
+  const LoadedModel loaded = load_model(patient);
+
+  ASSERT_EQ(infos.wait(5s), bus::WaitResult::Ready);
+  const auto info = infos.latest();
+  ASSERT_TRUE(info);
+  EXPECT_EQ(info->patient.view(), "patient.vdb");
+  EXPECT_EQ(info->model_hash, model_hash(loaded.model));
+  EXPECT_EQ(info->size, (std::array<std::uint32_t, 3>{12, 10, 8}));
+  EXPECT_EQ(info->spacing_mm, (std::array<double, 3>{1.5, 2.0, 2.5}));
+  EXPECT_EQ(info->origin_mm, (std::array<double, 3>{-40.0, 12.5, 3.0}));
+  EXPECT_EQ(info->direction, (std::array<double, 9>{0, -1, 0, 1, 0, 0, 0, 0, 1}));
+  EXPECT_EQ(info->volume_min_ml, kVolumeMin);
+  EXPECT_EQ(info->volume_max_ml, kVolumeMax);
+  EXPECT_EQ(info->flow_min_ml_s, kFlowMin);
+  EXPECT_EQ(info->flow_max_ml_s, kFlowMax);
+  EXPECT_EQ(info->reference_phase, 3u);
+  EXPECT_EQ(info->phase_count, 14u);
+
+  bus::Publisher<msg::SurrogateSample> surrogate{"/breathing/surrogate"};
+  struct Case {
+    double v, dv;
+    bool extrapolated;
+  };
+  const Case cases[] = {{0, 0, false},     {400.25, -120.5, false}, {800, 900, false},
+                        {812.5, 10, true}, {300, -650, true},       {-1, 0, true}};
+  for (std::size_t n = 0; n < std::size(cases); ++n)
+    publish(surrogate, 100 + n, cases[n].v, cases[n].dv);
+
+  for (std::size_t n = 0; n < std::size(cases); ++n) {
+    const auto field = next_field(fields);
+    ASSERT_TRUE(field) << "no field for sample " << n;
+    EXPECT_EQ(field->header.seq, n + 1);
+    EXPECT_EQ(field->header.stamp_ns, 1'700'000'000'000'000'000ull + (100 + n) * 1000);
+    EXPECT_EQ(field->surrogate_seq, 100 + n);
+    EXPECT_EQ(field->model_hash, info->model_hash);
+    EXPECT_EQ(field->volume_ml, cases[n].v);
+    EXPECT_EQ(field->flow_ml_s, cases[n].dv);
+    EXPECT_EQ((field->flags & msg::MotionField::FLAG_EXTRAPOLATED) != 0, cases[n].extrapolated)
+        << "v = " << cases[n].v << ", v' = " << cases[n].dv;
+    EXPECT_EQ(field->size, info->size);
+    EXPECT_EQ(field->spacing_mm, info->spacing_mm);
+    EXPECT_EQ(field->origin_mm, info->origin_mm);
+    EXPECT_EQ(field->direction, info->direction);
+    expect_matches(*field, loaded.model, cases[n].v, cases[n].dv);
+    // And against eq. 2 from the known coefficients, independently of the library.
+    const volume::Geometry g = test_grid();
+    for (int k = 0; k < g.size.z; k += 3)
+      for (int j = 0; j < g.size.y; j += 3)
+        for (int i = 0; i < g.size.x; i += 3) {
+          const glm::dvec3 u = glm::dvec3(a1_at(i, j, k)) * cases[n].v +
+                               glm::dvec3(a2_at(i, j, k)) * cases[n].dv +
+                               glm::dvec3(a3_at(i, j, k));
+          const float* got = field->displacement_mm.data() + 3 * g.index(i, j, k);
+          for (int c = 0; c < 3; ++c) EXPECT_NEAR(got[c], u[c], 1e-4 * (1 + std::abs(u[c])));
+        }
+  }
+
+  service->signal(SIGINT);
+  EXPECT_EQ(service->wait(), 0);
+}
+
+TEST_F(ModelServiceProcess, NeverPublishesAFieldForANonFiniteSample) {
+  const std::string patient = write_package("patient.vdb");
+  bus::Subscriber<msg::MotionField> fields{"/model/field"};
+  auto service = start_service({"--patient", patient});
+  bus::Publisher<msg::SurrogateSample> surrogate{"/breathing/surrogate"};
+  publish(surrogate, 1, std::numeric_limits<double>::quiet_NaN(), 0);
+  publish(surrogate, 2, 100, std::numeric_limits<double>::infinity());
+  publish(surrogate, 3, 250, 40);
+
+  const auto field = next_field(fields);
+  ASSERT_TRUE(field);
+  EXPECT_EQ(field->surrogate_seq, 3u);
+  EXPECT_EQ(field->header.seq, 1u);
+  expect_matches(*field, load_model(patient).model, 250, 40);
+  EXPECT_FALSE(next_field(fields, 300ms)) << "a field for a non-finite sample";
+
+  service->signal(SIGTERM);
+  EXPECT_EQ(service->wait(), 0);
+}
+
+TEST_F(ModelServiceProcess, KeepsTheLastFieldAndFollowsARestartedSurrogate) {
+  const std::string patient = write_package("patient.vdb");
+  const LoadedModel loaded = load_model(patient);
+  bus::Subscriber<msg::MotionField> fields{"/model/field"};
+  auto service = start_service({"--patient", patient});
+  {
+    bus::Publisher<msg::SurrogateSample> surrogate{"/breathing/surrogate"};
+    publish(surrogate, 1, 120, 5);
+    ASSERT_TRUE(next_field(fields));
+  }  // the surrogate's publisher goes away, its topic with it
+
+  std::this_thread::sleep_for(300ms);
+  {
+    const auto last = fields.latest();
+    ASSERT_TRUE(last) << "the last field is gone with the surrogate";
+    EXPECT_EQ(last->volume_ml, 120);
+  }
+
+  bus::Publisher<msg::SurrogateSample> restarted{"/breathing/surrogate"};
+  publish(restarted, 1, 640, -30);
+  const auto field = next_field(fields);
+  ASSERT_TRUE(field) << "no field after the surrogate came back";
+  EXPECT_EQ(field->volume_ml, 640);
+  EXPECT_EQ(field->header.seq, 2u);
+  expect_matches(*field, loaded.model, 640, -30);
+
+  service->signal(SIGINT);
+  EXPECT_EQ(service->wait(), 0);
+}
+
+TEST_F(ModelServiceProcess, CoarserGridResamplesTheCoefficientsOnce) {
+  const std::string patient = write_package("patient.vdb");
+  bus::Subscriber<msg::MotionField> fields{"/model/field"};
+  auto service = start_service({"--patient", patient, "--grid", "6"});
+  bus::Publisher<msg::SurrogateSample> surrogate{"/breathing/surrogate"};
+  publish(surrogate, 1, 333, 44);
+
+  const auto field = next_field(fields);
+  ASSERT_TRUE(field);
+  const LoadedModel coarse = load_model(patient, 6);
+  EXPECT_EQ(field->size, (std::array<std::uint32_t, 3>{6, 6, 6}));
+  // The same box: 12 × 1.5 mm along i is 6 × 3 mm.
+  EXPECT_EQ(field->spacing_mm[0], 3.0);
+  EXPECT_EQ(field->model_hash, model_hash(coarse.model));
+  expect_matches(*field, coarse.model, 333, 44);
+
+  service->signal(SIGINT);
+  EXPECT_EQ(service->wait(), 0);
+}
+
+TEST_F(ModelServiceProcess, RefusesAMissingPackageWithExit1) {
+  const auto result = testing::run({kModelExe, "--patient", (folder_ / "missing.vdb").string()});
+  EXPECT_EQ(result.exit_code, 1);
+  EXPECT_TRUE(testing::contains(result.output, "cannot load the patient package")) << result.output;
+}
+
+TEST_F(ModelServiceProcess, RefusesAPackageWithoutAModelWithExit1) {
+  const std::string patient = write_package("ct-only.vdb", false);
+  const auto result = testing::run({kModelExe, "--patient", patient});
+  EXPECT_EQ(result.exit_code, 1);
+  EXPECT_TRUE(testing::contains(result.output, "holds no motion model")) << result.output;
+  EXPECT_TRUE(testing::contains(result.output, "tidal model fit")) << result.output;
+}
+
+TEST_F(ModelServiceProcess, RefusesAGridThatIsNotCoarserWithExit1) {
+  const std::string patient = write_package("patient.vdb");
+  const auto result = testing::run({kModelExe, "--patient", patient, "--grid", "12"});
+  EXPECT_EQ(result.exit_code, 1);
+  EXPECT_TRUE(testing::contains(result.output, "--grid 12 is not coarser")) << result.output;
+}
+
+TEST_F(ModelServiceProcess, BadUsageExits2) {
+  EXPECT_EQ(testing::run({kModelExe}).exit_code, 2);
+  EXPECT_EQ(testing::run({kModelExe, "--patient", "x.vdb", "--grid", "many"}).exit_code, 2);
+}
+
+// The library on its own: the coarser grid keeps the box.
+TEST(CoarserGrid, KeepsTheBoxOfTheFineGrid) {
+  const volume::Geometry fine = test_grid();
+  const volume::Geometry coarse = coarser_grid(fine, 4);
+  EXPECT_EQ(coarse.size, glm::ivec3(4, 4, 4));
+  for (int axis = 0; axis < 3; ++axis)
+    EXPECT_DOUBLE_EQ(coarse.spacing_mm[axis] * coarse.size[axis],
+                     fine.spacing_mm[axis] * fine.size[axis]);
+  const glm::dvec3 fine_corner = fine.to_xyz(glm::dvec3(-0.5)),
+                   coarse_corner = coarse.to_xyz(glm::dvec3(-0.5));
+  for (int axis = 0; axis < 3; ++axis) EXPECT_NEAR(fine_corner[axis], coarse_corner[axis], 1e-12);
+}
+
+}  // namespace
+}  // namespace tidal::services::model
