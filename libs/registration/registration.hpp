@@ -1,0 +1,78 @@
+// Dense variational registration (ARCHITECTURE §1, equations 1 and 3): for a fixed image F and
+// a moving image M, the displacement u on F's grid that minimises D[F, M∘(id + u)] + α·R(u),
+// in the manner of ITK's VariationalRegistration (Werner, Schmidt-Richberg, Ehrhardt): each
+// iteration takes a force step that lowers D and then a regularising step (regularizers.hpp),
+// coarse to fine over a pyramid. u maps x to x + u(x) (mm, LPS), as in libs/motion: warping M
+// by the result gives an image that looks like F.
+// Any thread may call; nothing is kept between calls. `threads` 0: one per core.
+#pragma once
+
+#include <functional>
+#include <stdexcept>
+#include <string>
+
+#include "volume/volume.hpp"
+
+namespace tidal::registration {
+
+// Input registration cannot work with: an unusable grid, voxels that do not fit it, values
+// that are not finite, an image of one voxel or constant intensity (nothing to match).
+struct RegistrationError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+enum class Metric {
+  ssd,  // mean of (F - M∘φ)²; demons force (F - W)∇/(|∇|² + (F - W)²/h²), h the mean spacing
+  nssd,  // the same over the variance of F (the paper's D_NSSD); its gradient as force, at a
+         // step fixed per level from the first force. No step goes beyond half a voxel.
+};
+enum class Regularizer {
+  diffusive,  // semi-implicit diffusion step (AOS)
+  gaussian,   // Gaussian smoothing of the field
+};
+
+// Parses "ssd" / "nssd" and "diffusive" / "gaussian"; throws std::invalid_argument otherwise.
+Metric parse_metric(const std::string& name);
+Regularizer parse_regularizer(const std::string& name);
+const char* name_of(Metric metric);
+const char* name_of(Regularizer regularizer);
+
+struct Progress {
+  int level = 0;   // 0 is the finest
+  int levels = 1;  // in the pyramid
+  int iteration = 0;
+  glm::ivec3 size{0};  // this level's grid
+  double metric = 0;   // the distance term before this iteration's step
+};
+
+struct Options {
+  Metric metric = Metric::ssd;
+  Regularizer regularizer = Regularizer::diffusive;
+  // Regularisation weight: the diffusion time of each iteration's smoothing step in voxels²
+  // (regularizers.hpp); the same meaning for both regularisers and at every level.
+  double alpha = 1.0;
+  int levels = 3;               // pyramid levels, each half the resolution of the one below
+  int max_iterations = 500;     // per level; the stopping rule usually ends a level sooner
+  int stop_window = 10;         // stop when the metric fell by less than
+  double stop_relative = 1e-3;  // this fraction over the last stop_window iterations
+  unsigned threads = 0;
+  std::function<void(const Progress&)> progress;  // after every iteration, if set
+};
+
+struct Result {
+  volume::DisplacementField field;  // u on the fixed image's grid
+  double metric_before = 0;         // D[F, M] and D[F, M∘(id + u)] on the finest grid
+  double metric_after = 0;
+  int iterations = 0;  // force-and-smoothing steps, over all levels
+};
+
+// Registers `moving` to `fixed`; the images may lie on different grids (the moving image is
+// sampled in mm, its border continuing past its edge). Throws RegistrationError.
+Result register_images(const volume::Image& fixed, const volume::Image& moving,
+                       const Options& options = {});
+
+// The distance term between F and an image W on F's grid.
+double metric_value(Metric metric, const volume::Image& fixed, const volume::Image& warped,
+                    unsigned threads = 0);
+
+}  // namespace tidal::registration

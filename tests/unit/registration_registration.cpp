@@ -1,0 +1,183 @@
+// The variational registration: its diffusive step against the analytic solution, recovery of
+// a known smooth displacement, and the true-field error on a small phantom pair.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "motion/field_algebra.hpp"
+#include "motion/phantom.hpp"
+#include "registration/registration.hpp"
+#include "registration/regularizers.hpp"
+
+namespace tidal::registration {
+namespace {
+
+using volume::DisplacementField;
+using volume::Geometry;
+using volume::Image;
+
+Geometry cube(int size, double spacing_mm) {
+  Geometry g;
+  g.size = glm::ivec3(size);
+  g.spacing_mm = glm::dvec3(spacing_mm);
+  g.origin_mm = glm::dvec3(-0.5 * (size - 1) * spacing_mm);
+  return g;
+}
+
+TEST(DiffuseSemiImplicit, ScalesACosineModeByTheAnalyticAosFactor) {
+  // cos(π m (i + ½) / n) is an eigenvector of the Neumann Laplacian along i with eigenvalue
+  // -(2 - 2 cos(π m / n)) and is constant along j and k, so AOS scales it by
+  // (1 / (1 + 3 α λ) + 2) / 3 exactly.
+  Geometry g = cube(8, 1.0);
+  g.size = {20, 6, 5};
+  const int n = g.size.x, mode = 3;
+  const double alpha = 0.7;
+  DisplacementField u(g);
+  auto shape = [&](int i) { return std::cos(std::numbers::pi * mode * (i + 0.5) / n); };
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < n; ++i) u.at(i, j, k) = glm::vec3(1.0f, -2.0f, 0.5f) * float(shape(i));
+  diffuse_semi_implicit(u, alpha, 2);
+  const double lambda = 2 - 2 * std::cos(std::numbers::pi * mode / n);
+  const double factor = (1 / (1 + 3 * alpha * lambda) + 2) / 3;
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < n; ++i) {
+        const glm::vec3 expected = glm::vec3(1.0f, -2.0f, 0.5f) * float(factor * shape(i));
+        EXPECT_NEAR(u.at(i, j, k).x, expected.x, 1e-5) << i;
+        EXPECT_NEAR(u.at(i, j, k).y, expected.y, 1e-5) << i;
+        EXPECT_NEAR(u.at(i, j, k).z, expected.z, 1e-5) << i;
+      }
+}
+
+TEST(DiffuseSemiImplicit, KeepsAConstantFieldAndLowersItsVariation) {
+  DisplacementField constant(cube(10, 2.0), glm::vec3(1.5f, -0.5f, 2.0f));
+  diffuse_semi_implicit(constant, 2.0, 2);
+  for (const glm::vec3& v : constant.voxels)
+    EXPECT_NEAR(glm::length(v - glm::vec3(1.5f, -0.5f, 2.0f)), 0.0, 1e-5);
+  DisplacementField spike(cube(10, 2.0));
+  spike.at(5, 5, 5) = glm::vec3(3.0f);
+  smooth_gaussian(spike, 1.0, 2);
+  EXPECT_LT(spike.at(5, 5, 5).x, 1.0f);
+  double total = 0;
+  for (const glm::vec3& v : spike.voxels) total += v.x;
+  EXPECT_NEAR(total, 3.0, 0.01);  // moved, not made (the kernel ends at 3σ: 0.3 % cut off)
+}
+
+// Blobs of different sizes and contrasts: structure at every scale, as in anatomy.
+Image textured(const Geometry& g) {
+  Image image(g);
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < g.size.x; ++i) {
+        const glm::dvec3 p = g.to_xyz(glm::dvec3(i, j, k));
+        const double body = std::exp(-glm::dot(p, p) / (2 * 22.0 * 22.0));
+        const double detail = std::sin(p.x / 5.0) * std::cos(p.y / 6.0) * std::sin(p.z / 7.0 + 1);
+        image.at(i, j, k) = float(1000 * body + 200 * detail * body);
+      }
+  return image;
+}
+
+glm::vec3 smooth_motion(const glm::dvec3& p) {
+  return glm::vec3(2.0 * std::sin(p.z / 18.0), -1.5 * std::cos(p.x / 20.0),
+                   2.5 * std::exp(-glm::dot(p, p) / (2 * 20.0 * 20.0)));
+}
+
+TEST(RegisterImages, RecoversAKnownSmoothDisplacement) {
+  const Geometry g = cube(32, 2.0);
+  const Image moving = textured(g);
+  DisplacementField truth(g);
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < g.size.x; ++i) truth.at(i, j, k) = smooth_motion(g.to_xyz({i, j, k}));
+  const Image fixed = motion::warp_image_extending(moving, truth, 2);
+  for (Metric metric : {Metric::ssd, Metric::nssd}) {
+    Options options;
+    options.metric = metric;
+    options.levels = 2;
+    options.alpha = 1.0;
+    const Result result = register_images(fixed, moving, options);
+    EXPECT_LT(result.metric_after, 0.2 * result.metric_before) << name_of(metric);
+    // The error in the interior, where the texture is strong enough to say where things went.
+    double error = 0, initial = 0;
+    int count = 0;
+    for (int k = 6; k < 26; ++k)
+      for (int j = 6; j < 26; ++j)
+        for (int i = 6; i < 26; ++i) {
+          error += glm::length(result.field.at(i, j, k) - truth.at(i, j, k));
+          initial += glm::length(truth.at(i, j, k));
+          ++count;
+        }
+    fmt::print("{}: mean error {:.3f} mm of {:.3f} mm\n", name_of(metric), error / count,
+               initial / count);
+    // Measured: SSD 0.43 mm, NSSD 0.81 mm (its gradient force converges more slowly).
+    EXPECT_LT(error / count, metric == Metric::ssd ? 0.6 : 1.0) << name_of(metric);
+    EXPECT_EQ(motion::jacobian_determinant(result.field, 2).folded_voxels, 0u) << name_of(metric);
+  }
+}
+
+TEST(RegisterImages, ReportsProgressAndStopsWhenTheMetricSettles) {
+  const Geometry g = cube(16, 2.0);
+  const Image image = textured(g);
+  int calls = 0;
+  Options options;
+  options.levels = 1;
+  options.max_iterations = 500;
+  options.progress = [&](const Progress& p) {
+    ++calls;
+    EXPECT_EQ(p.levels, 1);
+  };
+  const Result result = register_images(image, image, options);
+  EXPECT_EQ(calls, result.iterations + 1);            // the last measurement stopped it
+  EXPECT_LE(result.iterations, options.stop_window);  // nothing to gain: stops at once
+}
+
+TEST(RegisterImages, RefusesAConstantImageAndUnusableOptions) {
+  const Geometry g = cube(16, 2.0);
+  EXPECT_THROW(register_images(Image(g, 5.0f), textured(g)), RegistrationError);
+  Options options;
+  options.alpha = -1;
+  EXPECT_THROW(register_images(textured(g), textured(g), options), RegistrationError);
+  EXPECT_THROW(parse_metric("mi"), std::invalid_argument);
+}
+
+TEST(RegisterImages, RecoversPhantomBreathingInLungsAndLiver) {
+  const motion::Patient patient = motion::Patient::from_seed(1);
+  const motion::SpirometrySignal signal(patient);
+  const motion::Acquisition acquisition = motion::acquire_cycle(signal, 14);  // as `tidal phantom`
+  const Geometry grid = cube(48, 384.0 / 48);
+  const motion::Phantom phantom(patient, grid, acquisition.phases[acquisition.reference].state);
+  std::size_t deepest = 0;
+  for (std::size_t p = 0; p < acquisition.phases.size(); ++p)
+    if (acquisition.phases[p].state.volume_ml < acquisition.phases[deepest].state.volume_ml)
+      deepest = p;
+  const motion::Phantom::Frame reference = phantom.frame(phantom.reference(), 2);
+  const motion::Phantom::Frame exhale = phantom.frame(acquisition.phases[deepest].state, 2);
+  // The settings docs/registration.md recommends for a phase against the reference.
+  Options options;
+  options.metric = Metric::nssd;
+  options.alpha = 0.5;
+  options.levels = 5;
+  const Result result = register_images(exhale.ct, reference.ct, options);
+  double error = 0, before = 0;
+  int count = 0;
+  for (std::size_t n = 0; n < grid.voxel_count(); ++n) {
+    const auto tissue = motion::Tissue(reference.labels.voxels[n]);
+    if (tissue != motion::Tissue::lung_left && tissue != motion::Tissue::lung_right &&
+        tissue != motion::Tissue::liver)
+      continue;
+    error += glm::length(result.field.voxels[n] - exhale.field.voxels[n]);
+    before += glm::length(exhale.field.voxels[n]);
+    ++count;
+  }
+  ASSERT_GT(count, 0);
+  fmt::print("phantom 48³: true-field error in lungs and liver {:.2f} mm (motion {:.2f} mm)\n",
+             error / count, before / count);
+  EXPECT_LT(error / count, 4.5);  // measured 3.7 mm at 8 mm voxels, of 18 mm of motion
+  EXPECT_EQ(motion::jacobian_determinant(result.field, 2).folded_voxels, 0u);
+}
+
+}  // namespace
+}  // namespace tidal::registration
