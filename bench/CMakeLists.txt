@@ -36,3 +36,12 @@ target_link_libraries(model_eval PRIVATE tidal_motion fmt::fmt)
 add_test(NAME bench.model_eval.rows COMMAND model_eval --quick --json)
 set_tests_properties(bench.model_eval.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 120
                      PASS_REGULAR_EXPRESSION "\"grid\":128,\"threads\":2,\"eval_ms\":[0-9.]+,\"memcpy_ms\":[0-9.]+,\"bandwidth_ratio\":[0-9.]+")
+
+# surrogate_to_field: surrogate publish → tidal-model's field published → a third process holds it.
+add_executable(surrogate_to_field surrogate_to_field/main.cpp)
+target_link_libraries(surrogate_to_field PRIVATE tidal_bus tidal_msg tidal_volume fmt::fmt)
+add_dependencies(surrogate_to_field tidal-model)  # it runs build/bin/tidal-model
+# Smoke test: a short run at 64³ prints a row with the documented keys; no timing is checked.
+add_test(NAME bench.surrogate_to_field.rows COMMAND surrogate_to_field --json --samples 20 --grid 64)
+set_tests_properties(bench.surrogate_to_field.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 120
+                     PASS_REGULAR_EXPRESSION "\"grid\":64,\"p50_ms\":[0-9.]+,\"p99_ms\":[0-9.]+")

@@ -1,0 +1,249 @@
+// surrogate_to_field: the station's first hop end to end (ARCHITECTURE §5: surrogate sample →
+// field published ≤ 5 ms at 128³). Three processes per grid: this one publishes
+// SurrogateSamples stamped with CLOCK_REALTIME, the real tidal-model evaluates each into
+// /model/field, and a forked reader wakes on the field and holds it. Per sample it reports
+// stamp → the field's publish (the bus's publish_ns) and stamp → the reader holding it.
+//
+// Samples are sent one at a time, the next only after the reader has had the previous one and
+// a pause has passed (a 50 Hz surrogate), so each latency is one sample's, not a queue's.
+#include <fmt/format.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/mman.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <ctime>
+#include <filesystem>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <thread>
+#include <vector>
+
+#include "bus/publisher.hpp"
+#include "bus/subscriber.hpp"
+#include "msg/motion_field.hpp"
+#include "msg/surrogate_sample.hpp"
+#include "volume/patient.hpp"
+
+extern char** environ;
+
+namespace {
+
+using namespace std::chrono_literals;
+namespace fs = std::filesystem;
+
+constexpr int kWarmUp = 5;  // first samples (page faults, thread start-up) are not counted
+constexpr int kMaxSamples = 4096;
+
+std::uint64_t realtime_ns() {
+  timespec now{};
+  ::clock_gettime(CLOCK_REALTIME, &now);
+  return std::uint64_t(now.tv_sec) * 1'000'000'000u + std::uint64_t(now.tv_nsec);
+}
+
+// Shared with the forked reader (MAP_SHARED, anonymous).
+struct Shared {
+  std::atomic<int> reader_ready{0};
+  std::atomic<int> received{0};
+  double publish_ms[kMaxSamples];
+  double reader_ms[kMaxSamples];
+};
+
+// A patient package of n³ voxels with smooth coefficients, as `tidal model fit` writes one.
+void write_package(const fs::path& path, int n) {
+  tidal::volume::Geometry grid;
+  grid.size = {n, n, n};
+  grid.spacing_mm = glm::dvec3(256.0 / n);
+  tidal::volume::PatientPackage patient;
+  patient.ct = tidal::volume::Image(grid, -1000.0f);
+  patient.labels = tidal::volume::Labels(grid);
+  patient.a1.emplace(grid);
+  patient.a2.emplace(grid);
+  patient.a3.emplace(grid);
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        const float x = float(i) / n, y = float(j) / n, z = float(k) / n;
+        patient.a1->at(i, j, k) = {0.001f * x, 0.002f * y, 0.03f * z};
+        patient.a2->at(i, j, k) = {0.0001f * y, 0.0002f * z, 0.003f * x};
+        patient.a3->at(i, j, k) = {x - 0.5f, y - 0.5f, z - 0.5f};
+      }
+  patient.meta.volume_max_ml = 800;
+  patient.meta.flow_min_ml_s = -600;
+  patient.meta.flow_max_ml_s = 900;
+  patient.meta.phase_count = 14;
+  patient.meta.provenance = "bench/surrogate_to_field";
+  tidal::volume::write_patient(path, patient);
+}
+
+// The reader process: holds every field once, records when, then lets it go.
+[[noreturn]] void run_reader(Shared& shared, int samples) {
+  tidal::bus::Subscriber<tidal::msg::MotionField> fields{"/model/field"};
+  shared.reader_ready = 1;
+  int got = 0;
+  while (got < samples) {
+    // Timeouts are normal while tidal-model loads a large package; the parent gives up on it.
+    if (fields.wait(1s) == tidal::bus::WaitResult::Error) _exit(1);
+    while (auto field = fields.next()) {
+      const std::uint64_t held_ns = realtime_ns();
+      if (got < kMaxSamples) {
+        shared.reader_ms[got] = double(held_ns - field->header.stamp_ns) / 1e6;
+        shared.publish_ms[got] = double(field.publish_ns() - field->header.stamp_ns) / 1e6;
+      }
+      shared.received.store(++got);
+    }
+  }
+  _exit(0);
+}
+
+double percentile(std::vector<double> values, double p) {
+  std::sort(values.begin(), values.end());
+  const std::size_t index = std::min(values.size() - 1, std::size_t(p * (values.size() - 1) + 0.5));
+  return values[index];
+}
+
+struct Row {
+  int grid;
+  double publish_p50, publish_p99, reader_p50, reader_p99, reader_max;
+};
+
+Row measure(int n, int samples, const fs::path& model_exe, const fs::path& folder) {
+  const fs::path patient = folder / fmt::format("patient-{}.vdb", n);
+  write_package(patient, n);
+
+  auto* shared = static_cast<Shared*>(
+      ::mmap(nullptr, sizeof(Shared), PROT_READ | PROT_WRITE, MAP_SHARED | MAP_ANONYMOUS, -1, 0));
+  if (shared == MAP_FAILED) throw std::runtime_error("mmap failed");
+  new (shared) Shared();
+  const int total = samples + kWarmUp;
+  const pid_t reader = ::fork();
+  if (reader == 0) run_reader(*shared, total);
+  while (shared->reader_ready == 0) std::this_thread::sleep_for(1ms);
+
+  int out[2];
+  if (::pipe(out) != 0) throw std::runtime_error("pipe failed");
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_adddup2(&actions, out[1], STDOUT_FILENO);
+  posix_spawn_file_actions_addclose(&actions, out[0]);
+  std::string exe = model_exe.string(), patient_arg = patient.string();
+  std::vector<char*> argv{exe.data(),
+                          const_cast<char*>("--patient"),
+                          patient_arg.data(),
+                          const_cast<char*>("--threads"),
+                          const_cast<char*>("2"),
+                          nullptr};
+  pid_t service = 0;
+  if (::posix_spawn(&service, exe.c_str(), &actions, nullptr, argv.data(), environ) != 0)
+    throw std::runtime_error(fmt::format("cannot start {}", exe));
+  posix_spawn_file_actions_destroy(&actions);
+  ::close(out[1]);
+  // Its one stdout line says its topics exist and the model is loaded.
+  char line[512];
+  FILE* service_out = ::fdopen(out[0], "r");
+  if (std::fgets(line, sizeof line, service_out) == nullptr ||
+      std::string_view(line).find("ready") == std::string_view::npos)
+    throw std::runtime_error(fmt::format("{} did not start (see its error above)", exe));
+
+  tidal::bus::Publisher<tidal::msg::SurrogateSample> surrogate{"/breathing/surrogate"};
+  for (int s = 0; s < total; ++s) {
+    tidal::msg::SurrogateSample sample;
+    sample.header.seq = std::uint64_t(s + 1);
+    sample.volume_ml = 400 + 300 * std::sin(0.3 * s);
+    sample.flow_ml_s = 470 * std::cos(0.3 * s);
+    sample.source = "bench";
+    sample.header.stamp_ns = realtime_ns();
+    surrogate.publish(sample);
+    const auto deadline = std::chrono::steady_clock::now() + 5s;
+    while (shared->received.load() <= s) {
+      if (std::chrono::steady_clock::now() > deadline)
+        throw std::runtime_error(fmt::format("no field for sample {} at {}³", s + 1, n));
+      std::this_thread::sleep_for(200us);  // the harness's pacing, not part of the measured path
+    }
+    std::this_thread::sleep_for(20ms);
+  }
+
+  ::kill(service, SIGINT);
+  int status = 0;
+  ::waitpid(service, &status, 0);
+  ::waitpid(reader, &status, 0);
+  std::fclose(service_out);
+
+  std::vector<double> publish(shared->publish_ms + kWarmUp, shared->publish_ms + total),
+      held(shared->reader_ms + kWarmUp, shared->reader_ms + total);
+  ::munmap(shared, sizeof(Shared));
+  fs::remove(patient);
+  return {n,
+          percentile(publish, 0.5),
+          percentile(publish, 0.99),
+          percentile(held, 0.5),
+          percentile(held, 0.99),
+          *std::max_element(held.begin(), held.end())};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bool json = false;
+  int samples = 500;
+  std::vector<int> grids;
+  for (int a = 1; a < argc; ++a) {
+    const std::string_view arg = argv[a];
+    if (arg == "--json") {
+      json = true;
+    } else if (arg == "--quick") {
+      samples = 50;
+    } else if (arg == "--samples" && a + 1 < argc) {
+      samples = std::clamp(std::atoi(argv[++a]), 1, kMaxSamples - kWarmUp);
+    } else if (arg == "--grid" && a + 1 < argc) {
+      grids.push_back(std::atoi(argv[++a]));
+    } else {
+      std::fprintf(stderr,
+                   "usage: surrogate_to_field [--json] [--quick] [--samples N] [--grid N]...\n");
+      return 2;
+    }
+  }
+  if (grids.empty()) grids = {64, 128, 256};
+
+  // Its own domain and scratch folder, so that a running station is not disturbed.
+  const std::string domain = fmt::format("bench-s2f-{}", ::getpid());
+  ::setenv("TIDAL_DOMAIN", domain.c_str(), 1);
+  const fs::path folder = fs::temp_directory_path() / domain;
+  fs::create_directories(folder);
+  const fs::path model_exe = fs::read_symlink("/proc/self/exe").parent_path() / "tidal-model";
+
+  if (!json)
+    fmt::print("{:>6} {:>9} {:>16} {:>16} {:>15} {:>15} {:>13}\n", "grid", "field MiB",
+               "→ publish p50 ms", "→ publish p99 ms", "→ reader p50 ms", "→ reader p99 ms",
+               "reader max ms");
+  int failures = 0;
+  for (int n : grids) {
+    try {
+      const Row r = measure(n, samples, model_exe, folder);
+      if (json)
+        fmt::print(
+            "{{\"grid\":{},\"p50_ms\":{:.3f},\"p99_ms\":{:.3f},\"publish_p50_ms\":{:.3f},"
+            "\"publish_p99_ms\":{:.3f},\"max_ms\":{:.3f}}}\n",
+            r.grid, r.reader_p50, r.reader_p99, r.publish_p50, r.publish_p99, r.reader_max);
+      else
+        fmt::print("{:>6} {:>9.1f} {:>16.3f} {:>16.3f} {:>15.3f} {:>15.3f} {:>13.3f}\n", r.grid,
+                   12.0 * n * n * n / (1 << 20), r.publish_p50, r.publish_p99, r.reader_p50,
+                   r.reader_p99, r.reader_max);
+      std::fflush(stdout);
+    } catch (const std::exception& error) {
+      std::fprintf(stderr, "surrogate_to_field: %s\n", error.what());
+      ++failures;
+    }
+  }
+  fs::remove_all(folder);
+  return failures == 0 ? 0 : 1;
+}
