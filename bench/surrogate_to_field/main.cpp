@@ -105,6 +105,23 @@ void write_package(const fs::path& path, int n) {
   _exit(0);
 }
 
+// Stops a child process when the measurement ends, also when it ends in an exception, so
+// that no tidal-model (and no segment of its) outlives the benchmark.
+struct ChildGuard {
+  pid_t pid = 0;
+  int stop_signal = SIGINT;
+  ChildGuard(pid_t child, int signal) : pid(child), stop_signal(signal) {}
+  ChildGuard(const ChildGuard&) = delete;
+  ChildGuard& operator=(const ChildGuard&) = delete;
+  ~ChildGuard() { stop(); }
+  void stop() {
+    if (pid <= 0) return;
+    ::kill(pid, stop_signal);
+    ::waitpid(pid, nullptr, 0);
+    pid = 0;
+  }
+};
+
 double percentile(std::vector<double> values, double p) {
   std::sort(values.begin(), values.end());
   const std::size_t index = std::min(values.size() - 1, std::size_t(p * (values.size() - 1) + 0.5));
@@ -127,6 +144,7 @@ Row measure(int n, int samples, const fs::path& model_exe, const fs::path& folde
   const int total = samples + kWarmUp;
   const pid_t reader = ::fork();
   if (reader == 0) run_reader(*shared, total);
+  ChildGuard reader_guard(reader, SIGKILL);
   while (shared->reader_ready == 0) std::this_thread::sleep_for(1ms);
 
   int out[2];
@@ -146,6 +164,7 @@ Row measure(int n, int samples, const fs::path& model_exe, const fs::path& folde
   if (::posix_spawn(&service, exe.c_str(), &actions, nullptr, argv.data(), environ) != 0)
     throw std::runtime_error(fmt::format("cannot start {}", exe));
   posix_spawn_file_actions_destroy(&actions);
+  ChildGuard service_guard(service, SIGINT);
   ::close(out[1]);
   // Its one stdout line says its topics exist and the model is loaded.
   char line[512];
@@ -172,10 +191,8 @@ Row measure(int n, int samples, const fs::path& model_exe, const fs::path& folde
     std::this_thread::sleep_for(20ms);
   }
 
-  ::kill(service, SIGINT);
-  int status = 0;
-  ::waitpid(service, &status, 0);
-  ::waitpid(reader, &status, 0);
+  service_guard.stop();
+  reader_guard.stop();  // it has had every field: its results are in `shared`
   std::fclose(service_out);
 
   std::vector<double> publish(shared->publish_ms + kWarmUp, shared->publish_ms + total),
