@@ -164,9 +164,12 @@ void ModelService::evaluate(const msg::SurrogateSample& sample, std::uint64_t su
   const motion::BreathingState state{sample.volume_ml, sample.flow_ml_s};
   if (!std::isfinite(state.volume_ml) || !std::isfinite(state.flow_ml_s)) {
     ++counters_.skipped_not_finite;
-    fmt::print(stderr,
-               "tidal-model: surrogate sample {} has v = {}, v' = {}: skipped ({} so far)\n",
-               surrogate_seq, state.volume_ml, state.flow_ml_s, counters_.skipped_not_finite);
+    // A failing device can send nothing but NaN at 100 Hz: log the first few, then every 1000th.
+    const std::uint64_t skipped = counters_.skipped_not_finite;
+    if (skipped <= 10 || skipped % 1000 == 0)
+      fmt::print(stderr,
+                 "tidal-model: surrogate sample {} has v = {}, v' = {}: skipped ({} so far)\n",
+                 surrogate_seq, state.volume_ml, state.flow_ml_s, skipped);
     return;
   }
   bus::Loan<msg::MotionField> field = fields_.loan();

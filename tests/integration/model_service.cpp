@@ -284,6 +284,24 @@ TEST_F(ModelServiceProcess, CoarserGridResamplesTheCoefficientsOnce) {
   EXPECT_EQ(service->wait(), 0);
 }
 
+TEST_F(ModelServiceProcess, ReadsAndWritesTheTopicsItIsGiven) {
+  const std::string patient = write_package("patient.vdb");
+  bus::Subscriber<msg::MotionField> fields{"/left/field"};
+  bus::Subscriber<msg::ModelInfo> infos{"/left/info"};
+  auto service = start_service({"--patient", patient, "--surrogate-topic", "/sim/surrogate",
+                                "--field-topic", "/left/field", "--info-topic", "/left/info"});
+  ASSERT_EQ(infos.wait(5s), bus::WaitResult::Ready);
+  bus::Publisher<msg::SurrogateSample> surrogate{"/sim/surrogate"};
+  publish(surrogate, 7, 210, -15);
+  const auto field = next_field(fields);
+  ASSERT_TRUE(field);
+  EXPECT_EQ(field->surrogate_seq, 7u);
+  expect_matches(*field, load_model(patient).model, 210, -15);
+
+  service->signal(SIGINT);
+  EXPECT_EQ(service->wait(), 0);
+}
+
 TEST_F(ModelServiceProcess, RefusesAMissingPackageWithExit1) {
   const auto result = testing::run({kModelExe, "--patient", (folder_ / "missing.vdb").string()});
   EXPECT_EQ(result.exit_code, 1);
