@@ -5,9 +5,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <ctime>
 #include <thread>
 #include <utility>
+#include <vector>
 
 #include "volume/sampling.hpp"
 
@@ -137,8 +139,19 @@ ModelService::ModelService(const ModelServiceOptions& options)
       fields_(options.field_topic,
               {.slots = 0, .trailing_capacity = 3 * loaded_.model.voxel_count()}),
       surrogate_(options.surrogate_topic) {
+  touch_field_slots();
   publish_info();
 }
+
+void ModelService::touch_field_slots() {
+  // Fault every slot's pages into this process now: otherwise each slot's first field pays
+  // for ~6000 page faults at 128³ (its first use, tens of ms at 256³) on the hot path.
+  std::vector<bus::Loan<msg::MotionField>> loans;
+  while (bus::Loan<msg::MotionField> loan = fields_.loan()) {
+    std::memset(loan->displacement_mm.data(), 0, loan->displacement_mm.capacity() * sizeof(float));
+    loans.push_back(std::move(loan));
+  }
+}  // unpublished, the loans go back to the topic
 
 void ModelService::publish_info() {
   msg::ModelInfo info;

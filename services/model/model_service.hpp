@@ -99,6 +99,7 @@ class ModelService {
  private:
   void evaluate(const msg::SurrogateSample& sample, std::uint64_t surrogate_seq);
   void publish_info();
+  void touch_field_slots();
 
   ModelServiceOptions options_;
   LoadedModel loaded_;
