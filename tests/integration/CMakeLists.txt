@@ -49,3 +49,11 @@ target_compile_definitions(model_service_tests PRIVATE TIDAL_MODEL_EXE="$<TARGET
 target_link_libraries(model_service_tests PRIVATE tidal_model_service GTest::gtest_main fmt::fmt)
 add_dependencies(model_service_tests tidal-model)
 gtest_discover_tests(model_service_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+
+# `tidal register` on two small images in a private folder.
+add_executable(register_tool_tests tidal_register.cpp)
+target_include_directories(register_tool_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(register_tool_tests PRIVATE TIDAL_EXE="$<TARGET_FILE:tidal>")
+target_link_libraries(register_tool_tests PRIVATE tidal_volume GTest::gtest_main nlohmann_json::nlohmann_json)
+add_dependencies(register_tool_tests tidal)
+gtest_discover_tests(register_tool_tests PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)

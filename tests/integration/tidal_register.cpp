@@ -1,0 +1,90 @@
+// `tidal register` as a user runs it: two small images in a private folder, the field, the
+// JSON report and the picture that come out, and the exit codes of bad input.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "support/child_process.hpp"
+#include "volume/io.hpp"
+
+namespace tidal {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::contains;
+using testing::Result;
+using testing::tidal;
+
+class TidalRegisterTool : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("tidal-register-tool-" + std::to_string(::getpid()) + "-" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string path(const std::string& name) const { return (dir_ / name).string(); }
+
+  // A blob of 20 × 20 × 20 voxels of 2 mm, its centre moved by `shift_mm`.
+  void write_blob(const std::string& name, const glm::dvec3& shift_mm) const {
+    volume::Geometry g;
+    g.size = glm::ivec3(20);
+    g.spacing_mm = glm::dvec3(2.0);
+    g.origin_mm = glm::dvec3(-19.0);
+    volume::Image image(g);
+    for (int k = 0; k < 20; ++k)
+      for (int j = 0; j < 20; ++j)
+        for (int i = 0; i < 20; ++i) {
+          const glm::dvec3 p = g.to_xyz(glm::dvec3(i, j, k)) - shift_mm;
+          image.at(i, j, k) = float(1000 * std::exp(-glm::dot(p, p) / (2 * 8.0 * 8.0)));
+        }
+    volume::write_image(path(name), image);
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(TidalRegisterTool, WritesTheFieldAReportAndAPicture) {
+  write_blob("fixed.nii.gz", glm::dvec3(0.0));
+  write_blob("moving.nii.gz", glm::dvec3(2.0, 0.0, -1.0));
+  const Result done =
+      tidal({"register", "--fixed", path("fixed.nii.gz"), "--moving", path("moving.nii.gz"),
+             "--out", path("field.nii.gz"), "--metric", "nssd", "--levels", "2"});
+  ASSERT_EQ(done.exit_code, 0) << done.output;
+  EXPECT_TRUE(contains(done.output, "tidal register: level 1/2")) << done.output;
+  const volume::DisplacementField field = volume::read_field(path("field.nii.gz"));
+  // The blob's centre: moving(x + u) = fixed(x) with the moving blob 2 mm to +x, 1 mm to -z.
+  const glm::vec3 centre = field.at(10, 10, 10);
+  EXPECT_NEAR(centre.x, 2.0, 0.3);
+  EXPECT_NEAR(centre.z, -1.0, 0.3);
+  EXPECT_TRUE(fs::exists(path("field.png")));
+  std::ifstream report_file(path("field.json"));
+  ASSERT_TRUE(report_file.good());
+  const nlohmann::json report = nlohmann::json::parse(report_file);
+  EXPECT_LT(report["metric_after"].get<double>(), 0.1 * report["metric_before"].get<double>());
+  EXPECT_EQ(report["jacobian"]["folded_voxels"], 0);
+  EXPECT_GT(report["jacobian"]["min"].get<double>(), 0.0);
+  EXPECT_EQ(report["metric"], "nssd");
+}
+
+TEST_F(TidalRegisterTool, NamesAMissingFileAndRefusesAnUnknownMetric) {
+  write_blob("fixed.nii.gz", glm::dvec3(0.0));
+  const Result missing = tidal({"register", "--fixed", path("fixed.nii.gz"), "--moving",
+                                path("absent.nii.gz"), "--out", path("field.nii.gz")});
+  EXPECT_EQ(missing.exit_code, 1) << missing.output;
+  EXPECT_TRUE(contains(missing.output, "absent.nii.gz")) << missing.output;
+  const Result unknown =
+      tidal({"register", "--fixed", path("fixed.nii.gz"), "--moving", path("fixed.nii.gz"), "--out",
+             path("field.nii.gz"), "--metric", "mutual-information"});
+  EXPECT_EQ(unknown.exit_code, 2) << unknown.output;
+  EXPECT_TRUE(contains(unknown.output, "ssd or nssd")) << unknown.output;
+}
+
+}  // namespace
+}  // namespace tidal

@@ -1,0 +1,147 @@
+// tidal register: the dense variational registration of libs/registration on two image files,
+// with a JSON report and a picture next to the field it writes.
+#include <fmt/format.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "cli.hpp"
+#include "motion/field_algebra.hpp"
+#include "motion_cli.hpp"
+#include "registration/registration.hpp"
+#include "volume/io.hpp"
+#include "volume/picture.hpp"
+
+namespace tidal::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using volume::Image;
+
+struct RegisterArguments {
+  std::string fixed, moving, out;
+  std::string metric = "ssd";
+  std::string regularizer = "diffusive";
+  double alpha = 1.0;
+  int levels = 3;
+  int iterations = 500;
+};
+
+// |a - b| on a's grid (b already resampled there), for the before/after picture.
+Image absolute_difference(const Image& a, const Image& b) {
+  Image out(a.geometry);
+  for (std::size_t n = 0; n < out.voxels.size(); ++n)
+    out.voxels[n] = std::abs(a.voxels[n] - b.voxels[n]);
+  return out;
+}
+
+void register_files(const RegisterArguments& args) {
+  registration::Options options;
+  try {
+    options.metric = registration::parse_metric(args.metric);
+    options.regularizer = registration::parse_regularizer(args.regularizer);
+  } catch (const std::invalid_argument& error) {
+    throw BadUsage(error.what());
+  }
+  options.alpha = args.alpha;
+  options.levels = args.levels;
+  options.max_iterations = args.iterations;
+  // One line per ten iterations and one at the end of each level: enough to see it converge.
+  int last_level = -1;
+  options.progress = [&](const registration::Progress& p) {
+    if (p.iteration % 10 == 0 || p.level != last_level)
+      fmt::print(stderr, "tidal register: level {}/{} ({}×{}×{}) iteration {}: {} {:.6g}\n",
+                 p.levels - p.level, p.levels, p.size.x, p.size.y, p.size.z, p.iteration,
+                 registration::name_of(options.metric), p.metric);
+    last_level = p.level;
+  };
+
+  run_reporting_failures([&] {
+    const Image fixed = volume::read_image(args.fixed);
+    const Image moving = volume::read_image(args.moving);
+    const auto start = std::chrono::steady_clock::now();
+    registration::Result result;
+    try {
+      result = registration::register_images(fixed, moving, options);
+    } catch (const registration::RegistrationError& error) {
+      throw Failure(
+          fmt::format("cannot register {} to {}: {}; give two CT images of the same "
+                      "patient",
+                      args.moving, args.fixed, error.what()));
+    }
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    volume::write_field(args.out, result.field);
+
+    const motion::JacobianDeterminant jacobian = motion::jacobian_determinant(result.field);
+    const fs::path report_path = picture_beside(args.out).replace_extension(".json");
+    const nlohmann::ordered_json report{{"fixed", args.fixed},
+                                        {"moving", args.moving},
+                                        {"field", args.out},
+                                        {"metric", registration::name_of(options.metric)},
+                                        {"regularizer", registration::name_of(options.regularizer)},
+                                        {"alpha", options.alpha},
+                                        {"levels", options.levels},
+                                        {"iterations", result.iterations},
+                                        {"metric_before", result.metric_before},
+                                        {"metric_after", result.metric_after},
+                                        {"jacobian",
+                                         {{"min", jacobian.min},
+                                          {"max", jacobian.max},
+                                          {"folded_voxels", jacobian.folded_voxels},
+                                          {"folded_fraction", jacobian.folded_fraction}}},
+                                        {"seconds", seconds}};
+    std::ofstream(report_path) << report.dump(2) << "\n";
+    if (!fs::exists(report_path))
+      throw Failure(
+          fmt::format("cannot write {}; check the folder is writable", report_path.string()));
+
+    // Left to right: |F - M| before, |F - M∘φ| after (same grey scale), the Jacobian (0..2).
+    const Image before = absolute_difference(
+        fixed, motion::warp_image_extending(moving, volume::DisplacementField(fixed.geometry)));
+    const Image after =
+        absolute_difference(fixed, motion::warp_image_extending(moving, result.field));
+    const float range =
+        std::max(1.0f, *std::max_element(before.voxels.begin(), before.voxels.end()) / 2);
+    write_picture(args.out,
+                  volume::beside({volume::coronal(before, -1, 0.0f, range),
+                                  volume::coronal(after, -1, 0.0f, range),
+                                  volume::coronal(jacobian.determinant, -1, 0.0f, 2.0f)}));
+    fmt::print(
+        "{}: {} registered to {} in {:.1f} s ({} iterations); {} {:.6g} → {:.6g}; Jacobian "
+        "min {:.3f}, max {:.3f}, {} voxels fold; report {}\n",
+        args.out, args.moving, args.fixed, seconds, result.iterations,
+        registration::name_of(options.metric), result.metric_before, result.metric_after,
+        jacobian.min, jacobian.max, jacobian.folded_voxels, report_path.string());
+    if (jacobian.folded_voxels > 0)
+      fmt::print(stderr,
+                 "tidal register: warning: the field folds in {} voxels; a larger --alpha "
+                 "smooths it more\n",
+                 jacobian.folded_voxels);
+  });
+}
+
+void add_register_command(CLI::App& app) {
+  static RegisterArguments args;
+  auto* cmd = app.add_subcommand(
+      "register", "Dense variational registration: the field u with MOVING(x + u(x)) ≈ FIXED(x)");
+  cmd->add_option("--fixed", args.fixed, "Image the result is on (the phase)")->required();
+  cmd->add_option("--moving", args.moving, "Image that is warped (the reference)")->required();
+  cmd->add_option("--out", args.out, "Displacement field to write (.nii.gz, .mha)")->required();
+  cmd->add_option("--metric", args.metric, "ssd (demons force) or nssd (default ssd)");
+  cmd->add_option("--regularizer", args.regularizer, "diffusive or gaussian (default diffusive)");
+  cmd->add_option("--alpha", args.alpha,
+                  "Smoothing per iteration, diffusion time in voxels² (default 1)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--levels", args.levels, "Pyramid levels (default 3)")->check(CLI::Range(1, 8));
+  cmd->add_option("--iterations", args.iterations, "At most this many per level (default 500)")
+      ->check(CLI::Range(0, 100000));
+  cmd->callback([] { register_files(args); });
+}
+
+const Verb register_verb{"register", add_register_command};
+
+}  // namespace
+}  // namespace tidal::cli
