@@ -51,7 +51,7 @@ struct Options {
   // Regularisation weight: the diffusion time of each iteration's smoothing step in voxels²
   // (regularizers.hpp); the same meaning for both regularisers and at every level.
   double alpha = 1.0;
-  int levels = 3;               // pyramid levels, each half the resolution of the one below
+  int levels = 5;               // pyramid levels, each half the resolution of the one below
   int max_iterations = 500;     // per level; the stopping rule usually ends a level sooner
   int stop_window = 10;         // stop when the metric fell by less than
   double stop_relative = 1e-3;  // this fraction over the last stop_window iterations

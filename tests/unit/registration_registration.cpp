@@ -155,7 +155,7 @@ TEST(RegisterImages, RecoversPhantomBreathingInLungsAndLiver) {
       deepest = p;
   const motion::Phantom::Frame reference = phantom.frame(phantom.reference(), 2);
   const motion::Phantom::Frame exhale = phantom.frame(acquisition.phases[deepest].state, 2);
-  // The settings docs/registration.md recommends for a phase against the reference.
+  // The best settings on the 64³ pair in docs/registration.md.
   Options options;
   options.metric = Metric::nssd;
   options.alpha = 0.5;

@@ -25,7 +25,7 @@ struct RegisterArguments {
   std::string metric = "ssd";
   std::string regularizer = "diffusive";
   double alpha = 1.0;
-  int levels = 3;
+  int levels = 5;
   int iterations = 500;
 };
 
@@ -135,7 +135,8 @@ void add_register_command(CLI::App& app) {
   cmd->add_option("--alpha", args.alpha,
                   "Smoothing per iteration, diffusion time in voxels² (default 1)")
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--levels", args.levels, "Pyramid levels (default 3)")->check(CLI::Range(1, 8));
+  cmd->add_option("--levels", args.levels, "Pyramid levels, at most (default 5)")
+      ->check(CLI::Range(1, 8));
   cmd->add_option("--iterations", args.iterations, "At most this many per level (default 500)")
       ->check(CLI::Range(0, 100000));
   cmd->callback([] { register_files(args); });
