@@ -12,6 +12,7 @@
 #include <tuple>
 
 #include "support/child_process.hpp"
+#include "support/scratch_folder.hpp"
 #include "volume/io.hpp"
 
 namespace tidal {
@@ -44,19 +45,8 @@ glm::vec3 true_motion(int i, int j, int k, const State& s) {
   return a1 * float(s.volume_ml) + a2 * float(s.flow_ml_s) + a3;
 }
 
-class TidalMotionTool : public ::testing::Test {
+class TidalMotionTool : public testing::ScratchFolder {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("tidal-motion-tool-" + std::to_string(::getpid()) + "-" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
-
   // A reference CT, labels, one field per phase from true_motion, and surrogate.csv.
   std::vector<std::string> write_patient_inputs(const std::vector<State>& states) {
     const Geometry g = small_grid();
@@ -95,8 +85,6 @@ class TidalMotionTool : public ::testing::Test {
     args.insert(args.end(), extra.begin(), extra.end());
     return tidal(args);
   }
-
-  fs::path dir_;
 };
 
 std::vector<State> breathing_states() {

@@ -9,6 +9,7 @@
 
 #include "motion/surrogate_table.hpp"
 #include "support/child_process.hpp"
+#include "support/scratch_folder.hpp"
 #include "volume/io.hpp"
 
 namespace tidal {
@@ -19,15 +20,7 @@ using testing::contains;
 using testing::Result;
 using testing::tidal;
 
-class TidalPhantom : public ::testing::Test {
- protected:
-  void SetUp() override {
-    out_ = fs::temp_directory_path() / ("tidal-phantom-test-" + std::to_string(::getpid()));
-    fs::remove_all(out_);
-  }
-  void TearDown() override { fs::remove_all(out_); }
-  fs::path out_;
-};
+using TidalPhantom = testing::ScratchFolder;
 
 std::string phase_file(const char* stem, int phase) {
   char name[64];
@@ -36,10 +29,10 @@ std::string phase_file(const char* stem, int phase) {
 }
 
 TEST_F(TidalPhantom, WritesBothPatientsInTheDocumentedLayout) {
-  const Result run = tidal({"phantom", "--out", out_.string(), "--size", "48", "--seed", "3"});
+  const Result run = tidal({"phantom", "--out", folder_.string(), "--size", "48", "--seed", "3"});
   ASSERT_EQ(run.exit_code, 0) << run.output;
 
-  std::ifstream labels_json(out_ / "labels.json");
+  std::ifstream labels_json(folder_ / "labels.json");
   const auto names = nlohmann::json::parse(labels_json);
   for (const char* name : {"body", "lung_left", "lung_right", "liver", "tumour", "ribs", "spine",
                            "heart", "kidney_left", "kidney_right"}) {
@@ -48,7 +41,7 @@ TEST_F(TidalPhantom, WritesBothPatientsInTheDocumentedLayout) {
     EXPECT_TRUE(found) << name;
   }
 
-  const fs::path a = out_ / "patient-a";
+  const fs::path a = folder_ / "patient-a";
   const motion::SurrogateTable surrogate = motion::read_surrogate_table(a / "surrogate.csv");
   ASSERT_EQ(surrogate.phases.size(), 14u);
   for (const auto& p : surrogate.phases)
@@ -68,7 +61,7 @@ TEST_F(TidalPhantom, WritesBothPatientsInTheDocumentedLayout) {
   EXPECT_TRUE(fs::exists(a / "breathing.png"));
   EXPECT_TRUE(fs::exists(a / "spirometry.csv"));
 
-  const fs::path b = out_ / "patient-b";
+  const fs::path b = folder_ / "patient-b";
   const volume::Image breath_hold = volume::read_image(b / "ct.nii.gz");
   const volume::Labels labels = volume::read_labels(b / "labels.nii.gz");
   EXPECT_TRUE(labels.geometry.same_grid(breath_hold.geometry));
@@ -82,8 +75,8 @@ TEST_F(TidalPhantom, WritesBothPatientsInTheDocumentedLayout) {
 }
 
 TEST_F(TidalPhantom, RefusesSizesAndPhasesThatCannotWork) {
-  EXPECT_EQ(tidal({"phantom", "--out", out_.string(), "--size", "4"}).exit_code, 2);
-  EXPECT_EQ(tidal({"phantom", "--out", out_.string(), "--phases", "2"}).exit_code, 2);
+  EXPECT_EQ(tidal({"phantom", "--out", folder_.string(), "--size", "4"}).exit_code, 2);
+  EXPECT_EQ(tidal({"phantom", "--out", folder_.string(), "--phases", "2"}).exit_code, 2);
   EXPECT_EQ(tidal({"phantom"}).exit_code, 2);  // --out is required
 }
 

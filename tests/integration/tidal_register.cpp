@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "support/child_process.hpp"
+#include "support/scratch_folder.hpp"
 #include "volume/io.hpp"
 
 namespace tidal {
@@ -19,18 +20,8 @@ using testing::contains;
 using testing::Result;
 using testing::tidal;
 
-class TidalRegisterTool : public ::testing::Test {
+class TidalRegisterTool : public testing::ScratchFolder {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("tidal-register-tool-" + std::to_string(::getpid()) + "-" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
-
   // A blob of 20 × 20 × 20 voxels of 2 mm, its centre moved by `shift_mm`.
   void write_blob(const std::string& name, const glm::dvec3& shift_mm) const {
     volume::Geometry g;
@@ -46,8 +37,6 @@ class TidalRegisterTool : public ::testing::Test {
         }
     volume::write_image(path(name), image);
   }
-
-  fs::path dir_;
 };
 
 TEST_F(TidalRegisterTool, WritesTheFieldAReportAndAPicture) {

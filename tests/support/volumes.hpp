@@ -13,6 +13,7 @@
 #include <random>
 #include <string>
 
+#include "support/scratch_folder.hpp"
 #include "volume/volume.hpp"
 
 namespace tidal::testing {
@@ -73,25 +74,6 @@ inline void expect_same_geometry(const volume::Geometry& a, const volume::Geomet
   EXPECT_EQ(a.origin_mm, b.origin_mm);
   for (int c = 0; c < 3; ++c) EXPECT_EQ(a.direction[c], b.direction[c]) << "direction column " << c;
 }
-
-// A fresh folder under the system's temporary folder, removed with the fixture.
-class ScratchFolder : public ::testing::Test {
- protected:
-  void SetUp() override {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    folder_ = std::filesystem::temp_directory_path() /
-              (std::string("tidal-") + info->test_suite_name() + "-" + info->name() + "-" +
-               std::to_string(::getpid()));
-    std::filesystem::remove_all(folder_);
-    std::filesystem::create_directories(folder_);
-  }
-  void TearDown() override {
-    if (!HasFailure()) std::filesystem::remove_all(folder_);
-  }
-  std::filesystem::path file(const std::string& name) const { return folder_ / name; }
-
-  std::filesystem::path folder_;
-};
 
 inline std::string read_bytes(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
