@@ -12,8 +12,21 @@
 namespace tidal::msg {
 
 enum class Primitive : std::uint8_t {
-  Bool, Byte, Char, Int8, UInt8, Int16, UInt16, Int32, UInt32, Int64, UInt64,
-  Float32, Float64, String, Message  // Message: a nested type, see Field::nested
+  Bool,
+  Byte,
+  Char,
+  Int8,
+  UInt8,
+  Int16,
+  UInt16,
+  Int32,
+  UInt32,
+  Int64,
+  UInt64,
+  Float32,
+  Float64,
+  String,
+  Message  // Message: a nested type, see Field::nested
 };
 
 enum class Shape : std::uint8_t {
@@ -54,7 +67,7 @@ struct Descriptor {
   std::uint32_t align;           // alignof the struct
   std::span<const Field> fields;
   std::span<const Constant> constants;
-  const Field* trailing;         // the TrailingArray field, or nullptr
+  const Field* trailing;  // the TrailingArray field, or nullptr
   // A default-constructed message (the .msg defaults), `size` bytes: copy it to make one.
   const void* default_message = nullptr;
 

@@ -57,7 +57,8 @@ int main(int argc, char** argv) {
   } catch (const Failure& e) {
     std::fprintf(stderr, "tidal: %s\n", e.what());
     return 1;
-  } catch (const std::exception& e) {  // bus::Error, volume::IoError, …: their messages say what to do
+  } catch (
+      const std::exception& e) {  // bus::Error, volume::IoError, …: their messages say what to do
     std::fprintf(stderr, "tidal: %s\n", e.what());
     return 1;
   }
