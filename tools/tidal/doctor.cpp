@@ -1,8 +1,6 @@
 // tidal doctor [--clean]: what crashed processes left in /dev/shm, and removing it.
 #include <fmt/format.h>
 #include <unistd.h>
-#include <cerrno>
-#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -23,7 +21,6 @@ struct Finding {
 };
 
 void examine(const std::filesystem::path& file, bool clean, std::vector<Finding>& findings) {
-  const std::string name = file.filename().string();
   const std::string path = file.string();
   std::string problem;
   auto segment = bus::Segment::open(path, problem);
