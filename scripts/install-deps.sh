@@ -15,6 +15,9 @@ packages=(
   iceoryx libiceoryx-posh-dev   # peer in bench/bus_latency
   plastimatch dcmtk             # interoperability peers in tests
   socat                          # Modbus RTU pty pairs in tests
+  libmodbus-dev libhidapi-dev libv4l-dev   # spirometry backends
+  libtomlplusplus-dev                      # service configuration files
+  elastix                                  # peer in bench/registration
 )
 
 sudo_if_needed() { if [ "$(id -u)" -ne 0 ]; then sudo "$@"; else "$@"; fi; }
