@@ -1,0 +1,45 @@
+// The interface every breathing-device backend implements (devices/*.cpp). The service opens
+// a device, reads it at its own rate, and on a DeviceError closes it and reopens it with
+// back-off; a device never has to recover by itself. One thread uses a device.
+#pragma once
+#include <chrono>
+#include <cstdint>
+#include <optional>
+#include <stdexcept>
+#include <string>
+
+namespace tidal::services::spirometry {
+
+// The device failed: not there, no answer, an answer that makes no sense. The message names
+// the device (its describe()) and what to check.
+struct DeviceError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// What a device's calibrated value is: a volume, or a flow the service integrates.
+enum class Quantity { volume, flow };
+
+struct Reading {
+  double raw = 0;              // the device's value in its own units, before calibration
+  std::uint64_t stamp_ns = 0;  // CLOCK_REALTIME when it was sampled
+  std::uint32_t quality = 0;   // msg::SurrogateSample::QUALITY_* the device itself knows,
+                               // e.g. OUT_OF_RANGE when a camera's marker left the image
+};
+
+class Device {
+ public:
+  virtual ~Device() = default;
+  // Connects. Throws DeviceError.
+  virtual void open() = 0;
+  // The next value, waiting at most `timeout`; nullopt when none came in time (the service
+  // flags that as stale). Throws DeviceError when the device failed.
+  virtual std::optional<Reading> read(std::chrono::milliseconds timeout) = 0;
+  virtual void close() noexcept = 0;
+  // For messages: backend and address, e.g. "modbus-rtu /dev/ttyUSB0 slave 1".
+  virtual std::string describe() const = 0;
+  virtual std::string source() const = 0;  // SurrogateSample.source: modbus-rtu, hid, ...
+  virtual Quantity quantity() const = 0;
+  virtual double rate_hz() const = 0;  // expected samples per second
+};
+
+}  // namespace tidal::services::spirometry
