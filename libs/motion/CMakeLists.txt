@@ -1,5 +1,6 @@
 # Field algebra, the regression motion model and the phantom.
 add_library(tidal_motion STATIC
+  evaluation.cpp
   field_algebra.cpp
   phantom.cpp
   regression_model.cpp
