@@ -1,0 +1,571 @@
+#include "services/spirometry/devices/v4l2.hpp"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <libv4l2.h>
+#include <linux/videodev2.h>
+#include <poll.h>
+#include <sys/mman.h>
+
+#include <algorithm>
+#include <array>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <numbers>
+#include <random>
+#include <thread>
+#include <utility>
+
+#include "bus/segment.hpp"
+#include "msg/surrogate_sample.hpp"
+
+namespace tidal::services::spirometry {
+
+namespace {
+
+constexpr std::string_view kFormatNames[] = {"yuyv", "mjpeg", "grey"};
+
+std::string_view format_name(PixelFormat format) {
+  return kFormatNames[static_cast<int>(format)];
+}
+
+// The region the settings mean for an image of width x height.
+RegionOfInterest effective_roi(const RegionOfInterest& roi, int width, int height) {
+  if (roi.width == 0 || roi.height == 0) return {0, 0, width, height};
+  return roi;
+}
+
+FrameFormat frame_format_of(PixelFormat format) {
+  switch (format) {
+    case PixelFormat::yuyv:
+      return FrameFormat::yuyv;
+    case PixelFormat::grey:
+      return FrameFormat::grey;
+    case PixelFormat::mjpeg:
+      return FrameFormat::yuv420;  // libv4l2 decodes the JPEG; see make_v4l2_frame_source
+  }
+  return FrameFormat::grey;
+}
+
+std::uint64_t monotonic_ns() {
+  timespec now{};
+  clock_gettime(CLOCK_MONOTONIC, &now);
+  return static_cast<std::uint64_t>(now.tv_sec) * 1'000'000'000u +
+         static_cast<std::uint64_t>(now.tv_nsec);
+}
+
+std::string fourcc(std::uint32_t code) {
+  std::string text;
+  for (int i = 0; i < 4; ++i) text.push_back(static_cast<char>((code >> (8 * i)) & 0xff));
+  return text;
+}
+
+class V4l2FrameSource final : public FrameSource {
+ public:
+  explicit V4l2FrameSource(const CameraSettings& settings) : settings_(settings) {}
+  ~V4l2FrameSource() override { close(); }
+
+  void open() override {
+    fd_ = v4l2_open(settings_.device.c_str(), O_RDWR | O_NONBLOCK);
+    if (fd_ < 0) {
+      throw DeviceError(fmt::format(
+          "v4l2 {}: cannot open ({}). Check that the camera is plugged in and the path is "
+          "right (`v4l2-ctl --list-devices`), and that this user may open it (usually group "
+          "video: `ls -l {}`)",
+          settings_.device, std::strerror(errno), settings_.device));
+    }
+    try {
+      configure();
+      start();
+    } catch (...) {
+      close();
+      throw;
+    }
+  }
+
+  std::optional<Frame> next(std::chrono::milliseconds timeout) override {
+    if (dequeued_ >= 0) {
+      v4l2_buffer buffer = make_buffer(static_cast<std::uint32_t>(dequeued_));
+      dequeued_ = -1;
+      control(VIDIOC_QBUF, &buffer, "VIDIOC_QBUF");
+    }
+    pollfd ready{fd_, POLLIN, 0};
+    const int polled = ::poll(&ready, 1, static_cast<int>(timeout.count()));
+    if (polled < 0 && errno != EINTR) fail("poll");
+    if (polled <= 0) return std::nullopt;
+    v4l2_buffer buffer = make_buffer(0);
+    if (v4l2_ioctl(fd_, VIDIOC_DQBUF, &buffer) < 0) {
+      if (errno == EAGAIN || errno == EINTR) return std::nullopt;
+      fail("VIDIOC_DQBUF");
+    }
+    dequeued_ = static_cast<int>(buffer.index);
+    // A frame the driver marks broken, or one too short to hold the luma, is dropped: the
+    // service sees one stale period, never a half frame.
+    if ((buffer.flags & V4L2_BUF_FLAG_ERROR) != 0 || buffer.bytesused < stride_bytes_ * height_)
+      return std::nullopt;
+    const std::uint64_t captured_ns =
+        static_cast<std::uint64_t>(buffer.timestamp.tv_sec) * 1'000'000'000u +
+        static_cast<std::uint64_t>(buffer.timestamp.tv_usec) * 1000u;
+    Frame frame;
+    frame.width = static_cast<int>(width_);
+    frame.height = static_cast<int>(height_);
+    frame.format = frame_format_of(settings_.pixel_format);
+    frame.stride_bytes = stride_bytes_;
+    frame.bytes = {static_cast<const std::uint8_t*>(buffers_[buffer.index].start),
+                   buffer.bytesused};
+    // Drivers stamp with CLOCK_MONOTONIC; the topic carries CLOCK_REALTIME.
+    const std::uint64_t age_ns = monotonic_ns() - std::min(monotonic_ns(), captured_ns);
+    frame.stamp_ns = bus::realtime_ns() - age_ns;
+    return frame;
+  }
+
+  void close() noexcept override {
+    if (fd_ < 0) return;
+    if (streaming_) {
+      v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+      v4l2_ioctl(fd_, VIDIOC_STREAMOFF, &type);
+    }
+    for (const auto& mapped : buffers_) v4l2_munmap(mapped.start, mapped.length);
+    buffers_.clear();
+    v4l2_close(fd_);
+    fd_ = -1;
+    streaming_ = false;
+    dequeued_ = -1;
+  }
+
+ private:
+  struct Mapped {
+    void* start;
+    std::size_t length;
+  };
+
+  [[noreturn]] void fail(std::string_view call) const {
+    throw DeviceError(
+        fmt::format("v4l2 {}: {} failed: {}", settings_.device, call, std::strerror(errno)));
+  }
+
+  void control(unsigned long request, void* argument, std::string_view name) const {
+    int result = 0;
+    do {
+      result = v4l2_ioctl(fd_, request, argument);
+    } while (result < 0 && errno == EINTR);
+    if (result < 0) fail(name);
+  }
+
+  static v4l2_buffer make_buffer(std::uint32_t index) {
+    v4l2_buffer buffer{};
+    buffer.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    buffer.memory = V4L2_MEMORY_MMAP;
+    buffer.index = index;
+    return buffer;
+  }
+
+  void configure() {
+    // For MJPEG we ask libv4l2 for planar YUV420: it decodes the camera's JPEG frames itself
+    // and we track on the Y plane.
+    const std::uint32_t wanted = settings_.pixel_format == PixelFormat::yuyv ? V4L2_PIX_FMT_YUYV
+                                 : settings_.pixel_format == PixelFormat::grey
+                                     ? V4L2_PIX_FMT_GREY
+                                     : V4L2_PIX_FMT_YUV420;
+    v4l2_format format{};
+    format.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    format.fmt.pix.width = static_cast<std::uint32_t>(settings_.width);
+    format.fmt.pix.height = static_cast<std::uint32_t>(settings_.height);
+    format.fmt.pix.pixelformat = wanted;
+    format.fmt.pix.field = V4L2_FIELD_NONE;
+    control(VIDIOC_S_FMT, &format, "VIDIOC_S_FMT");
+    if (format.fmt.pix.pixelformat != wanted)
+      throw DeviceError(fmt::format(
+          "v4l2 {}: the camera cannot give pixel_format = \"{}\" (it offers {}); set one it "
+          "lists in `v4l2-ctl -d {} --list-formats-ext`",
+          settings_.device, format_name(settings_.pixel_format), fourcc(format.fmt.pix.pixelformat),
+          settings_.device));
+    if (format.fmt.pix.width != static_cast<std::uint32_t>(settings_.width) ||
+        format.fmt.pix.height != static_cast<std::uint32_t>(settings_.height))
+      throw DeviceError(fmt::format(
+          "v4l2 {}: the camera gives {}x{}, not width = {}, height = {}; set a size it lists in "
+          "`v4l2-ctl -d {} --list-formats-ext`",
+          settings_.device, format.fmt.pix.width, format.fmt.pix.height, settings_.width,
+          settings_.height, settings_.device));
+    width_ = format.fmt.pix.width;
+    height_ = format.fmt.pix.height;
+    stride_bytes_ = format.fmt.pix.bytesperline != 0
+                        ? format.fmt.pix.bytesperline
+                        : width_ * (settings_.pixel_format == PixelFormat::yuyv ? 2 : 1);
+
+    v4l2_streamparm rate{};
+    rate.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    rate.parm.capture.timeperframe.numerator = 1000;
+    rate.parm.capture.timeperframe.denominator =
+        static_cast<std::uint32_t>(std::lround(settings_.fps * 1000));
+    // Some drivers have no frame-rate control; then the camera's own rate is what we get.
+    if (v4l2_ioctl(fd_, VIDIOC_S_PARM, &rate) == 0 &&
+        rate.parm.capture.timeperframe.numerator != 0) {
+      const double fps = static_cast<double>(rate.parm.capture.timeperframe.denominator) /
+                         rate.parm.capture.timeperframe.numerator;
+      if (std::abs(fps - settings_.fps) > 0.01 * settings_.fps)
+        throw DeviceError(fmt::format(
+            "v4l2 {}: the camera runs at {:.3g} fps, not fps = {}; set a rate it lists in "
+            "`v4l2-ctl -d {} --list-formats-ext`",
+            settings_.device, fps, settings_.fps, settings_.device));
+    }
+  }
+
+  void start() {
+    v4l2_requestbuffers request{};
+    request.count = 4;
+    request.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    request.memory = V4L2_MEMORY_MMAP;
+    control(VIDIOC_REQBUFS, &request, "VIDIOC_REQBUFS");
+    if (request.count == 0)
+      throw DeviceError(
+          fmt::format("v4l2 {}: the camera gave no capture buffers (is another "
+                      "program streaming from it?)",
+                      settings_.device));
+    for (std::uint32_t index = 0; index < request.count; ++index) {
+      v4l2_buffer buffer = make_buffer(index);
+      control(VIDIOC_QUERYBUF, &buffer, "VIDIOC_QUERYBUF");
+      void* start = v4l2_mmap(nullptr, buffer.length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_,
+                              buffer.m.offset);
+      if (start == MAP_FAILED) fail("mmap");
+      buffers_.push_back({start, buffer.length});
+    }
+    for (std::uint32_t index = 0; index < request.count; ++index) {
+      v4l2_buffer buffer = make_buffer(index);
+      control(VIDIOC_QBUF, &buffer, "VIDIOC_QBUF");
+    }
+    v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
+    control(VIDIOC_STREAMON, &type, "VIDIOC_STREAMON");
+    streaming_ = true;
+  }
+
+  CameraSettings settings_;
+  int fd_ = -1;
+  std::vector<Mapped> buffers_;
+  bool streaming_ = false;
+  int dequeued_ = -1;  // the buffer handed out by the last next(), queued again on the next
+  std::uint32_t width_ = 0;
+  std::uint32_t height_ = 0;
+  std::size_t stride_bytes_ = 0;
+};
+
+class SyntheticFrameSource final : public FrameSource {
+ public:
+  SyntheticFrameSource(const SyntheticMarker& marker, double fps) : marker_(marker), fps_(fps) {}
+
+  void open() override {
+    opened_ = std::chrono::steady_clock::now();
+    index_ = 0;
+  }
+
+  std::optional<Frame> next(std::chrono::milliseconds timeout) override {
+    const double t_s = static_cast<double>(index_) / fps_;
+    const auto due = opened_ + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                   std::chrono::duration<double>(t_s));
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    if (due > deadline) {
+      std::this_thread::sleep_until(deadline);
+      return std::nullopt;
+    }
+    std::this_thread::sleep_until(due);
+    Frame frame;
+    frame.width = marker_.width;
+    frame.height = marker_.height;
+    frame.format = marker_.format;
+    frame.stride_bytes = render_synthetic_frame(marker_, t_s, index_, pixels_);
+    frame.bytes = pixels_;
+    frame.stamp_ns = bus::realtime_ns();
+    ++index_;
+    return frame;
+  }
+
+  void close() noexcept override {}
+
+ private:
+  SyntheticMarker marker_;
+  double fps_;
+  std::chrono::steady_clock::time_point opened_;
+  std::uint64_t index_ = 0;
+  std::vector<std::uint8_t> pixels_;
+};
+
+// The synthetic marker a camera's settings mean: in the middle of the region, breathing over
+// a quarter of the region's extent along the axis.
+SyntheticMarker synthetic_marker_for(const CameraSettings& settings) {
+  const RegionOfInterest roi = effective_roi(settings.roi, settings.width, settings.height);
+  SyntheticMarker marker;
+  marker.width = settings.width;
+  marker.height = settings.height;
+  marker.format = frame_format_of(settings.pixel_format);
+  marker.axis = settings.axis;
+  const bool vertical = settings.axis == MarkerAxis::vertical;
+  marker.amplitude_px = (vertical ? roi.height : roi.width) / 4.0;
+  marker.radius_px = std::min(8.0, std::min(roi.width, roi.height) / 8.0);
+  marker.rest_x_px = roi.x + (roi.width - 1) / 2.0 - (vertical ? 0 : marker.amplitude_px / 2);
+  marker.rest_y_px = roi.y + (roi.height - 1) / 2.0 + (vertical ? marker.amplitude_px / 2 : 0);
+  return marker;
+}
+
+}  // namespace
+
+std::optional<PixelFormat> pixel_format_from_name(std::string_view name) {
+  for (std::size_t i = 0; i < std::size(kFormatNames); ++i)
+    if (kFormatNames[i] == name) return static_cast<PixelFormat>(i);
+  return std::nullopt;
+}
+
+std::optional<std::string> camera_settings_problem(const CameraSettings& settings) {
+  if (settings.width <= 0 || settings.height <= 0)
+    return fmt::format("width = {}, height = {}: both must be > 0", settings.width,
+                       settings.height);
+  if (settings.pixel_format == PixelFormat::yuyv && settings.width % 2 != 0)
+    return fmt::format("width = {}: YUYV needs an even width", settings.width);
+  if (!(settings.fps > 0)) return fmt::format("fps = {} must be > 0", settings.fps);
+  if (settings.threshold < 0 || settings.threshold > 254)
+    return fmt::format("threshold = {} must be within 0..254", settings.threshold);
+  if (settings.min_blob_pixels < 1)
+    return fmt::format("min_blob_pixels = {} must be >= 1", settings.min_blob_pixels);
+  const RegionOfInterest& roi = settings.roi;
+  if (roi.width < 0 || roi.height < 0 || roi.x < 0 || roi.y < 0)
+    return fmt::format("roi = {{x = {}, y = {}, width = {}, height = {}}}: no value may be < 0",
+                       roi.x, roi.y, roi.width, roi.height);
+  const RegionOfInterest region = effective_roi(roi, settings.width, settings.height);
+  if (region.x + region.width > settings.width || region.y + region.height > settings.height)
+    return fmt::format(
+        "roi = {{x = {}, y = {}, width = {}, height = {}}} reaches outside the {}x{} image",
+        region.x, region.y, region.width, region.height, settings.width, settings.height);
+  if (region.width < 3 || region.height < 3)
+    return fmt::format("roi is {}x{}: it must be at least 3x3 pixels", region.width, region.height);
+  return std::nullopt;
+}
+
+std::unique_ptr<FrameSource> make_v4l2_frame_source(const CameraSettings& settings) {
+  return std::make_unique<V4l2FrameSource>(settings);
+}
+
+PointPx synthetic_marker_centre(const SyntheticMarker& marker, double t_s) {
+  const double excursion_px =
+      marker.amplitude_px * (1 - std::cos(2 * std::numbers::pi * t_s / marker.period_s)) / 2;
+  if (marker.axis == MarkerAxis::vertical)
+    return {marker.rest_x_px, marker.rest_y_px - excursion_px};
+  return {marker.rest_x_px + excursion_px, marker.rest_y_px};
+}
+
+std::size_t render_synthetic_frame(const SyntheticMarker& marker, double t_s,
+                                   std::uint64_t frame_index, std::vector<std::uint8_t>& pixels) {
+  const auto width = static_cast<std::size_t>(marker.width);
+  const auto height = static_cast<std::size_t>(marker.height);
+  std::size_t step = 1;
+  std::size_t stride = width;
+  std::size_t bytes = width * height;
+  if (marker.format == FrameFormat::yuyv) {
+    step = 2;
+    stride = 2 * width;
+    bytes = stride * height;
+  } else if (marker.format == FrameFormat::yuv420) {
+    bytes = width * height + 2 * ((width + 1) / 2) * ((height + 1) / 2);
+  }
+  pixels.assign(bytes, 128);  // chroma of grey; luma is written below
+
+  std::mt19937_64 random(marker.seed * 0x9E3779B97F4A7C15ull + frame_index);
+  std::normal_distribution<double> noise(0, marker.noise_sigma);
+  const PointPx centre = synthetic_marker_centre(marker, t_s);
+  const double radius = marker.radius_px;
+  constexpr int kSamples = 8;  // per axis, for the coverage of pixels on the disc's rim
+  for (std::size_t y = 0; y < height; ++y) {
+    for (std::size_t x = 0; x < width; ++x) {
+      const double dx = static_cast<double>(x) - centre.x;
+      const double dy = static_cast<double>(y) - centre.y;
+      const double distance = std::sqrt(dx * dx + dy * dy);
+      double coverage = 0;
+      if (distance <= radius - 0.75) {
+        coverage = 1;
+      } else if (distance < radius + 0.75) {
+        // A pixel is the square around its centre; count sub-pixel samples inside the disc.
+        int inside = 0;
+        for (int j = 0; j < kSamples; ++j) {
+          for (int i = 0; i < kSamples; ++i) {
+            const double sx = dx - 0.5 + (i + 0.5) / kSamples;
+            const double sy = dy - 0.5 + (j + 0.5) / kSamples;
+            inside += sx * sx + sy * sy <= radius * radius;
+          }
+        }
+        coverage = static_cast<double>(inside) / (kSamples * kSamples);
+      }
+      const double luma =
+          marker.background + noise(random) + (marker.peak - marker.background) * coverage;
+      pixels[y * stride + x * step] =
+          static_cast<std::uint8_t>(std::clamp(std::lround(luma), 0l, 255l));
+    }
+  }
+  return stride;
+}
+
+std::unique_ptr<FrameSource> make_synthetic_frame_source(const SyntheticMarker& marker,
+                                                         double fps) {
+  return std::make_unique<SyntheticFrameSource>(marker, fps);
+}
+
+MarkerTracker::MarkerTracker(const CameraSettings& settings)
+    : roi_(settings.roi),
+      threshold_(settings.threshold),
+      min_blob_pixels_(settings.min_blob_pixels) {}
+
+MarkerFix MarkerTracker::find(const Frame& frame) {
+  RegionOfInterest roi = effective_roi(roi_, frame.width, frame.height);
+  roi.width = std::min(roi.width, frame.width - roi.x);
+  roi.height = std::min(roi.height, frame.height - roi.y);
+  MarkerFix fix;
+  if (roi.width <= 0 || roi.height <= 0) return fix;
+  const std::size_t step = frame.format == FrameFormat::yuyv ? 2 : 1;
+  const auto luma = [&](int x, int y) -> int {
+    return frame.bytes[static_cast<std::size_t>(roi.y + y) * frame.stride_bytes +
+                       static_cast<std::size_t>(roi.x + x) * step];
+  };
+  const int w = roi.width;
+  const int h = roi.height;
+  labels_.resize(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
+  stack_.reserve(labels_.size());
+
+  // Pass 1: which pixels can be marker, and the background level of the others.
+  double background_sum = 0;
+  std::size_t background_pixels = 0;
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const int value = luma(x, y);
+      const bool bright = value > threshold_;
+      labels_[static_cast<std::size_t>(y * w + x)] = bright ? -1 : 0;
+      if (!bright) {
+        background_sum += value;
+        ++background_pixels;
+      }
+    }
+  }
+  const double background =
+      background_pixels > 0 ? background_sum / static_cast<double>(background_pixels) : threshold_;
+
+  // Pass 2: label 8-connected components; keep the one with the most light above background.
+  std::int32_t best_label = 0;
+  double best_light = -1;
+  int best_pixels = 0;
+  bool best_touches = false;
+  int best_x0 = 0, best_y0 = 0, best_x1 = 0, best_y1 = 0;
+  std::int32_t next_label = 1;
+  for (int start = 0; start < w * h; ++start) {
+    if (labels_[static_cast<std::size_t>(start)] != -1) continue;
+    const std::int32_t label = next_label++;
+    double light = 0;
+    int pixels = 0;
+    bool touches = false;
+    int x0 = w, y0 = h, x1 = -1, y1 = -1;
+    stack_.clear();
+    stack_.push_back(start);
+    labels_[static_cast<std::size_t>(start)] = label;
+    while (!stack_.empty()) {
+      const int at = stack_.back();
+      stack_.pop_back();
+      const int x = at % w;
+      const int y = at / w;
+      light += luma(x, y) - background;
+      ++pixels;
+      touches = touches || x == 0 || y == 0 || x == w - 1 || y == h - 1;
+      x0 = std::min(x0, x);
+      x1 = std::max(x1, x);
+      y0 = std::min(y0, y);
+      y1 = std::max(y1, y);
+      for (int ny = std::max(0, y - 1); ny <= std::min(h - 1, y + 1); ++ny) {
+        for (int nx = std::max(0, x - 1); nx <= std::min(w - 1, x + 1); ++nx) {
+          auto& neighbour = labels_[static_cast<std::size_t>(ny * w + nx)];
+          if (neighbour == -1) {
+            neighbour = label;
+            stack_.push_back(ny * w + nx);
+          }
+        }
+      }
+    }
+    if (light > best_light) {
+      best_label = label;
+      best_light = light;
+      best_pixels = pixels;
+      best_touches = touches;
+      best_x0 = x0;
+      best_y0 = y0;
+      best_x1 = x1;
+      best_y1 = y1;
+    }
+  }
+  fix.blob_pixels = best_pixels;
+  fix.touches_edge = best_touches;
+  if (best_label == 0 || best_pixels < min_blob_pixels_ || best_touches) return fix;
+
+  // Pass 3: centroid over the blob and its one-pixel rim (the rim holds the partly covered
+  // pixels below threshold), weighted by luma above background. The blob does not touch the
+  // region's edge, so its box grown by one pixel stays inside the region.
+  const auto is_best = [&](int x, int y) {
+    return x >= 0 && y >= 0 && x < w && y < h &&
+           labels_[static_cast<std::size_t>(y * w + x)] == best_label;
+  };
+  double weight_sum = 0, x_sum = 0, y_sum = 0;
+  for (int y = best_y0 - 1; y <= best_y1 + 1; ++y) {
+    for (int x = best_x0 - 1; x <= best_x1 + 1; ++x) {
+      bool in = is_best(x, y);
+      if (!in && labels_[static_cast<std::size_t>(y * w + x)] == 0) {
+        for (int ny = y - 1; ny <= y + 1 && !in; ++ny)
+          for (int nx = x - 1; nx <= x + 1 && !in; ++nx) in = is_best(nx, ny);
+      }
+      if (!in) continue;
+      const double weight = std::max(0.0, luma(x, y) - background);
+      weight_sum += weight;
+      x_sum += weight * x;
+      y_sum += weight * y;
+    }
+  }
+  fix.found = weight_sum > 0;
+  if (fix.found) fix.centre = {roi.x + x_sum / weight_sum, roi.y + y_sum / weight_sum};
+  return fix;
+}
+
+V4l2Device::V4l2Device(CameraSettings settings, std::unique_ptr<FrameSource> frames)
+    : settings_(std::move(settings)), frames_(std::move(frames)), tracker_(settings_) {}
+
+void V4l2Device::open() {
+  if (auto problem = camera_settings_problem(settings_))
+    throw DeviceError(fmt::format("{}: {}", describe(), *problem));
+  frames_->open();
+}
+
+std::optional<Reading> V4l2Device::read(std::chrono::milliseconds timeout) {
+  const std::optional<Frame> frame = frames_->next(timeout);
+  if (!frame) return std::nullopt;
+  const MarkerFix fix = tracker_.find(*frame);
+  Reading reading;
+  reading.stamp_ns = frame->stamp_ns;
+  if (fix.found) {
+    reading.raw = last_good_raw_ =
+        settings_.axis == MarkerAxis::vertical ? fix.centre.y : fix.centre.x;
+  } else {
+    reading.raw = last_good_raw_;
+    reading.quality = msg::SurrogateSample::QUALITY_OUT_OF_RANGE;
+  }
+  return reading;
+}
+
+void V4l2Device::close() noexcept {
+  frames_->close();
+}
+
+std::string V4l2Device::describe() const {
+  return fmt::format("v4l2 {} {}x{} {}",
+                     settings_.synthetic ? "synthetic marker" : settings_.device, settings_.width,
+                     settings_.height, format_name(settings_.pixel_format));
+}
+
+std::unique_ptr<Device> make_v4l2_device(const CameraSettings& settings) {
+  auto frames = settings.synthetic
+                    ? make_synthetic_frame_source(synthetic_marker_for(settings), settings.fps)
+                    : make_v4l2_frame_source(settings);
+  return std::make_unique<V4l2Device>(settings, std::move(frames));
+}
+
+}  // namespace tidal::services::spirometry
