@@ -1,0 +1,155 @@
+#include "services/spirometry/devices/modbus.hpp"
+
+#include <fmt/format.h>
+#include <modbus/modbus.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include "msg/surrogate_sample.hpp"
+#include "services/spirometry/devices/paced.hpp"
+
+namespace tidal::services::spirometry {
+
+namespace {
+
+// The 32 bits of a two-register value, high word first whatever the device's order.
+std::uint32_t join(const RegisterSpec& reg, const std::uint16_t* words) {
+  const bool big = reg.word_order == WordOrder::big;
+  return std::uint32_t(words[big ? 0 : 1]) << 16 | words[big ? 1 : 0];
+}
+
+template <typename T>
+T clamp_round(double value) {
+  const double rounded = std::round(value);
+  return T(std::clamp(rounded, double(std::numeric_limits<T>::lowest()),
+                      double(std::numeric_limits<T>::max())));
+}
+
+}  // namespace
+
+double decode_register(const RegisterSpec& reg, const std::uint16_t* words) {
+  switch (reg.type) {
+    case RegisterType::int16:
+      return double(std::int16_t(words[0]));
+    case RegisterType::uint16:
+      return double(words[0]);
+    case RegisterType::int32:
+      return double(std::int32_t(join(reg, words)));
+    case RegisterType::uint32:
+      return double(join(reg, words));
+    case RegisterType::float32: {
+      const std::uint32_t bits = join(reg, words);
+      float value;
+      std::memcpy(&value, &bits, sizeof value);
+      return double(value);
+    }
+  }
+  return 0;
+}
+
+void encode_register(const RegisterSpec& reg, double raw, std::uint16_t* words) {
+  std::uint32_t bits = 0;
+  switch (reg.type) {
+    case RegisterType::int16:
+      words[0] = std::uint16_t(clamp_round<std::int16_t>(raw));
+      return;
+    case RegisterType::uint16:
+      words[0] = clamp_round<std::uint16_t>(raw);
+      return;
+    case RegisterType::int32:
+      bits = std::uint32_t(clamp_round<std::int32_t>(raw));
+      break;
+    case RegisterType::uint32:
+      bits = clamp_round<std::uint32_t>(raw);
+      break;
+    case RegisterType::float32: {
+      const float value = float(raw);
+      std::memcpy(&bits, &value, sizeof bits);
+      break;
+    }
+  }
+  const bool big = reg.word_order == WordOrder::big;
+  words[big ? 0 : 1] = std::uint16_t(bits >> 16);
+  words[big ? 1 : 0] = std::uint16_t(bits & 0xffff);
+}
+
+ModbusDevice::ModbusDevice(const ModbusSettings& settings) : settings_(settings) {}
+
+ModbusDevice::~ModbusDevice() {
+  close();
+}
+
+void ModbusDevice::open() {
+  close();
+  context_ = settings_.tcp
+                 ? modbus_new_tcp(settings_.host.c_str(), settings_.tcp_port)
+                 : modbus_new_rtu(settings_.port.c_str(), settings_.baud, settings_.parity,
+                                  settings_.data_bits, settings_.stop_bits);
+  if (!context_)
+    throw DeviceError(
+        fmt::format("{}: {}: check the [device] settings", describe(), modbus_strerror(errno)));
+  modbus_set_slave(context_, settings_.slave);
+  const int timeout_us = settings_.timeout_ms * 1000;
+  modbus_set_response_timeout(context_, std::uint32_t(timeout_us / 1'000'000),
+                              std::uint32_t(timeout_us % 1'000'000));
+  if (modbus_connect(context_) != 0) {
+    const int error = errno;
+    close();
+    throw DeviceError(
+        fmt::format("{}: cannot connect: {}: {}", describe(), modbus_strerror(error),
+                    settings_.tcp ? "check that the device is on and listens on that host and port"
+                                  : "check that the adapter is plugged in and the port is right"));
+  }
+  next_poll_ = std::chrono::steady_clock::now();
+}
+
+void ModbusDevice::close() noexcept {
+  if (!context_) return;
+  modbus_close(context_);
+  modbus_free(context_);
+  context_ = nullptr;
+}
+
+void ModbusDevice::read_words(const RegisterSpec& reg, std::uint16_t* words) {
+  const int count = reg.function == 3
+                        ? modbus_read_registers(context_, reg.address, reg.words(), words)
+                        : modbus_read_input_registers(context_, reg.address, reg.words(), words);
+  if (count != reg.words())
+    throw DeviceError(fmt::format(
+        "{}: reading {} (function {}, register {}) failed: {}: check the wiring, the slave id "
+        "and the register map",
+        describe(), reg.name, reg.function, reg.address,
+        count < 0 ? modbus_strerror(errno) : "short answer"));
+}
+
+std::optional<Reading> ModbusDevice::read(std::chrono::milliseconds timeout) {
+  if (!context_) throw DeviceError(describe() + ": read before open");
+  if (!wait_until_due(next_poll_, timeout)) return std::nullopt;
+  // A fixed grid of polls; after a slow transaction the next poll is due at once, not in a burst.
+  const auto now = std::chrono::steady_clock::now();
+  next_poll_ = std::max(next_poll_ + period_of(settings_.poll_hz), now);
+  Reading reading;
+  reading.stamp_ns = realtime_ns();
+  std::uint16_t words[2] = {};
+  read_words(settings_.value, words);
+  reading.raw = decode_register(settings_.value, words);
+  if (settings_.status) {
+    read_words(*settings_.status, words);
+    if (decode_register(*settings_.status, words) != 0)
+      reading.quality |= msg::SurrogateSample::QUALITY_DEVICE_ERROR;  // the device says so
+  }
+  return reading;
+}
+
+std::string ModbusDevice::describe() const {
+  if (settings_.tcp)
+    return fmt::format("modbus-tcp {}:{} unit {}", settings_.host, settings_.tcp_port,
+                       settings_.slave);
+  return fmt::format("modbus-rtu {} slave {}", settings_.port, settings_.slave);
+}
+
+}  // namespace tidal::services::spirometry

@@ -1,0 +1,42 @@
+// `modbus-rtu` and `modbus-tcp`: a spirometer read as a Modbus slave through libmodbus, one
+// read per poll (docs/spirometry.md). The register codec is shared with tidal-device-emulator,
+// so the emulator serves exactly what the service decodes.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+
+#include "services/spirometry/config.hpp"
+#include "services/spirometry/device.hpp"
+
+struct _modbus;
+
+namespace tidal::services::spirometry {
+
+// The register words of a value, as they are on the wire (words() of them).
+double decode_register(const RegisterSpec& reg, const std::uint16_t* words);
+// The words that hold `raw` (rounded and clamped to an integer type's range).
+void encode_register(const RegisterSpec& reg, double raw, std::uint16_t* words);
+
+class ModbusDevice : public Device {
+ public:
+  explicit ModbusDevice(const ModbusSettings& settings);
+  ~ModbusDevice() override;
+  void open() override;
+  // Polls at poll_hz: waits for the next poll, then one transaction per register.
+  std::optional<Reading> read(std::chrono::milliseconds timeout) override;
+  void close() noexcept override;
+  std::string describe() const override;
+  std::string source() const override { return settings_.tcp ? "modbus-tcp" : "modbus-rtu"; }
+  Quantity quantity() const override { return settings_.quantity; }
+  double rate_hz() const override { return settings_.poll_hz; }
+
+ private:
+  void read_words(const RegisterSpec& reg, std::uint16_t* words);
+
+  ModbusSettings settings_;
+  _modbus* context_ = nullptr;
+  std::chrono::steady_clock::time_point next_poll_{};
+};
+
+}  // namespace tidal::services::spirometry

@@ -1,0 +1,122 @@
+#include "services/spirometry/spirometry.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <thread>
+
+#include "services/spirometry/devices/paced.hpp"
+
+namespace tidal::services::spirometry {
+
+namespace {
+using Sample = msg::SurrogateSample;
+constexpr std::uint32_t kRejected = Sample::QUALITY_OUT_OF_RANGE | Sample::QUALITY_DEVICE_ERROR;
+}  // namespace
+
+SpirometryService::SpirometryService(const SpirometryConfig& config, std::unique_ptr<Device> device,
+                                     std::string topic)
+    : config_(config),
+      device_(std::move(device)),
+      surrogate_(std::move(topic)),
+      chain_(config.signal, device_->quantity(), config.calibration),
+      source_(device_->source()),
+      // Two periods without a value make a sample stale; at least 20 ms, for fast devices.
+      read_timeout_(std::max<std::chrono::milliseconds::rep>(
+          20, std::chrono::milliseconds::rep(2000.0 / device_->rate_hz()))),
+      backoff_ms_(config.reconnect.initial_ms) {}
+
+void SpirometryService::enter(State state, const std::string& why) {
+  if (state == state_) return;
+  state_ = state;
+  fmt::print(stderr, "tidal-spirometry: {}\n", why);
+}
+
+void SpirometryService::publish(double volume_ml, double flow_ml_s, double raw,
+                                std::uint32_t quality, std::uint64_t stamp_ns) {
+  bus::Loan<Sample> sample = surrogate_.loan();
+  if (!sample) return;  // every slot borrowed by readers: this sample is lost, not late
+  sample->header.seq = surrogate_.published() + 1;
+  sample->header.stamp_ns = stamp_ns;
+  sample->volume_ml = volume_ml;
+  sample->flow_ml_s = flow_ml_s;
+  sample->raw = std::isfinite(raw) ? raw : 0;
+  sample->quality = quality;
+  sample->source = source_;
+  surrogate_.publish(std::move(sample));
+  ++counters_.published;
+  if ((quality & ~Sample::QUALITY_DRIFT_CORRECTED) == 0) ++counters_.good;
+}
+
+void SpirometryService::publish_held(std::uint32_t quality) {
+  if (have_good_) publish(last_volume_ml_, last_flow_ml_s_, last_raw_, quality, realtime_ns());
+}
+
+void SpirometryService::reconnect_wait(const std::atomic<bool>& stop) {
+  // Flagged samples go on at the device's rate while we wait, so readers see the fault.
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(backoff_ms_);
+  const auto period = period_of(device_->rate_hz());
+  auto next = std::chrono::steady_clock::now();
+  while (!stop.load(std::memory_order_relaxed) && next < until) {
+    publish_held(Sample::QUALITY_DEVICE_ERROR | Sample::QUALITY_STALE);
+    next += period;
+    std::this_thread::sleep_until(std::min(next, until));
+  }
+  backoff_ms_ = std::min(backoff_ms_ * 2, config_.reconnect.max_ms);
+}
+
+void SpirometryService::step() {
+  std::optional<Reading> reading = device_->read(read_timeout_);
+  if (!reading) {
+    ++counters_.stale;
+    enter(State::stale, fmt::format("{}: no value for {} ms: samples flagged stale",
+                                    device_->describe(), read_timeout_.count()));
+    publish_held(Sample::QUALITY_STALE);
+    return;
+  }
+  const Processed out = chain_.add(reading->raw, reading->stamp_ns);
+  const std::uint32_t quality = reading->quality | out.quality;
+  if (quality & kRejected) {
+    ++counters_.out_of_range;
+    enter(State::out_of_range,
+          fmt::format("{}: value {} ml (raw {}) rejected{}: samples hold the last good value",
+                      device_->describe(), out.volume_ml, reading->raw,
+                      reading->quality & kRejected ? " by the device" : ": outside range_ml"));
+    if (have_good_)
+      publish(last_volume_ml_, last_flow_ml_s_, reading->raw, quality, reading->stamp_ns);
+    return;
+  }
+  enter(State::good, device_->describe() + ": values coming");
+  have_good_ = true;
+  last_volume_ml_ = out.volume_ml;
+  last_flow_ml_s_ = out.flow_ml_s;
+  last_raw_ = reading->raw;
+  publish(out.volume_ml, out.flow_ml_s, reading->raw, quality, reading->stamp_ns);
+}
+
+void SpirometryService::run(const std::atomic<bool>& stop) {
+  while (!stop.load(std::memory_order_relaxed)) {
+    try {
+      if (!open_) {
+        device_->open();
+        open_ = true;
+        if (ever_opened_) ++counters_.reconnects;
+        ever_opened_ = true;
+        backoff_ms_ = config_.reconnect.initial_ms;
+        chain_.restart();  // the gap must not count as one long slope
+      }
+      step();
+    } catch (const DeviceError& error) {
+      ++counters_.device_errors;
+      device_->close();
+      open_ = false;
+      enter(State::failed,
+            fmt::format("{}; reconnecting with back-off from {} ms", error.what(), backoff_ms_));
+      reconnect_wait(stop);
+    }
+  }
+  device_->close();
+}
+
+}  // namespace tidal::services::spirometry
