@@ -37,6 +37,7 @@ add_subdirectory(libs/motion)    # field algebra, regression model, phantom
 add_subdirectory(libs/registration)  # variational registration
 add_subdirectory(tools/tidal)    # the `tidal` command
 add_subdirectory(services/model) # tidal-model: surrogate samples to motion fields
+add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to surrogate samples
 add_subdirectory(tests)
 if(TIDAL_BENCH)
   add_subdirectory(bench)
