@@ -104,6 +104,7 @@ void ModbusDevice::open() {
                     settings_.tcp ? "check that the device is on and listens on that host and port"
                                   : "check that the adapter is plugged in and the port is right"));
   }
+  modbus_flush(context_);  // what a faulty answer left in the line must not start the next one
   next_poll_ = std::chrono::steady_clock::now();
 }
 
