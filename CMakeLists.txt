@@ -38,6 +38,7 @@ add_subdirectory(libs/registration)  # variational registration
 add_subdirectory(tools/tidal)    # the `tidal` command
 add_subdirectory(services/model) # tidal-model: surrogate samples to motion fields
 add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to surrogate samples
+add_subdirectory(tools/device_emulator) # tidal-device-emulator: a Modbus breathing device
 add_subdirectory(tests)
 if(TIDAL_BENCH)
   add_subdirectory(bench)
