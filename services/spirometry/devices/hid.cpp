@@ -34,9 +34,16 @@ std::string narrow(const wchar_t* text) {
   return out;
 }
 
+// hidapi's message without its closing full stop, to sit inside ours.
+std::string hidapi_error(hid_device* device) {
+  std::string text = narrow(hid_error(device));
+  while (!text.empty() && (text.back() == '.' || text.back() == ' ')) text.pop_back();
+  return text.empty() ? "no reason given" : text;
+}
+
 void start_hidapi() {
   if (hid_init() != 0)
-    throw DeviceError(fmt::format("hid: hidapi cannot start: {}", narrow(hid_error(nullptr))));
+    throw DeviceError(fmt::format("hid: hidapi cannot start: {}", hidapi_error(nullptr)));
 }
 
 class HidapiTransport final : public HidTransport {
@@ -49,13 +56,18 @@ class HidapiTransport final : public HidTransport {
     device_ = settings_.path.empty() ? hid_open(settings_.vendor_id, settings_.product_id, nullptr)
                                      : hid_open_path(settings_.path.c_str());
     if (device_ == nullptr) {
+      const std::string rule =
+          settings_.vendor_id != 0
+              ? fmt::format(
+                    "SUBSYSTEM==\"hidraw\", ATTRS{{idVendor}}==\"{:04x}\", "
+                    "ATTRS{{idProduct}}==\"{:04x}\", MODE=\"0660\", GROUP=\"plugdev\"",
+                    settings_.vendor_id, settings_.product_id)
+              : std::string("SUBSYSTEM==\"hidraw\", MODE=\"0660\", GROUP=\"plugdev\"");
       throw DeviceError(fmt::format(
-          "hid {}: cannot open ({}). Check that the device is plugged in (tidal-spirometry "
-          "--list-hid lists what hidapi sees, {} now) and that this user may open its "
-          "/dev/hidraw* node (a udev rule such as SUBSYSTEM==\"hidraw\", "
-          "ATTRS{{idVendor}}==\"{:04x}\", MODE=\"0660\", GROUP=\"plugdev\")",
-          device_name(settings_), narrow(hid_error(nullptr)), list_hid_devices().size(),
-          settings_.vendor_id));
+          "hid {}: cannot open ({}). Check that it is plugged in (hidapi sees {} HID devices "
+          "now; `tidal-spirometry --list-hid` lists them) and that this user may open its "
+          "/dev/hidraw* node (a udev rule in /etc/udev/rules.d/: {})",
+          device_name(settings_), hidapi_error(nullptr), list_hid_devices().size(), rule));
     }
   }
 
@@ -65,7 +77,7 @@ class HidapiTransport final : public HidTransport {
         hid_read_timeout(device_, report.data(), report.size(), static_cast<int>(timeout.count()));
     if (count < 0)
       throw DeviceError(fmt::format("hid {}: read failed ({}); reconnecting",
-                                    device_name(settings_), narrow(hid_error(device_))));
+                                    device_name(settings_), hidapi_error(device_)));
     return static_cast<std::size_t>(count);
   }
 

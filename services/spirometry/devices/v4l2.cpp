@@ -13,7 +13,6 @@
 #include <cmath>
 #include <cstring>
 #include <numbers>
-#include <random>
 #include <thread>
 #include <utility>
 
@@ -368,13 +367,34 @@ std::size_t render_synthetic_frame(const SyntheticMarker& marker, double t_s,
   }
   pixels.assign(bytes, 128);  // chroma of grey; luma is written below
 
-  std::mt19937_64 random(marker.seed * 0x9E3779B97F4A7C15ull + frame_index);
-  std::normal_distribution<double> noise(0, marker.noise_sigma);
-  const PointPx centre = synthetic_marker_centre(marker, t_s);
-  const double radius = marker.radius_px;
-  constexpr int kSamples = 8;  // per axis, for the coverage of pixels on the disc's rim
+  // Background noise: a sum of four uniforms (Irwin-Hall) scaled to noise_sigma, from
+  // splitmix64: close enough to Gaussian, bounded at 3.5 sigma, and cheap at 30 fps.
+  std::uint64_t state = marker.seed * 0x9E3779B97F4A7C15ull + frame_index * 0xD1B54A32D192ED03ull;
+  const double noise_scale = marker.noise_sigma * std::sqrt(3.0) / 65536.0;
   for (std::size_t y = 0; y < height; ++y) {
     for (std::size_t x = 0; x < width; ++x) {
+      std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+      z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+      z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+      z ^= z >> 31;
+      const double sum = static_cast<double>((z & 0xffff) + ((z >> 16) & 0xffff) +
+                                             ((z >> 32) & 0xffff) + (z >> 48));
+      const double luma = marker.background + (sum - 2 * 65536.0) * noise_scale;
+      pixels[y * stride + x * step] =
+          static_cast<std::uint8_t>(std::clamp(std::lround(luma), 0l, 255l));
+    }
+  }
+
+  const PointPx centre = synthetic_marker_centre(marker, t_s);
+  const double radius = marker.radius_px;
+  const auto first = [](double at) { return static_cast<long>(std::floor(at)); };
+  const long x0 = std::max(0l, first(centre.x - radius - 1));
+  const long y0 = std::max(0l, first(centre.y - radius - 1));
+  const long x1 = std::min(static_cast<long>(width) - 1, first(centre.x + radius + 2));
+  const long y1 = std::min(static_cast<long>(height) - 1, first(centre.y + radius + 2));
+  constexpr int kSamples = 8;  // per axis, for the coverage of pixels on the disc's rim
+  for (long y = y0; y <= y1; ++y) {
+    for (long x = x0; x <= x1; ++x) {
       const double dx = static_cast<double>(x) - centre.x;
       const double dy = static_cast<double>(y) - centre.y;
       const double distance = std::sqrt(dx * dx + dy * dy);
@@ -393,10 +413,10 @@ std::size_t render_synthetic_frame(const SyntheticMarker& marker, double t_s,
         }
         coverage = static_cast<double>(inside) / (kSamples * kSamples);
       }
-      const double luma =
-          marker.background + noise(random) + (marker.peak - marker.background) * coverage;
-      pixels[y * stride + x * step] =
-          static_cast<std::uint8_t>(std::clamp(std::lround(luma), 0l, 255l));
+      std::uint8_t& pixel =
+          pixels[static_cast<std::size_t>(y) * stride + static_cast<std::size_t>(x) * step];
+      const double luma = pixel + (marker.peak - marker.background) * coverage;
+      pixel = static_cast<std::uint8_t>(std::clamp(std::lround(luma), 0l, 255l));
     }
   }
   return stride;
