@@ -1,0 +1,322 @@
+// The hid backend: decoding of every value type in both byte orders, report ids, short and
+// non-finite reports, recorded files and their errors, and hidapi without a device (this
+// machine has no /dev/hidraw*: the real path is exercised up to its failing open).
+#include "services/spirometry/devices/hid.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <fstream>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "msg/surrogate_sample.hpp"
+#include "support/scratch_folder.hpp"
+
+namespace tidal::services::spirometry {
+namespace {
+
+using namespace std::chrono_literals;
+
+double decode(std::vector<std::uint8_t> bytes, HidValueType type, ByteOrder order) {
+  return decode_hid_value(bytes, type, order);
+}
+
+TEST(HidDecode, EveryTypeInBothByteOrders) {
+  using enum HidValueType;
+  EXPECT_EQ(decode({0x85}, int8, ByteOrder::little), -123);
+  EXPECT_EQ(decode({0x85}, uint8, ByteOrder::big), 133);
+  EXPECT_EQ(decode({0x2c, 0x01}, int16, ByteOrder::little), 300);
+  EXPECT_EQ(decode({0x01, 0x2c}, int16, ByteOrder::big), 300);
+  EXPECT_EQ(decode({0x18, 0xfc}, int16, ByteOrder::little), -1000);
+  EXPECT_EQ(decode({0xfc, 0x18}, int16, ByteOrder::big), -1000);
+  EXPECT_EQ(decode({0x18, 0xfc}, uint16, ByteOrder::little), 64536);
+  EXPECT_EQ(decode({0xfc, 0x18}, uint16, ByteOrder::big), 64536);
+  EXPECT_EQ(decode({0x40, 0xe2, 0x01, 0x00}, int32, ByteOrder::little), 123456);
+  EXPECT_EQ(decode({0x00, 0x01, 0xe2, 0x40}, int32, ByteOrder::big), 123456);
+  EXPECT_EQ(decode({0xc0, 0x1d, 0xfe, 0xff}, int32, ByteOrder::little), -123456);
+  EXPECT_EQ(decode({0xff, 0xfe, 0x1d, 0xc0}, int32, ByteOrder::big), -123456);
+  EXPECT_EQ(decode({0xc0, 0x1d, 0xfe, 0xff}, uint32, ByteOrder::little), 4294843840.0);
+  EXPECT_EQ(decode({0xff, 0xff, 0xff, 0xff}, uint32, ByteOrder::big), 4294967295.0);
+  // 512.25f is 0x44001000.
+  EXPECT_EQ(decode({0x00, 0x10, 0x00, 0x44}, float32, ByteOrder::little), 512.25);
+  EXPECT_EQ(decode({0x44, 0x00, 0x10, 0x00}, float32, ByteOrder::big), 512.25);
+  EXPECT_EQ(decode({0x00, 0x10, 0x00, 0xc4}, float32, ByteOrder::little), -512.25);
+}
+
+TEST(HidDecode, OnlyTheValuesBytesAreRead) {
+  EXPECT_EQ(decode({0x2c, 0x01, 0xff, 0xff}, HidValueType::int16, ByteOrder::little), 300);
+}
+
+TEST(HidSettings, TypeNamesAreTheEnumsNames) {
+  EXPECT_EQ(hid_value_type_from_name("int8"), HidValueType::int8);
+  EXPECT_EQ(hid_value_type_from_name("uint16"), HidValueType::uint16);
+  EXPECT_EQ(hid_value_type_from_name("float32"), HidValueType::float32);
+  EXPECT_EQ(hid_value_type_from_name("float"), std::nullopt);
+  EXPECT_EQ(hid_value_type_from_name("Int16"), std::nullopt);
+  EXPECT_EQ(hid_value_bytes(HidValueType::uint8), 1u);
+  EXPECT_EQ(hid_value_bytes(HidValueType::int16), 2u);
+  EXPECT_EQ(hid_value_bytes(HidValueType::float32), 4u);
+}
+
+TEST(HidSettings, DefaultsAreValid) {
+  EXPECT_EQ(hid_settings_problem(HidSettings{}), std::nullopt);
+}
+
+TEST(HidSettings, ProblemsNameTheSetting) {
+  HidSettings settings;
+  settings.byte_offset = 62;
+  settings.type = HidValueType::int32;
+  auto problem = hid_settings_problem(settings);
+  ASSERT_TRUE(problem);
+  EXPECT_NE(problem->find("byte_offset = 62"), std::string::npos) << *problem;
+  EXPECT_NE(problem->find("report_size = 64"), std::string::npos) << *problem;
+
+  settings = {};
+  settings.report_id = 3;
+  settings.byte_offset = 0;
+  problem = hid_settings_problem(settings);
+  ASSERT_TRUE(problem);
+  EXPECT_NE(problem->find("report id"), std::string::npos) << *problem;
+
+  settings = {};
+  settings.rate_hz = 0;
+  problem = hid_settings_problem(settings);
+  ASSERT_TRUE(problem);
+  EXPECT_NE(problem->find("rate_hz"), std::string::npos) << *problem;
+}
+
+class HidRecording : public testing::ScratchFolder {
+ protected:
+  std::filesystem::path write(const std::string& name, const std::string& text) {
+    std::ofstream(file(name)) << text;
+    return file(name);
+  }
+
+  // A device that numbers its reports: report 1 carries an int16 volume at bytes 1..2,
+  // report 2 (a battery level, say) must never be taken for it.
+  HidSettings numbered(const std::filesystem::path& recording) {
+    HidSettings settings;
+    settings.vendor_id = 0x16c0;
+    settings.product_id = 0x0486;
+    settings.report_id = 1;
+    settings.byte_offset = 1;
+    settings.type = HidValueType::int16;
+    settings.recording = recording;
+    return settings;
+  }
+};
+
+TEST_F(HidRecording, ReplaysValuesAndSkipsOtherReportIds) {
+  auto device = make_hid_device(numbered(write("spirometer.hex",
+                                               "# offset_ms  report\n"
+                                               "0.0  01 2c 01 00\n"
+                                               "0.0  02 63 00 00   # battery 99 %\n"
+                                               "\n"
+                                               "0.5  01f4010000\n"
+                                               "1.0  01 18 fc 00\n")));
+  device->open();
+  std::vector<double> values;
+  while (auto reading = device->read(50ms)) {
+    EXPECT_EQ(reading->quality, 0u);
+    EXPECT_GT(reading->stamp_ns, 0u);
+    values.push_back(reading->raw);
+  }
+  EXPECT_EQ(values, (std::vector<double>{300, 500, -1000}));
+  device->close();
+
+  // Opening again starts the recording again.
+  device->open();
+  auto first = device->read(50ms);
+  ASSERT_TRUE(first);
+  EXPECT_EQ(first->raw, 300);
+}
+
+TEST_F(HidRecording, UnnumberedReportsStartWithData) {
+  HidSettings settings;
+  settings.report_id = 0;
+  settings.byte_offset = 0;
+  settings.type = HidValueType::float32;
+  settings.byte_order = ByteOrder::big;
+  settings.quantity = Quantity::flow;
+  settings.recording = write("flow.hex", "0 44001000\n0 c4001000\n");
+  auto device = make_hid_device(settings);
+  EXPECT_EQ(device->quantity(), Quantity::flow);
+  device->open();
+  EXPECT_EQ(device->read(50ms)->raw, 512.25);
+  EXPECT_EQ(device->read(50ms)->raw, -512.25);
+  EXPECT_EQ(device->read(10ms), std::nullopt);
+}
+
+TEST_F(HidRecording, ReportsComeAtTheirRecordedTimeNotEarlier) {
+  auto device = make_hid_device(numbered(write("slow.hex", "0 01 01 00\n600000 01 02 00\n")));
+  device->open();
+  EXPECT_EQ(device->read(50ms)->raw, 1);
+  EXPECT_EQ(device->read(10ms), std::nullopt);  // the next one is ten minutes away
+}
+
+TEST_F(HidRecording, OnlyOtherReportIdsWithinTheTimeoutIsNothing) {
+  auto device = make_hid_device(numbered(write("battery.hex", "0 02 63 00\n0 03 00 00\n")));
+  device->open();
+  EXPECT_EQ(device->read(20ms), std::nullopt);
+}
+
+TEST_F(HidRecording, ShortReportIsADeviceErrorGivingBothLengths) {
+  auto device = make_hid_device(numbered(write("short.hex", "0 01 2c\n")));
+  device->open();
+  try {
+    device->read(50ms);
+    FAIL() << "a short report was decoded";
+  } catch (const DeviceError& error) {
+    const std::string what = error.what();
+    EXPECT_NE(what.find("hid 16c0:0486 report 1"), std::string::npos) << what;
+    EXPECT_NE(what.find("2 bytes"), std::string::npos) << what;
+    EXPECT_NE(what.find("bytes 1..2"), std::string::npos) << what;
+    EXPECT_NE(what.find("byte_offset"), std::string::npos) << what;
+  }
+}
+
+TEST_F(HidRecording, NonFiniteFloatIsFlaggedWithTheLastGoodValue) {
+  HidSettings settings = numbered(write("nan.hex",
+                                        "0 01 00 10 00 44\n"     // 512.25
+                                        "0 01 00 00 c0 7f\n"     // NaN
+                                        "0 01 00 00 80 7f\n"     // +inf
+                                        "0 01 00 00 80 3f\n"));  // 1.0
+  settings.type = HidValueType::float32;
+  auto device = make_hid_device(settings);
+  device->open();
+  auto reading = device->read(50ms);
+  EXPECT_EQ(reading->raw, 512.25);
+  EXPECT_EQ(reading->quality, 0u);
+  for (int i = 0; i < 2; ++i) {
+    reading = device->read(50ms);
+    EXPECT_EQ(reading->raw, 512.25);
+    EXPECT_EQ(reading->quality, msg::SurrogateSample::QUALITY_OUT_OF_RANGE);
+  }
+  reading = device->read(50ms);
+  EXPECT_EQ(reading->raw, 1.0);
+  EXPECT_EQ(reading->quality, 0u);
+}
+
+TEST_F(HidRecording, NonFiniteBeforeAnyGoodValueIsFlaggedZero) {
+  HidSettings settings = numbered(write("nan.hex", "0 01 00 00 c0 7f\n"));
+  settings.type = HidValueType::float32;
+  auto device = make_hid_device(settings);
+  device->open();
+  auto reading = device->read(50ms);
+  EXPECT_EQ(reading->raw, 0);
+  EXPECT_EQ(reading->quality, msg::SurrogateSample::QUALITY_OUT_OF_RANGE);
+}
+
+TEST_F(HidRecording, ReportLongerThanReportSizeIsCutLikeHidapi) {
+  HidSettings settings = numbered(write("long.hex", "0 01 2c 01 00 00 00 00 00 ff\n"));
+  settings.report_size_bytes = 3;
+  auto device = make_hid_device(settings);
+  device->open();
+  EXPECT_EQ(device->read(50ms)->raw, 300);
+}
+
+TEST_F(HidRecording, BadFilesNameFileAndLine) {
+  const auto expect_error = [&](const std::string& text, const std::string& where,
+                                const std::string& what) {
+    auto path = write("bad.hex", text);
+    auto device = make_hid_device(numbered(path));
+    try {
+      device->open();
+      FAIL() << "accepted: " << text;
+    } catch (const DeviceError& error) {
+      const std::string message = error.what();
+      EXPECT_NE(message.find(path.string() + ":" + where), std::string::npos) << message;
+      EXPECT_NE(message.find(what), std::string::npos) << message;
+    }
+  };
+  expect_error("0 01 2c 01\n5 01 2g 01\n", "2:", "`g` is not a hex digit");
+  expect_error("0 01 2c 0\n", "1:", "two digits");
+  expect_error("0 012 c01\n", "1:", "two digits");
+  expect_error("# header\nabc 01 2c 01\n", "2:", "`abc` is not a time");
+  expect_error("10 01 2c 01\n5 01 2c 01\n", "2:", "backwards");
+  expect_error("0\n", "1:", "no report bytes");
+  expect_error("-1 01\n", "1:", ">= 0");
+}
+
+TEST_F(HidRecording, MissingOrEmptyFileSaysSo) {
+  auto device = make_hid_device(numbered(file("absent.hex")));
+  try {
+    device->open();
+    FAIL();
+  } catch (const DeviceError& error) {
+    EXPECT_NE(std::string(error.what()).find("absent.hex: cannot open"), std::string::npos)
+        << error.what();
+  }
+  device = make_hid_device(numbered(write("empty.hex", "# nothing recorded\n")));
+  EXPECT_THROW(device->open(), DeviceError);
+}
+
+TEST_F(HidRecording, OpenChecksSettingsFirst) {
+  HidSettings settings = numbered(write("fine.hex", "0 01 2c 01\n"));
+  settings.byte_offset = 64;
+  auto device = make_hid_device(settings);
+  try {
+    device->open();
+    FAIL();
+  } catch (const DeviceError& error) {
+    EXPECT_NE(std::string(error.what()).find("byte_offset = 64"), std::string::npos)
+        << error.what();
+  }
+}
+
+TEST(HidDevice, DescribesItselfForMessages) {
+  HidSettings settings;
+  settings.vendor_id = 0x16c0;
+  settings.product_id = 0x0486;
+  settings.report_id = 1;
+  auto device = make_hid_device(settings);
+  EXPECT_EQ(device->describe(), "hid 16c0:0486 report 1");
+  EXPECT_EQ(device->source(), "hid");
+  EXPECT_EQ(device->rate_hz(), 50);
+  settings.path = "/dev/hidraw7";
+  settings.report_id = 0;
+  settings.recording = "lab.hex";
+  EXPECT_EQ(make_hid_device(settings)->describe(), "hid /dev/hidraw7 (recording lab.hex)");
+}
+
+// Needs: no HID device 16c0:0486 attached (true on the build machines: no /dev/hidraw*).
+TEST(HidDevice, WithoutTheDeviceOpenSaysWhatToCheck) {
+  HidSettings settings;
+  settings.vendor_id = 0x16c0;
+  settings.product_id = 0x0486;
+  settings.report_id = 1;
+  auto device = make_hid_device(settings);
+  try {
+    device->open();
+    GTEST_SKIP() << "a 16c0:0486 HID device is attached here";
+  } catch (const DeviceError& error) {
+    const std::string what = error.what();
+    EXPECT_NE(what.find("hid 16c0:0486: cannot open"), std::string::npos) << what;
+    EXPECT_NE(what.find("--list-hid"), std::string::npos) << what;
+    EXPECT_NE(what.find("udev"), std::string::npos) << what;
+  }
+}
+
+TEST(HidDevice, WithoutThePathOpenNamesThePath) {
+  HidSettings settings;
+  settings.path = "/dev/hidraw-tidal-test-absent";
+  auto device = make_hid_device(settings);
+  try {
+    device->open();
+    FAIL() << "opened " << settings.path;
+  } catch (const DeviceError& error) {
+    EXPECT_NE(std::string(error.what()).find("hid /dev/hidraw-tidal-test-absent: cannot open"),
+              std::string::npos)
+        << error.what();
+  }
+}
+
+TEST(HidDevice, ListingWorksWithoutDevices) {
+  for (const HidDeviceInfo& info : list_hid_devices()) EXPECT_FALSE(info.path.empty());
+}
+
+}  // namespace
+}  // namespace tidal::services::spirometry
