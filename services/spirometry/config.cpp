@@ -102,6 +102,20 @@ class Section {
     if (!(min < max)) fail(key, fmt::format("is [{}, {}]: min must be below max", min, max));
     return {min, max};
   }
+  // An array of integers, each in [min, max].
+  std::vector<std::int64_t> integers(std::string_view key, std::size_t count, std::int64_t min,
+                                     std::int64_t max, std::string_view example) const {
+    const toml::array* array = table_.get(key)->as_array();
+    std::vector<std::int64_t> values;
+    if (array && array->size() == count)
+      for (const toml::node& element : *array)
+        if (element.is_integer() && *element.value<std::int64_t>() >= min &&
+            *element.value<std::int64_t>() <= max)
+          values.push_back(*element.value<std::int64_t>());
+    if (values.size() != count)
+      fail(key, fmt::format("must be {} integers {} … {}, e.g. {}", count, min, max, example));
+    return values;
+  }
   const toml::table* table(std::string_view key) const {
     const toml::node* node = table_.get(key);
     if (!node) return nullptr;
@@ -239,6 +253,79 @@ FileSettings parse_file(const std::filesystem::path& file, const Section& device
   return settings;
 }
 
+Calibration parse_calibration(const Section& device) {
+  Calibration calibration;
+  calibration.scale = device.number("scale", 1.0, -1e12, 1e12);
+  if (calibration.scale == 0) device.fail("scale", "is 0: every value would read 0 ml");
+  calibration.offset = device.number("offset", 0.0, -1e12, 1e12);
+  return calibration;
+}
+
+Quantity parse_quantity(const Section& device) {
+  return device.choice("quantity", "volume", {"volume", "flow"}) == "volume" ? Quantity::volume
+                                                                             : Quantity::flow;
+}
+
+HidSettings parse_hid(const std::filesystem::path& file, const Section& device) {
+  HidSettings hid;
+  hid.vendor_id = std::uint16_t(device.integer("vendor_id", 0, 0, 0xffff));
+  hid.product_id = std::uint16_t(device.integer("product_id", 0, 0, 0xffff));
+  hid.path = device.text("path", "");
+  if (device.has("recording")) {
+    hid.recording = file.parent_path() / device.text("recording", "");
+    std::error_code error;
+    if (!std::filesystem::is_regular_file(hid.recording, error))
+      device.fail("recording", fmt::format("names {}, which is not a file: give a recorded "
+                                           "report file (relative to {})",
+                                           hid.recording.string(), file.parent_path().string()));
+  }
+  if (hid.path.empty() && hid.recording.empty() && (hid.vendor_id == 0 || hid.product_id == 0))
+    device.fail_table(
+        "names no device: give path = \"/dev/hidrawN\", or vendor_id and product_id "
+        "(e.g. vendor_id = 0x16c0, product_id = 0x0486), or recording = \"FILE\"");
+  hid.report_id = std::uint8_t(device.integer("report_id", hid.report_id, 0, 255));
+  hid.byte_offset =
+      std::size_t(device.integer("byte_offset", std::int64_t(hid.byte_offset), 0, 4095));
+  const std::string type = device.choice(
+      "type", "int16", {"int8", "uint8", "int16", "uint16", "int32", "uint32", "float32"});
+  hid.type = *hid_value_type_from_name(type);
+  hid.byte_order = device.choice("byte_order", "little", {"little", "big"}) == "little"
+                       ? ByteOrder::little
+                       : ByteOrder::big;
+  hid.report_size_bytes = std::size_t(
+      device.integer("report_size_bytes", std::int64_t(hid.report_size_bytes), 1, 4096));
+  hid.quantity = parse_quantity(device);
+  hid.rate_hz = device.number("rate_hz", hid.rate_hz, 0.1, 10'000);
+  if (const std::optional<std::string> problem = hid_settings_problem(hid))
+    device.fail_table(*problem);
+  return hid;
+}
+
+CameraSettings parse_v4l2(const Section& device) {
+  CameraSettings camera;
+  camera.device = device.text("device", camera.device);
+  camera.width = int(device.integer("width", camera.width, 1, 16384));
+  camera.height = int(device.integer("height", camera.height, 1, 16384));
+  camera.pixel_format =
+      *pixel_format_from_name(device.choice("pixel_format", "yuyv", {"yuyv", "mjpeg", "grey"}));
+  camera.fps = device.number("fps", camera.fps, 0.1, 1000);
+  if (device.has("roi")) {
+    const std::vector<std::int64_t> roi =
+        device.integers("roi", 4, 0, 16384, "[x, y, width, height] = [200, 100, 240, 200]");
+    camera.roi = {int(roi[0]), int(roi[1]), int(roi[2]), int(roi[3])};
+  }
+  camera.threshold = int(device.integer("threshold", camera.threshold, 0, 254));
+  camera.min_blob_pixels = int(
+      device.integer("min_blob_pixels", camera.min_blob_pixels, 1, std::int64_t(16384) * 16384));
+  camera.axis = device.choice("axis", "vertical", {"vertical", "horizontal"}) == "vertical"
+                    ? MarkerAxis::vertical
+                    : MarkerAxis::horizontal;
+  camera.synthetic = device.boolean("synthetic", camera.synthetic);
+  if (const std::optional<std::string> problem = camera_settings_problem(camera))
+    device.fail_table(*problem);
+  return camera;
+}
+
 SignalSettings parse_signal(const Section& s) {
   SignalSettings signal;
   signal.derivative_window =
@@ -280,14 +367,15 @@ SpirometryConfig load_config(const std::filesystem::path& file) {
   if (!device_table)
     throw ConfigError(
         fmt::format("{}: no [device] table: add one with backend = \"modbus-rtu\", "
-                    "\"modbus-tcp\", \"sim\" or \"file\" (docs/spirometry.md)",
+                    "\"modbus-tcp\", \"hid\", \"v4l2\", \"sim\" or \"file\" (docs/spirometry.md)",
                     file.string()));
   {
     // The backend decides which keys [device] may hold: read it first.
     const toml::node* backend = device_table->get("backend");
     if (!backend || !backend->is_string())
       throw ConfigError(fmt::format(
-          "{}: [device] key \"backend\" is {}: give one of modbus-rtu, modbus-tcp, sim, file",
+          "{}: [device] key \"backend\" is {}: give one of modbus-rtu, modbus-tcp, sim, file, hid, "
+          "v4l2",
           where(file, backend ? backend->source() : device_table->source()),
           backend ? "not a string" : "missing"));
     config.backend = std::string(*backend->value<std::string_view>());
@@ -309,9 +397,23 @@ SpirometryConfig load_config(const std::filesystem::path& file) {
   } else if (config.backend == "file") {
     config.device =
         parse_file(file, Section(file, *device_table, "device", {"backend", "path", "loop"}));
+  } else if (config.backend == "hid") {
+    const Section device(
+        file, *device_table, "device",
+        {"backend", "vendor_id", "product_id", "path", "recording", "report_id", "byte_offset",
+         "type", "byte_order", "report_size_bytes", "quantity", "rate_hz", "scale", "offset"});
+    config.device = parse_hid(file, device);
+    config.calibration = parse_calibration(device);
+  } else if (config.backend == "v4l2") {
+    const Section device(file, *device_table, "device",
+                         {"backend", "device", "width", "height", "pixel_format", "fps", "roi",
+                          "threshold", "min_blob_pixels", "axis", "synthetic", "scale", "offset"});
+    config.device = parse_v4l2(device);
+    config.calibration = parse_calibration(device);
   } else {
     throw ConfigError(fmt::format(
-        "{}: [device] key \"backend\" is \"{}\": give one of modbus-rtu, modbus-tcp, sim, file",
+        "{}: [device] key \"backend\" is \"{}\": give one of modbus-rtu, modbus-tcp, sim, file, "
+        "hid, v4l2",
         where(file, device_table->get("backend")->source()), config.backend));
   }
   if (const toml::table* signal = top.table("signal"))
@@ -335,6 +437,9 @@ std::unique_ptr<Device> make_device(const SpirometryConfig& config) {
     return std::make_unique<ModbusDevice>(*modbus);
   if (const auto* sim = std::get_if<SimSettings>(&config.device))
     return std::make_unique<SimDevice>(*sim);
+  if (const auto* hid = std::get_if<HidSettings>(&config.device)) return make_hid_device(*hid);
+  if (const auto* camera = std::get_if<CameraSettings>(&config.device))
+    return make_v4l2_device(*camera);
   return std::make_unique<FileDevice>(std::get<FileSettings>(config.device));
 }
 

@@ -11,6 +11,8 @@
 #include <variant>
 
 #include "services/spirometry/device.hpp"
+#include "services/spirometry/devices/hid.hpp"
+#include "services/spirometry/devices/v4l2.hpp"
 #include "services/spirometry/signal.hpp"
 
 namespace tidal::services::spirometry {
@@ -77,9 +79,11 @@ struct ReconnectSettings {
 
 struct SpirometryConfig {
   std::filesystem::path file;  // where it was read from, for messages
-  std::string backend;         // modbus-rtu, modbus-tcp, sim, file
-  std::variant<ModbusSettings, SimSettings, FileSettings> device;
-  Calibration calibration;  // raw to ml or ml/s: the register's for Modbus, identity else
+  std::string backend;         // modbus-rtu, modbus-tcp, sim, file, hid, v4l2
+  std::variant<ModbusSettings, SimSettings, FileSettings, HidSettings, CameraSettings> device;
+  // raw to ml or ml/s: the register's for Modbus, [device] scale and offset for hid and v4l2,
+  // identity for sim and file (already in ml).
+  Calibration calibration;
   SignalSettings signal;
   ReconnectSettings reconnect;
 };
