@@ -280,6 +280,10 @@ TEST(HidDevice, DescribesItselfForMessages) {
   settings.report_id = 0;
   settings.recording = "lab.hex";
   EXPECT_EQ(make_hid_device(settings)->describe(), "hid /dev/hidraw7 (recording lab.hex)");
+  settings.path.clear();
+  settings.vendor_id = settings.product_id = 0;
+  settings.report_id = 2;
+  EXPECT_EQ(make_hid_device(settings)->describe(), "hid report 2 (recording lab.hex)");
 }
 
 // Needs: no HID device 16c0:0486 attached (true on the build machines: no /dev/hidraw*).
@@ -288,6 +292,7 @@ TEST(HidDevice, WithoutTheDeviceOpenSaysWhatToCheck) {
   settings.vendor_id = 0x16c0;
   settings.product_id = 0x0486;
   settings.report_id = 1;
+  settings.byte_offset = 1;
   auto device = make_hid_device(settings);
   try {
     device->open();

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <iterator>
 #include <string>
 #include <vector>
 
@@ -346,6 +347,27 @@ TEST(V4l2Device, WithoutTheCameraOpenSaysWhatToCheck) {
     EXPECT_NE(what.find("v4l2-ctl --list-devices"), std::string::npos) << what;
     EXPECT_NE(what.find("group video"), std::string::npos) << what;
   }
+}
+
+std::size_t open_descriptors() {
+  return static_cast<std::size_t>(std::distance(
+      std::filesystem::directory_iterator("/proc/self/fd"), std::filesystem::directory_iterator{}));
+}
+
+TEST(V4l2Device, FileThatIsNoCameraSaysSoAndLeavesNothingOpen) {
+  CameraSettings settings;
+  settings.device = "/dev/null";
+  auto device = make_v4l2_device(settings);
+  const std::size_t before = open_descriptors();
+  try {
+    device->open();
+    FAIL() << "opened /dev/null as a camera";
+  } catch (const DeviceError& error) {
+    const std::string what = error.what();
+    EXPECT_NE(what.find("v4l2 /dev/null: is not a V4L2 device"), std::string::npos) << what;
+    EXPECT_NE(what.find("v4l2-ctl --list-devices"), std::string::npos) << what;
+  }
+  EXPECT_EQ(open_descriptors(), before);
 }
 
 // Needs a camera at /dev/video0 (none on the build machines): streams a few frames through

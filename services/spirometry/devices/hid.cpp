@@ -52,6 +52,7 @@ class HidapiTransport final : public HidTransport {
   ~HidapiTransport() override { close(); }
 
   void open() override {
+    close();
     start_hidapi();
     device_ = settings_.path.empty() ? hid_open(settings_.vendor_id, settings_.product_id, nullptr)
                                      : hid_open_path(settings_.path.c_str());
@@ -135,8 +136,8 @@ class RecordedTransport final : public HidTransport {
     std::ifstream in(file_);
     if (!in)
       throw DeviceError(
-          fmt::format("hid recording {}: cannot open it; check the path of "
-                      "`recording` (relative paths are from the working folder)",
+          fmt::format("hid recording {}: cannot open it; check the file named by "
+                      "`recording`",
                       file_.string()));
     std::vector<RecordedReport> reports;
     std::string line;
@@ -312,7 +313,10 @@ void HidDevice::close() noexcept {
 }
 
 std::string HidDevice::describe() const {
-  std::string text = fmt::format("hid {}", device_name(settings_));
+  const bool named =
+      !settings_.path.empty() || settings_.vendor_id != 0 || settings_.product_id != 0;
+  std::string text =
+      named || settings_.recording.empty() ? fmt::format("hid {}", device_name(settings_)) : "hid";
   if (settings_.report_id != 0) text += fmt::format(" report {}", settings_.report_id);
   if (!settings_.recording.empty())
     text += fmt::format(" (recording {})", settings_.recording.string());

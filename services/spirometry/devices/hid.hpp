@@ -40,7 +40,7 @@ struct HidSettings {
   std::uint8_t report_id = 0;
   // Where the value starts, counted from the first byte hidapi returns: the report id is byte 0
   // when report_id != 0.
-  std::size_t byte_offset = 1;
+  std::size_t byte_offset = 0;
   HidValueType type = HidValueType::int16;
   ByteOrder byte_order = ByteOrder::little;
   // The largest report the device sends, report id byte included (64: a full-speed USB

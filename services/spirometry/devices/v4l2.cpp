@@ -5,7 +5,9 @@
 #include <libv4l2.h>
 #include <linux/videodev2.h>
 #include <poll.h>
+#include <sys/ioctl.h>
 #include <sys/mman.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
@@ -66,13 +68,26 @@ class V4l2FrameSource final : public FrameSource {
   ~V4l2FrameSource() override { close(); }
 
   void open() override {
-    fd_ = v4l2_open(settings_.device.c_str(), O_RDWR | O_NONBLOCK);
-    if (fd_ < 0) {
+    close();
+    const int file = ::open(settings_.device.c_str(), O_RDWR | O_NONBLOCK);
+    if (file < 0) {
       throw DeviceError(fmt::format(
           "v4l2 {}: cannot open ({}). Check that the camera is plugged in and the path is "
           "right (`v4l2-ctl --list-devices`), and that this user may open it (usually group "
           "video: `ls -l {}`)",
           settings_.device, std::strerror(errno), settings_.device));
+    }
+    // Asked before libv4l2 takes the file, which would print its own complaint to stderr.
+    try {
+      check_capture_device(file);
+    } catch (...) {
+      ::close(file);
+      throw;
+    }
+    fd_ = v4l2_fd_open(file, 0);
+    if (fd_ < 0) {
+      ::close(file);
+      fail("v4l2_fd_open");
     }
     try {
       configure();
@@ -113,8 +128,13 @@ class V4l2FrameSource final : public FrameSource {
     frame.stride_bytes = stride_bytes_;
     frame.bytes = {static_cast<const std::uint8_t*>(buffers_[buffer.index].start),
                    buffer.bytesused};
-    // Drivers stamp with CLOCK_MONOTONIC; the topic carries CLOCK_REALTIME.
-    const std::uint64_t age_ns = monotonic_ns() - std::min(monotonic_ns(), captured_ns);
+    // The topic carries CLOCK_REALTIME; drivers stamp with CLOCK_MONOTONIC, or with nothing
+    // we can use (then the time of dequeueing is the best we know).
+    const std::uint64_t now_ns = monotonic_ns();
+    const bool monotonic =
+        (buffer.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) == V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC;
+    const std::uint64_t age_ns =
+        monotonic && captured_ns != 0 && captured_ns <= now_ns ? now_ns - captured_ns : 0;
     frame.stamp_ns = bus::realtime_ns() - age_ns;
     return frame;
   }
@@ -158,6 +178,25 @@ class V4l2FrameSource final : public FrameSource {
     buffer.memory = V4L2_MEMORY_MMAP;
     buffer.index = index;
     return buffer;
+  }
+
+  // A file that is not a V4L2 device, or a camera's second node (UVC cameras add a metadata
+  // node that cannot capture), fails here with a message saying so.
+  void check_capture_device(int file) const {
+    v4l2_capability capability{};
+    if (::ioctl(file, VIDIOC_QUERYCAP, &capability) < 0)
+      throw DeviceError(
+          fmt::format("v4l2 {}: is not a V4L2 device ({}); find the camera's node with `v4l2-ctl "
+                      "--list-devices`",
+                      settings_.device, std::strerror(errno)));
+    const std::uint32_t caps = (capability.capabilities & V4L2_CAP_DEVICE_CAPS) != 0
+                                   ? capability.device_caps
+                                   : capability.capabilities;
+    if ((caps & V4L2_CAP_VIDEO_CAPTURE) == 0 || (caps & V4L2_CAP_STREAMING) == 0)
+      throw DeviceError(fmt::format(
+          "v4l2 {}: {} cannot stream video frames (a metadata or output node?); use the "
+          "camera's capture node from `v4l2-ctl --list-devices`",
+          settings_.device, reinterpret_cast<const char*>(capability.card)));
   }
 
   void configure() {
