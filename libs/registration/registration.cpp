@@ -2,11 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 #include <vector>
 
 #include <fmt/format.h>
 
+#include "motion/evaluation.hpp"
 #include "motion/field_algebra.hpp"
 #include "motion/parallel.hpp"
 #include "registration/regularizers.hpp"
@@ -18,6 +20,7 @@ namespace {
 using volume::DisplacementField;
 using volume::Geometry;
 using volume::Image;
+using Mask = volume::Volume<std::uint8_t>;
 
 // Axes shorter than this are not halved again: a coarser grid would hold too little anatomy.
 constexpr int kSmallestHalvedAxis = 16;
@@ -53,6 +56,92 @@ double variance(const Image& image) {
   }
   const double n = double(image.voxels.size());
   return std::max(sum_squares / n - (sum / n) * (sum / n), 1e-12);
+}
+
+// Percentiles of an image's values, for telling intensity scales apart.
+struct ValueRange {
+  float low = 0, high = 0;  // kRangePercentile and 100 − kRangePercentile
+};
+// 1 %: robust to a few hot or cold voxels, and still in the air around a body (−1000 HU).
+constexpr double kRangePercentile = 1.0;
+// Two images whose 1st or 99th percentiles lie further apart than this fraction of the wider
+// range are on different intensity scales (a CT in HU and an image in [0, 1], an MR-like
+// range from 0, a CT stored with an offset). CT phases of one patient differ by a few % here.
+constexpr double kMaxRangeMismatch = 0.3;
+
+ValueRange value_range(const Image& image) {
+  // Every 7th voxel: enough for a percentile, and no pattern of the grid's strides.
+  std::vector<float> values;
+  values.reserve(image.voxels.size() / 7 + 1);
+  for (std::size_t n = 0; n < image.voxels.size(); n += 7) values.push_back(image.voxels[n]);
+  auto at = [&](double percentile) {
+    auto it = values.begin() + std::ptrdiff_t(double(values.size() - 1) * percentile / 100.0);
+    std::nth_element(values.begin(), it, values.end());
+    return *it;
+  };
+  return {at(kRangePercentile), at(100.0 - kRangePercentile)};
+}
+
+void require_same_scale(const Image& fixed, const Image& moving) {
+  const ValueRange f = value_range(fixed), m = value_range(moving);
+  const double wider = std::max(double(f.high) - f.low, double(m.high) - m.low);
+  const double mismatch =
+      std::max(std::abs(double(f.low) - m.low), std::abs(double(f.high) - m.high));
+  if (mismatch > kMaxRangeMismatch * wider)
+    throw RegistrationError(fmt::format(
+        "the images' values lie on different scales: fixed {:.4g} to {:.4g}, moving {:.4g} to "
+        "{:.4g} (1st to 99th percentile), apart by more than {:.0f} % of the wider range; SSD "
+        "and NSSD compare values directly, so give two images of one modality in the same "
+        "units (CT in HU)",
+        f.low, f.high, m.low, m.high, 100 * kMaxRangeMismatch));
+}
+
+// The fixed image's box must lie at least this much inside the moving image's: below it, too
+// little of the fixed image has a counterpart to register to.
+constexpr double kMinOverlap = 0.25;
+
+void require_overlap(const Image& fixed, const Image& moving) {
+  const Geometry& f = fixed.geometry;
+  const Geometry& m = moving.geometry;
+  // About 32 samples along each axis: the fraction to within a few %.
+  const glm::ivec3 stride = glm::max(f.size / 32, glm::ivec3(1));
+  std::size_t inside = 0, total = 0;
+  for (int k = 0; k < f.size.z; k += stride.z)
+    for (int j = 0; j < f.size.y; j += stride.y)
+      for (int i = 0; i < f.size.x; i += stride.x) {
+        const glm::dvec3 ijk = m.to_ijk(f.to_xyz(glm::dvec3(i, j, k)));
+        ++total;
+        if (glm::all(glm::greaterThanEqual(ijk, glm::dvec3(-0.5))) &&
+            glm::all(glm::lessThanEqual(ijk, glm::dvec3(m.size) - 0.5)))
+          ++inside;
+      }
+  const double overlap = double(inside) / double(total);
+  if (overlap < kMinOverlap)
+    throw RegistrationError(fmt::format(
+        "the images hardly overlap: {:.0f} % of the fixed image ({}, origin ({:.1f}, {:.1f}, "
+        "{:.1f}) mm) lies inside the moving image ({}, origin ({:.1f}, {:.1f}, {:.1f}) mm), at "
+        "least {:.0f} % needed; check that both are of the same patient and share a coordinate "
+        "system",
+        100 * overlap, f.describe(), f.origin_mm.x, f.origin_mm.y, f.origin_mm.z, m.describe(),
+        m.origin_mm.x, m.origin_mm.y, m.origin_mm.z, 100 * kMinOverlap));
+}
+
+// A mask the registration uses: on the fixed grid, with something inside, and, for the
+// sliding mask, something outside too (else there is no boundary to slide along).
+void require_mask(const Mask& mask, const Geometry& fixed, const char* what, bool needs_outside) {
+  if (!mask.geometry.same_grid(fixed) || mask.voxels.size() != fixed.voxel_count())
+    throw RegistrationError(
+        fmt::format("the {} mask lies on {}, the fixed image on {}: give it "
+                    "on the fixed image's grid",
+                    what, mask.geometry.describe(), fixed.describe()));
+  const std::size_t inside =
+      std::size_t(std::count_if(mask.voxels.begin(), mask.voxels.end(), [](auto v) { return v; }));
+  if (inside == 0)
+    throw RegistrationError(fmt::format(
+        "the {} mask is empty: no voxel is inside; check the labels it was made from", what));
+  if (needs_outside && inside == mask.voxels.size())
+    throw RegistrationError(fmt::format(
+        "the {} mask covers the whole image: there is no boundary to slide along", what));
 }
 
 // The grid with each axis of at least kSmallestHalvedAxis voxels halved; `factor` says which.
@@ -107,6 +196,25 @@ DisplacementField resampled(const DisplacementField& u, const Geometry& grid, un
   return out;
 }
 
+// The mask on each grid of the pyramid, finest first: a coarse voxel is inside when most of
+// the fine voxels it stands for are (the trilinear sample at its centre, their mean, ≥ ½).
+std::vector<Mask> mask_pyramid(const Mask& mask, const std::vector<Image>& levels) {
+  std::vector<Mask> out{mask};
+  for (std::size_t l = 1; l < levels.size(); ++l) {
+    Image fine(out.back().geometry);
+    std::copy(out.back().voxels.begin(), out.back().voxels.end(), fine.voxels.begin());
+    const Geometry& grid = levels[l].geometry;
+    Mask coarse(grid);
+    for (int k = 0; k < grid.size.z; ++k)
+      for (int j = 0; j < grid.size.y; ++j)
+        for (int i = 0; i < grid.size.x; ++i)
+          coarse.at(i, j, k) =
+              volume::sample_linear(fine, grid.to_xyz(glm::dvec3(i, j, k))) >= 0.5f ? 1 : 0;
+    out.push_back(std::move(coarse));
+  }
+  return out;
+}
+
 // ∂image/∂xyz at a voxel by central differences (one-sided at the border), in mm⁻¹ · value.
 glm::vec3 gradient(const Image& image, int i, int j, int k) {
   const Geometry& g = image.geometry;
@@ -127,6 +235,7 @@ struct Level {
   const Image& fixed;
   const Image& moving;
   double fixed_variance;
+  const Mask* metric_mask;  // where the force acts; null: everywhere
 };
 
 // The force of one iteration, in mm, with the step already applied: u + force lowers D.
@@ -169,6 +278,7 @@ void add_force(const Level& level, const Image& warped, Metric metric, double& s
     for (glm::vec3& f : force.voxels) f *= float(step_mm2);
   }
   for (std::size_t n = 0; n < u.voxels.size(); ++n) {
+    if (level.metric_mask && !level.metric_mask->voxels[n]) continue;
     glm::vec3 f = force.voxels[n];
     const float length = glm::length(f);
     if (length > max_mm) f *= max_mm / length;  // no step further than half a voxel
@@ -176,11 +286,18 @@ void add_force(const Level& level, const Image& warped, Metric metric, double& s
   }
 }
 
-void regularize(DisplacementField& u, const Options& options) {
-  if (options.regularizer == Regularizer::diffusive)
-    diffuse_semi_implicit(u, options.alpha, options.threads);
-  else
-    smooth_gaussian(u, options.alpha, options.threads);
+void regularize(DisplacementField& u, const Options& options, const SlidingBoundary* boundary) {
+  switch (options.regularizer) {
+    case Regularizer::diffusive:
+      diffuse_semi_implicit(u, options.alpha, options.threads);
+      break;
+    case Regularizer::gaussian:
+      smooth_gaussian(u, options.alpha, options.threads);
+      break;
+    case Regularizer::sliding:
+      diffuse_sliding(u, options.alpha, *boundary, options.threads);
+      break;
+  }
 }
 
 }  // namespace
@@ -194,31 +311,55 @@ Metric parse_metric(const std::string& name) {
 Regularizer parse_regularizer(const std::string& name) {
   if (name == "diffusive") return Regularizer::diffusive;
   if (name == "gaussian") return Regularizer::gaussian;
+  if (name == "sliding") return Regularizer::sliding;
   throw std::invalid_argument(
-      fmt::format("unknown regularizer '{}' (diffusive or gaussian)", name));
+      fmt::format("unknown regularizer '{}' (diffusive, gaussian or sliding)", name));
 }
 
 const char* name_of(Metric metric) {
   return metric == Metric::ssd ? "ssd" : "nssd";
 }
 const char* name_of(Regularizer regularizer) {
-  return regularizer == Regularizer::diffusive ? "diffusive" : "gaussian";
+  switch (regularizer) {
+    case Regularizer::diffusive:
+      return "diffusive";
+    case Regularizer::gaussian:
+      return "gaussian";
+    case Regularizer::sliding:
+      return "sliding";
+  }
+  return "?";
 }
 
 double metric_value(Metric metric, const Image& fixed, const Image& warped, unsigned threads) {
-  std::vector<double> partial(motion::chunk_count(fixed.voxels.size(), threads), 0.0);
+  return metric_value(metric, fixed, warped, Mask(), threads);
+}
+
+double metric_value(Metric metric, const Image& fixed, const Image& warped, const Mask& region,
+                    unsigned threads) {
+  const bool masked = !region.voxels.empty();
+  struct Sum {
+    double squares = 0;
+    std::size_t voxels = 0;
+  };
+  std::vector<Sum> partial(motion::chunk_count(fixed.voxels.size(), threads));
   motion::parallel_for_chunks(fixed.voxels.size(), threads,
                               [&](std::size_t chunk, std::size_t begin, std::size_t end) {
-                                double sum = 0;
+                                Sum sum;
                                 for (std::size_t n = begin; n < end; ++n) {
+                                  if (masked && !region.voxels[n]) continue;
                                   const double d = double(fixed.voxels[n]) - warped.voxels[n];
-                                  sum += d * d;
+                                  sum.squares += d * d;
+                                  ++sum.voxels;
                                 }
                                 partial[chunk] = sum;
                               });
-  double total = 0;
-  for (double p : partial) total += p;
-  const double mean = total / double(fixed.voxels.size());
+  Sum total;
+  for (const Sum& p : partial) {
+    total.squares += p.squares;
+    total.voxels += p.voxels;
+  }
+  const double mean = total.squares / double(std::max<std::size_t>(total.voxels, 1));
   return metric == Metric::ssd ? mean : mean / variance(fixed);
 }
 
@@ -230,20 +371,49 @@ Result register_images(const Image& fixed, const Image& moving, const Options& o
     throw RegistrationError(fmt::format(
         "unusable options: alpha {} (≥ 0), levels {} (≥ 1), iterations {} (≥ 0), window {} (≥ 1)",
         options.alpha, options.levels, options.max_iterations, options.stop_window));
+  require_same_scale(fixed, moving);
+  require_overlap(fixed, moving);
+  const bool sliding = options.regularizer == Regularizer::sliding;
+  if (sliding) {
+    if (options.sliding_mask.voxels.empty())
+      throw RegistrationError(
+          "the sliding regulariser needs a sliding mask (the lungs, on the fixed image's grid)");
+    require_mask(options.sliding_mask, fixed.geometry, "sliding", true);
+  }
+  const bool metric_masked = !options.metric_mask.voxels.empty();
+  if (metric_masked) require_mask(options.metric_mask, fixed.geometry, "metric", false);
+
   const unsigned threads = options.threads;
   const std::vector<Image> fixed_levels = pyramid(fixed, options.levels, threads);
   const std::vector<Image> moving_levels = pyramid(moving, int(fixed_levels.size()), threads);
+  const std::vector<Mask> sliding_levels =
+      sliding ? mask_pyramid(options.sliding_mask, fixed_levels) : std::vector<Mask>{};
+  const std::vector<Mask> metric_levels =
+      metric_masked ? mask_pyramid(options.metric_mask, fixed_levels) : std::vector<Mask>{};
 
   Result result;
-  result.metric_before = metric_value(
-      options.metric, fixed,
-      motion::warp_image_extending(moving, DisplacementField(fixed.geometry), threads), threads);
+  result.metric_before =
+      metric_value(options.metric, fixed,
+                   motion::warp_image_extending(moving, DisplacementField(fixed.geometry), threads),
+                   options.metric_mask, threads);
   DisplacementField u;
   const int levels = int(fixed_levels.size());
   for (int l = levels - 1; l >= 0; --l) {
+    const Mask no_mask;
+    const Mask& metric_mask = metric_masked ? metric_levels[l] : no_mask;
     const Level level{fixed_levels[l],
                       moving_levels[std::min<std::size_t>(l, moving_levels.size() - 1)],
-                      variance(fixed_levels[l])};
+                      variance(fixed_levels[l]), metric_masked ? &metric_mask : nullptr};
+    // A coarse level may lose a thin region altogether; it then diffuses plainly.
+    std::optional<SlidingBoundary> boundary;
+    if (sliding) {
+      const Mask& mask = sliding_levels[l];
+      const auto inside = std::count(mask.voxels.begin(), mask.voxels.end(), 1);
+      if (inside > 0 && std::size_t(inside) < mask.voxels.size())
+        boundary = sliding_boundary(motion::signed_distance_mm(mask), threads);
+    }
+    Options level_options = options;
+    if (sliding && !boundary) level_options.regularizer = Regularizer::diffusive;
     u = u.voxels.empty() ? DisplacementField(level.fixed.geometry)
                          : resampled(u, level.fixed.geometry, threads);
     double step_mm2 = 0;
@@ -252,7 +422,7 @@ Result register_images(const Image& fixed, const Image& moving, const Options& o
     // anyway), so the stopping rule costs no extra warp.
     for (int iteration = 0; iteration < options.max_iterations; ++iteration) {
       const Image warped = motion::warp_image_extending(level.moving, u, threads);
-      history.push_back(metric_value(options.metric, level.fixed, warped, threads));
+      history.push_back(metric_value(options.metric, level.fixed, warped, metric_mask, threads));
       if (options.progress)
         options.progress({.level = l,
                           .levels = levels,
@@ -265,13 +435,14 @@ Result register_images(const Image& fixed, const Image& moving, const Options& o
         if (earlier - history.back() <= options.stop_relative * earlier) break;
       }
       add_force(level, warped, options.metric, step_mm2, u, threads);
-      regularize(u, options);
+      regularize(u, level_options, boundary ? &*boundary : nullptr);
       ++result.iterations;
     }
   }
   result.field = std::move(u);
-  result.metric_after = metric_value(
-      options.metric, fixed, motion::warp_image_extending(moving, result.field, threads), threads);
+  result.metric_after = metric_value(options.metric, fixed,
+                                     motion::warp_image_extending(moving, result.field, threads),
+                                     options.metric_mask, threads);
   return result;
 }
 

@@ -7,6 +7,7 @@
 // Any thread may call; nothing is kept between calls. `threads` 0: one per core.
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <stdexcept>
 #include <string>
@@ -16,7 +17,11 @@
 namespace tidal::registration {
 
 // Input registration cannot work with: an unusable grid, voxels that do not fit it, values
-// that are not finite, an image of one voxel or constant intensity (nothing to match).
+// that are not finite, an image of one voxel or constant intensity (nothing to match); two
+// images on different intensity scales (their 1st or 99th percentiles apart by more than 30 %
+// of the wider 1st–99th percentile range: a CT in HU against an image in [0, 1] or an MR-like
+// range); a fixed image of which less than 25 % lies inside the moving image's box; a mask
+// that is empty, not on the fixed grid, or (the sliding mask) covers everything.
 struct RegistrationError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
@@ -29,9 +34,11 @@ enum class Metric {
 enum class Regularizer {
   diffusive,  // semi-implicit diffusion step (AOS)
   gaussian,   // Gaussian smoothing of the field
+  sliding,    // diffusion that lets the field slide along the boundary of Options::sliding_mask
 };
 
-// Parses "ssd" / "nssd" and "diffusive" / "gaussian"; throws std::invalid_argument otherwise.
+// Parses "ssd" / "nssd" and "diffusive" / "gaussian" / "sliding"; throws
+// std::invalid_argument otherwise.
 Metric parse_metric(const std::string& name);
 Regularizer parse_regularizer(const std::string& name);
 const char* name_of(Metric metric);
@@ -55,6 +62,12 @@ struct Options {
   int max_iterations = 500;     // per level; the stopping rule usually ends a level sooner
   int stop_window = 10;         // stop when the metric fell by less than
   double stop_relative = 1e-3;  // this fraction over the last stop_window iterations
+  // For Regularizer::sliding: 1 inside the region whose boundary slides (both lungs), on the
+  // fixed image's grid. Required for sliding, else RegistrationError.
+  volume::Volume<std::uint8_t> sliding_mask;  // == motion::Mask
+  // Where the distance term counts (1), e.g. the body, on the fixed image's grid; empty:
+  // everywhere.
+  volume::Volume<std::uint8_t> metric_mask;
   unsigned threads = 0;
   std::function<void(const Progress&)> progress;  // after every iteration, if set
 };
@@ -71,8 +84,11 @@ struct Result {
 Result register_images(const volume::Image& fixed, const volume::Image& moving,
                        const Options& options = {});
 
-// The distance term between F and an image W on F's grid.
+// The distance term between F and an image W on F's grid; with `region` (on F's grid, not
+// empty) over its voxels alone.
 double metric_value(Metric metric, const volume::Image& fixed, const volume::Image& warped,
                     unsigned threads = 0);
+double metric_value(Metric metric, const volume::Image& fixed, const volume::Image& warped,
+                    const volume::Volume<std::uint8_t>& region, unsigned threads = 0);
 
 }  // namespace tidal::registration

@@ -41,26 +41,36 @@ double mean_spacing(const Geometry& g) {
   return (g.spacing_mm.x + g.spacing_mm.y + g.spacing_mm.z) / 3.0;
 }
 
-// Solves (I - c Δ) x = rhs along one line, Δ the 1D Laplacian with mirrored (Neumann) ends;
-// rhs is read `stride` apart, x is contiguous, `scratch` holds the eliminated super-diagonal.
-void solve_line(const glm::vec3* rhs, std::size_t stride, glm::vec3* x, std::size_t n, float c,
-                std::vector<float>& scratch) {
+// Solves (I - Δ_c) x = rhs along one line, Δ_c the 1D Laplacian whose edge between voxels i
+// and i + 1 has weight coupling[i] (0 cuts the line there; the ends are Neumann, so each
+// piece is too): rhs is read `stride` apart, x is contiguous, `scratch` holds the eliminated
+// super-diagonal (Thomas algorithm).
+void solve_line(const glm::vec3* rhs, std::size_t stride, glm::vec3* x, std::size_t n,
+                const float* coupling, std::vector<float>& scratch) {
   if (n == 1) {
     x[0] = rhs[0];
     return;
   }
   scratch.resize(n);
-  auto diagonal = [&](std::size_t i) { return 1.0f + (i == 0 || i == n - 1 ? c : 2.0f * c); };
+  auto diagonal = [&](std::size_t i) {
+    return 1.0f + (i > 0 ? coupling[i - 1] : 0.0f) + (i + 1 < n ? coupling[i] : 0.0f);
+  };
   // Forward elimination: row i becomes x_i + scratch[i] x_{i+1} = x_i (stored in x).
   float pivot = diagonal(0);
-  scratch[0] = -c / pivot;
+  scratch[0] = -coupling[0] / pivot;
   x[0] = rhs[0] / pivot;
   for (std::size_t i = 1; i < n; ++i) {
-    pivot = diagonal(i) + c * scratch[i - 1];
-    scratch[i] = -c / pivot;
-    x[i] = (rhs[i * stride] + c * x[i - 1]) / pivot;
+    pivot = diagonal(i) + coupling[i - 1] * scratch[i - 1];
+    scratch[i] = i + 1 < n ? -coupling[i] / pivot : 0.0f;
+    x[i] = (rhs[i * stride] + coupling[i - 1] * x[i - 1]) / pivot;
   }
   for (std::size_t i = n - 1; i-- > 0;) x[i] -= scratch[i] * x[i + 1];
+}
+
+// AOS weight of one axis: each of the three axes takes three times the step.
+float aos_coupling(const Geometry& g, int axis, double alpha) {
+  const double h = g.spacing_mm[axis] / mean_spacing(g);
+  return float(3.0 * alpha / (h * h));
 }
 
 template <typename T>
@@ -109,15 +119,105 @@ void diffuse_semi_implicit(volume::DisplacementField& u, double alpha, unsigned 
   const std::vector<glm::vec3> input = u.voxels;
   std::fill(u.voxels.begin(), u.voxels.end(), glm::vec3(0.0f));
   for (int axis = 0; axis < 3; ++axis) {
-    const double h = g.spacing_mm[axis] / mean_spacing(g);
-    const float c = float(3.0 * alpha / (h * h));  // AOS: each axis takes three times the step
     const Lines lines(g, axis);
+    const std::vector<float> coupling(lines.length, aos_coupling(g, axis, alpha));
     motion::parallel_for(lines.count, threads, [&](std::size_t begin, std::size_t end) {
       std::vector<float> scratch;
       std::vector<glm::vec3> solved(lines.length);
       for (std::size_t l = begin; l < end; ++l) {
         const std::size_t start = lines.start(l);
-        solve_line(input.data() + start, lines.stride, solved.data(), lines.length, c, scratch);
+        solve_line(input.data() + start, lines.stride, solved.data(), lines.length, coupling.data(),
+                   scratch);
+        for (std::size_t i = 0; i < lines.length; ++i)
+          u.voxels[start + i * lines.stride] += solved[i] / 3.0f;
+      }
+    });
+  }
+}
+
+SlidingBoundary sliding_boundary(const volume::Image& signed_distance_mm, unsigned threads) {
+  const Geometry& g = signed_distance_mm.geometry;
+  SlidingBoundary boundary{volume::Volume<std::uint8_t>(g), volume::DisplacementField(g),
+                           volume::Image(g)};
+  const double h = mean_spacing(g);
+  const double full_mm = kSlidingFullVoxels * h, blend_mm = kSlidingBlendVoxels * h;
+  // The normal is the gradient of the distance map (central differences, one-sided at the
+  // border), smoothed over about a voxel so that it turns smoothly along a staircase edge.
+  motion::parallel_for(std::size_t(g.size.z), threads, [&](std::size_t begin, std::size_t end) {
+    for (int k = int(begin); k < int(end); ++k)
+      for (int j = 0; j < g.size.y; ++j)
+        for (int i = 0; i < g.size.x; ++i) {
+          const int at[3] = {i, j, k};
+          glm::dvec3 d_ijk(0.0);
+          for (int axis = 0; axis < 3; ++axis) {
+            int lo[3] = {i, j, k}, hi[3] = {i, j, k};
+            lo[axis] = std::max(at[axis] - 1, 0);
+            hi[axis] = std::min(at[axis] + 1, g.size[axis] - 1);
+            if (hi[axis] == lo[axis]) continue;
+            d_ijk[axis] = (signed_distance_mm.at(hi[0], hi[1], hi[2]) -
+                           signed_distance_mm.at(lo[0], lo[1], lo[2])) /
+                          double(hi[axis] - lo[axis]);
+          }
+          const std::size_t n = g.index(i, j, k);
+          const float distance_mm = signed_distance_mm.voxels[n];
+          boundary.normal.voxels[n] = glm::vec3(g.direction * (d_ijk / g.spacing_mm));
+          boundary.inside.voxels[n] = distance_mm < 0 ? 1 : 0;
+          boundary.weight.voxels[n] = float(
+              std::clamp((blend_mm - std::abs(distance_mm)) / (blend_mm - full_mm), 0.0, 1.0));
+        }
+  });
+  smooth_separable(boundary.normal, glm::dvec3(1.0), threads);
+  for (glm::vec3& n : boundary.normal.voxels) {
+    const float length = glm::length(n);
+    n = length > 1e-6f ? n / length : glm::vec3(0.0f);
+  }
+  return boundary;
+}
+
+void diffuse_sliding(volume::DisplacementField& u, double alpha, const SlidingBoundary& boundary,
+                     unsigned threads) {
+  if (alpha <= 0) return;
+  const Geometry& g = u.geometry;
+  const std::vector<glm::vec3> input = u.voxels;
+  std::vector<glm::vec3> tangential(input.size());
+  for (std::size_t n = 0; n < input.size(); ++n) {
+    const glm::vec3 normal = boundary.normal.voxels[n];
+    tangential[n] = input[n] - glm::dot(input[n], normal) * normal;
+  }
+  // u_new = D(u) + w·(D_cut(u_t) − D(u_t)): the normal part (u − u_t) diffuses across the
+  // boundary, the tangential part only within each side where w = 1, plain diffusion where
+  // w = 0. D is linear, so D(u_n) + D(u_t) = D(u) saves a solve.
+  std::fill(u.voxels.begin(), u.voxels.end(), glm::vec3(0.0f));
+  for (int axis = 0; axis < 3; ++axis) {
+    const Lines lines(g, axis);
+    const float c = aos_coupling(g, axis, alpha);
+    const std::vector<float> uncut(lines.length, c);
+    motion::parallel_for(lines.count, threads, [&](std::size_t begin, std::size_t end) {
+      std::vector<float> scratch, cut(lines.length);
+      std::vector<glm::vec3> solved(lines.length), tangential_cut(lines.length),
+          tangential_uncut(lines.length);
+      for (std::size_t l = begin; l < end; ++l) {
+        const std::size_t start = lines.start(l);
+        solve_line(input.data() + start, lines.stride, solved.data(), lines.length, uncut.data(),
+                   scratch);
+        bool near_boundary = false;
+        for (std::size_t i = 0; i < lines.length; ++i) {
+          const std::size_t n = start + i * lines.stride;
+          near_boundary = near_boundary || boundary.weight.voxels[n] > 0;
+          cut[i] = i + 1 < lines.length &&
+                           boundary.inside.voxels[n] != boundary.inside.voxels[n + lines.stride]
+                       ? 0.0f
+                       : c;
+        }
+        if (near_boundary) {
+          solve_line(tangential.data() + start, lines.stride, tangential_cut.data(), lines.length,
+                     cut.data(), scratch);
+          solve_line(tangential.data() + start, lines.stride, tangential_uncut.data(), lines.length,
+                     uncut.data(), scratch);
+          for (std::size_t i = 0; i < lines.length; ++i)
+            solved[i] += boundary.weight.voxels[start + i * lines.stride] *
+                         (tangential_cut[i] - tangential_uncut[i]);
+        }
         for (std::size_t i = 0; i < lines.length; ++i)
           u.voxels[start + i * lines.stride] += solved[i] / 3.0f;
       }

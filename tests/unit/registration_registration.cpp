@@ -6,6 +6,7 @@
 #include <cmath>
 #include <numbers>
 
+#include "motion/evaluation.hpp"
 #include "motion/field_algebra.hpp"
 #include "motion/phantom.hpp"
 #include "registration/registration.hpp"
@@ -141,6 +142,119 @@ TEST(RegisterImages, RefusesAConstantImageAndUnusableOptions) {
   options.alpha = -1;
   EXPECT_THROW(register_images(textured(g), textured(g), options), RegistrationError);
   EXPECT_THROW(parse_metric("mi"), std::invalid_argument);
+}
+
+// The message of the RegistrationError that `call` throws, or "" if it throws none.
+template <typename Call>
+std::string registration_error(Call&& call) {
+  try {
+    call();
+  } catch (const RegistrationError& error) {
+    return error.what();
+  }
+  return "";
+}
+
+TEST(RegisterImages, RefusesImagesOnDifferentIntensityScales) {
+  const Geometry g = cube(16, 2.0);
+  const Image ct = textured(g);  // 0 to ~1200, like soft tissue and bone in HU
+  Image unit = ct, offset = ct;
+  for (float& v : unit.voxels) v /= 1200.0f;    // [0, 1]
+  for (float& v : offset.voxels) v += 1024.0f;  // stored without the rescale intercept
+  EXPECT_NE(registration_error([&] { register_images(ct, unit); }).find("different scales"),
+            std::string::npos);
+  EXPECT_NE(registration_error([&] { register_images(offset, ct); }).find("different scales"),
+            std::string::npos);
+  // A little contrast change, as between breathing phases, is the same scale.
+  Image brighter = ct;
+  for (float& v : brighter.voxels) v = 1.05f * v + 20.0f;
+  Options options;
+  options.max_iterations = 1;
+  EXPECT_NO_THROW(register_images(ct, brighter, options));
+}
+
+TEST(RegisterImages, RefusesImagesThatHardlyOverlap) {
+  const Image fixed = textured(cube(16, 2.0));
+  Image moving = fixed;
+  moving.geometry.origin_mm.x += 30.0;  // 15 of 16 voxel columns off: 6 % overlap
+  const std::string message = registration_error([&] { register_images(fixed, moving); });
+  EXPECT_NE(message.find("hardly overlap"), std::string::npos) << message;
+  EXPECT_NE(message.find("6 %"), std::string::npos) << message;
+  moving.geometry.origin_mm.x -= 16.0;  // half the box: enough
+  Options options;
+  options.max_iterations = 1;
+  EXPECT_NO_THROW(register_images(fixed, moving, options));
+}
+
+TEST(RegisterImages, RefusesMissingEmptyOrMisplacedMasks) {
+  const Geometry g = cube(16, 2.0);
+  const Image image = textured(g);
+  Options options;
+  options.regularizer = Regularizer::sliding;
+  EXPECT_NE(registration_error([&] {
+              register_images(image, image, options);
+            }).find("needs a sliding mask"),
+            std::string::npos);
+  options.sliding_mask = motion::Mask(g);
+  EXPECT_NE(registration_error([&] {
+              register_images(image, image, options);
+            }).find("sliding mask is empty"),
+            std::string::npos);
+  options.sliding_mask = motion::Mask(g, 1);
+  EXPECT_NE(registration_error([&] {
+              register_images(image, image, options);
+            }).find("covers the whole image"),
+            std::string::npos);
+  options.sliding_mask = motion::Mask(cube(8, 4.0), 1);
+  EXPECT_NE(registration_error([&] {
+              register_images(image, image, options);
+            }).find("give it on the fixed image's grid"),
+            std::string::npos);
+  Options metric;
+  metric.metric_mask = motion::Mask(g);
+  EXPECT_NE(registration_error([&] {
+              register_images(image, image, metric);
+            }).find("metric mask is empty"),
+            std::string::npos);
+}
+
+// Two textured halves of a box: the half below x = 0 slides 2 mm along z, the other stays, as
+// the lungs along the chest wall.
+TEST(RegisterImages, SlidingKeepsTheTangentialJumpThatDiffusionSmears) {
+  const Geometry g = cube(32, 2.0);
+  const Image moving = textured(g);
+  DisplacementField truth(g);
+  motion::Mask inside(g);
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < g.size.x; ++i)
+        if (g.to_xyz({i, j, k}).x < 0) {
+          truth.at(i, j, k) = glm::vec3(0, 0, 2);
+          inside.at(i, j, k) = 1;
+        }
+  const Image fixed = motion::warp_image_extending(moving, truth, 2);
+  // Within 2 voxels of the boundary, where diffusion has to blur the jump, away from the
+  // grid's border (where the texture fades).
+  motion::Mask band = motion::boundary_band(inside, 4.0);
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < g.size.x; ++i)
+        if (std::min(std::min(j, k), g.size.x - 1 - std::max(j, k)) < 6) band.at(i, j, k) = 0;
+  double error_mm[2] = {0, 0};
+  for (Regularizer regularizer : {Regularizer::diffusive, Regularizer::sliding}) {
+    Options options;
+    options.regularizer = regularizer;
+    options.sliding_mask = inside;
+    options.levels = 2;
+    options.max_iterations = 60;  // per level: most of the way, and a fast test
+    const Result result = register_images(fixed, moving, options);
+    error_mm[regularizer == Regularizer::sliding] =
+        motion::field_error(result.field, truth, band).mean_mm;
+    EXPECT_EQ(motion::jacobian_determinant(result.field, 2).folded_voxels, 0u);
+  }
+  fmt::print("jump of 2 mm, error near it: diffusive {:.3f} mm, sliding {:.3f} mm\n", error_mm[0],
+             error_mm[1]);
+  EXPECT_LT(error_mm[1], 0.6 * error_mm[0]);
 }
 
 TEST(RegisterImages, RecoversPhantomBreathingInLungsAndLiver) {
