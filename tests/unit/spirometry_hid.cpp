@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "msg/surrogate_sample.hpp"
+#include "services/spirometry/config.hpp"
 #include "support/scratch_folder.hpp"
 
 namespace tidal::services::spirometry {
@@ -265,6 +266,30 @@ TEST_F(HidRecording, OpenChecksSettingsFirst) {
     EXPECT_NE(std::string(error.what()).find("byte_offset = 64"), std::string::npos)
         << error.what();
   }
+}
+
+// A lab replays a captured device by naming the recording in the station's file, relative to
+// that file; the service calibrates raw * scale + offset.
+TEST_F(HidRecording, ReplaysFromTheConfigFile) {
+  write("captured.hex", "0 01 2c 01\n0 02 00 00\n1 01 f4 01\n");
+  std::ofstream(file("station.toml")) << R"([device]
+backend = "hid"
+vendor_id = 0x16c0
+product_id = 0x0486
+recording = "captured.hex"
+report_id = 1
+byte_offset = 1
+type = "int16"
+scale = 2.0
+offset = -100
+)";
+  const SpirometryConfig config = load_config(file("station.toml"));
+  auto device = make_device(config);
+  EXPECT_EQ(device->describe(),
+            "hid 16c0:0486 report 1 (recording " + (folder_ / "captured.hex").string() + ")");
+  device->open();
+  EXPECT_EQ(config.calibration.apply(device->read(50ms)->raw), 500);
+  EXPECT_EQ(config.calibration.apply(device->read(50ms)->raw), 900);
 }
 
 TEST(HidDevice, DescribesItselfForMessages) {

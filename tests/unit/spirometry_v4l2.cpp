@@ -9,11 +9,14 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <iterator>
 #include <string>
 #include <vector>
 
 #include "msg/surrogate_sample.hpp"
+#include "services/spirometry/config.hpp"
+#include "support/scratch_folder.hpp"
 
 namespace tidal::services::spirometry {
 namespace {
@@ -196,6 +199,8 @@ TEST(SyntheticMarker, BreathesAlongItsAxis) {
   EXPECT_DOUBLE_EQ(synthetic_marker_centre(marker, 1).y, 200);
 }
 
+class V4l2Config : public testing::ScratchFolder {};
+
 TEST(V4l2Device, MarkerThatLeavesTheImageIsFlaggedThenRecovers) {
   // One breath in 200 frames: the disc rises from y = 60 to y = -60 (out of the image) and
   // comes back. Paced at 400 fps, so the breath takes half a second.
@@ -264,6 +269,31 @@ TEST(V4l2Device, SyntheticSettingBreathesInTheRegion) {
   EXPECT_GT(low, 100);
   EXPECT_LT(high, 340);
   EXPECT_GT(high - low, 1);
+}
+
+TEST_F(V4l2Config, SyntheticCameraFromTheConfigFile) {
+  std::ofstream(file("station.toml")) << R"([device]
+backend = "v4l2"
+pixel_format = "grey"
+fps = 500
+roi = [200, 100, 240, 280]
+threshold = 180
+axis = "vertical"
+synthetic = true
+scale = -5.0
+offset = 1200
+)";
+  const SpirometryConfig config = load_config(file("station.toml"));
+  auto device = make_device(config);
+  EXPECT_EQ(device->describe(), "v4l2 synthetic marker 640x480 grey");
+  device->open();
+  const auto reading = device->read(1s);
+  ASSERT_TRUE(reading);
+  EXPECT_EQ(reading->quality, 0u);
+  // At rest (frame 0) the disc sits half its amplitude (a quarter of the region's height)
+  // below the region's middle: y = 100 + 279 / 2 + 280 / 8.
+  EXPECT_NEAR(reading->raw, 100 + 279 / 2.0 + 280 / 8.0, 0.1);
+  EXPECT_NEAR(config.calibration.apply(reading->raw), 1200 - 5 * reading->raw, 1e-9);
 }
 
 TEST(V4l2Device, NoFrameWithinTheTimeoutIsNothing) {
