@@ -37,6 +37,18 @@ class TidalRegisterTool : public testing::ScratchFolder {
         }
     volume::write_image(path(name), image);
   }
+  // Labels on the blobs' grid: `inside` where x < 0, 0 elsewhere.
+  void write_half(const std::string& name, std::int32_t inside) const {
+    volume::Geometry g;
+    g.size = glm::ivec3(20);
+    g.spacing_mm = glm::dvec3(2.0);
+    g.origin_mm = glm::dvec3(-19.0);
+    volume::Labels labels(g);
+    for (int k = 0; k < 20; ++k)
+      for (int j = 0; j < 20; ++j)
+        for (int i = 0; i < 10; ++i) labels.at(i, j, k) = inside;
+    volume::write_labels(path(name), labels);
+  }
 };
 
 TEST_F(TidalRegisterTool, WritesTheFieldAReportAndAPicture) {
@@ -60,6 +72,63 @@ TEST_F(TidalRegisterTool, WritesTheFieldAReportAndAPicture) {
   EXPECT_EQ(report["jacobian"]["folded_voxels"], 0);
   EXPECT_GT(report["jacobian"]["min"].get<double>(), 0.0);
   EXPECT_EQ(report["metric"], "nssd");
+}
+
+TEST_F(TidalRegisterTool, SlidesAlongTheBoundaryOfTheLabelsGiven) {
+  write_blob("fixed.nii.gz", glm::dvec3(0.0));
+  write_blob("moving.nii.gz", glm::dvec3(0.0, 1.5, 0.0));
+  write_half("labels.nii.gz", 3);
+  const Result done = tidal({"register", "--fixed", path("fixed.nii.gz"), "--moving",
+                             path("moving.nii.gz"), "--out", path("field.nii.gz"), "--levels", "2",
+                             "--regularizer", "sliding", "--mask", path("labels.nii.gz"),
+                             "--mask-labels", "2,3", "--metric-mask", path("labels.nii.gz")});
+  ASSERT_EQ(done.exit_code, 0) << done.output;
+  std::ifstream report_file(path("field.json"));
+  ASSERT_TRUE(report_file.good());
+  const nlohmann::json report = nlohmann::json::parse(report_file);
+  EXPECT_EQ(report["regularizer"], "sliding");
+  EXPECT_EQ(report["mask"], path("labels.nii.gz"));
+  EXPECT_EQ(report["mask_labels"], nlohmann::json::array({2, 3}));
+  EXPECT_EQ(report["metric_mask"], path("labels.nii.gz"));
+  EXPECT_LT(report["metric_after"].get<double>(), 0.2 * report["metric_before"].get<double>());
+  EXPECT_EQ(report["jacobian"]["folded_voxels"], 0);
+  // Inside the mask (x < 0), where the metric counts, the blob moved 1.5 mm along y.
+  const volume::DisplacementField field = volume::read_field(path("field.nii.gz"));
+  EXPECT_NEAR(field.at(7, 10, 10).y, 1.5, 0.4);
+}
+
+TEST_F(TidalRegisterTool, RefusesSlidingWithoutAMaskAndAMaskWithoutTheLabels) {
+  write_blob("fixed.nii.gz", glm::dvec3(0.0));
+  write_half("labels.nii.gz", 3);
+  const std::vector<std::string> base{
+      "register",           "--fixed", path("fixed.nii.gz"), "--moving",
+      path("fixed.nii.gz"), "--out",   path("field.nii.gz")};
+  auto with = [&](std::vector<std::string> more) {
+    std::vector<std::string> args = base;
+    args.insert(args.end(), more.begin(), more.end());
+    return tidal(args);
+  };
+  const Result no_mask = with({"--regularizer", "sliding"});
+  EXPECT_EQ(no_mask.exit_code, 2) << no_mask.output;
+  EXPECT_TRUE(contains(no_mask.output, "needs --mask")) << no_mask.output;
+  const Result absent_label =
+      with({"--regularizer", "sliding", "--mask", path("labels.nii.gz"), "--mask-labels", "2"});
+  EXPECT_EQ(absent_label.exit_code, 1) << absent_label.output;
+  EXPECT_TRUE(contains(absent_label.output, "no voxel carries label 2")) << absent_label.output;
+  EXPECT_TRUE(contains(absent_label.output, "labels.nii.gz")) << absent_label.output;
+}
+
+TEST_F(TidalRegisterTool, RefusesImagesOnDifferentScales) {
+  write_blob("fixed.nii.gz", glm::dvec3(0.0));
+  volume::Image unit = volume::read_image(path("fixed.nii.gz"));
+  for (float& v : unit.voxels) v /= 1000.0f;
+  volume::write_image(path("unit.nii.gz"), unit);
+  const Result done = tidal({"register", "--fixed", path("fixed.nii.gz"), "--moving",
+                             path("unit.nii.gz"), "--out", path("field.nii.gz")});
+  EXPECT_EQ(done.exit_code, 1) << done.output;
+  EXPECT_TRUE(contains(done.output, "different scales")) << done.output;
+  EXPECT_TRUE(contains(done.output, "unit.nii.gz")) << done.output;
+  EXPECT_FALSE(fs::exists(path("field.nii.gz")));
 }
 
 TEST_F(TidalRegisterTool, NamesAMissingFileAndRefusesAnUnknownMetric) {

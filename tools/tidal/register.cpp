@@ -1,13 +1,17 @@
 // tidal register: the dense variational registration of libs/registration on two image files,
 // with a JSON report and a picture next to the field it writes.
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include "cli.hpp"
+#include "motion/evaluation.hpp"
 #include "motion/field_algebra.hpp"
 #include "motion_cli.hpp"
 #include "registration/registration.hpp"
@@ -24,6 +28,8 @@ struct RegisterArguments {
   std::string fixed, moving, out;
   std::string metric = "ssd";
   std::string regularizer = "diffusive";
+  std::string mask, metric_mask;
+  std::vector<std::int32_t> mask_labels;  // empty: every label > 0
   double alpha = 1.0;
   int levels = 5;
   int iterations = 500;
@@ -37,6 +43,25 @@ Image absolute_difference(const Image& a, const Image& b) {
   return out;
 }
 
+// The voxels of a label file with one of `ids` (any label > 0 when `ids` is empty).
+motion::Mask read_mask(const std::string& path, const std::vector<std::int32_t>& ids,
+                       const char* flag) {
+  const volume::Labels labels = volume::read_labels(path);
+  motion::Mask mask(labels.geometry);
+  if (!ids.empty())
+    mask = motion::label_mask(labels, ids);
+  else
+    for (std::size_t n = 0; n < mask.voxels.size(); ++n) mask.voxels[n] = labels.voxels[n] > 0;
+  if (std::find(mask.voxels.begin(), mask.voxels.end(), 1) == mask.voxels.end())
+    throw Failure(ids.empty() ? fmt::format("{} {}: no voxel is inside (> 0); give a mask of "
+                                            "the region",
+                                            flag, path)
+                              : fmt::format("{} {}: no voxel carries label {}; check "
+                                            "--mask-labels against the file's labels",
+                                            flag, path, fmt::join(ids, ",")));
+  return mask;
+}
+
 void register_files(const RegisterArguments& args) {
   registration::Options options;
   try {
@@ -45,6 +70,12 @@ void register_files(const RegisterArguments& args) {
   } catch (const std::invalid_argument& error) {
     throw BadUsage(error.what());
   }
+  if (options.regularizer == registration::Regularizer::sliding && args.mask.empty())
+    throw BadUsage("--regularizer sliding needs --mask (the lungs, on the fixed image's grid)");
+  if (options.regularizer != registration::Regularizer::sliding && !args.mask.empty())
+    throw BadUsage("--mask is the sliding regulariser's: add --regularizer sliding");
+  if (!args.mask_labels.empty() && args.mask.empty())
+    throw BadUsage("--mask-labels picks labels of --mask: give --mask too");
   options.alpha = args.alpha;
   options.levels = args.levels;
   options.max_iterations = args.iterations;
@@ -61,6 +92,9 @@ void register_files(const RegisterArguments& args) {
   run_reporting_failures([&] {
     const Image fixed = volume::read_image(args.fixed);
     const Image moving = volume::read_image(args.moving);
+    if (!args.mask.empty()) options.sliding_mask = read_mask(args.mask, args.mask_labels, "--mask");
+    if (!args.metric_mask.empty())
+      options.metric_mask = read_mask(args.metric_mask, {}, "--metric-mask");
     const auto start = std::chrono::steady_clock::now();
     registration::Result result;
     try {
@@ -82,6 +116,9 @@ void register_files(const RegisterArguments& args) {
                                         {"field", args.out},
                                         {"metric", registration::name_of(options.metric)},
                                         {"regularizer", registration::name_of(options.regularizer)},
+                                        {"mask", args.mask},
+                                        {"mask_labels", args.mask_labels},
+                                        {"metric_mask", args.metric_mask},
                                         {"alpha", options.alpha},
                                         {"levels", options.levels},
                                         {"iterations", result.iterations},
@@ -131,7 +168,15 @@ void add_register_command(CLI::App& app) {
   cmd->add_option("--moving", args.moving, "Image that is warped (the reference)")->required();
   cmd->add_option("--out", args.out, "Displacement field to write (.nii.gz, .mha)")->required();
   cmd->add_option("--metric", args.metric, "ssd (demons force) or nssd (default ssd)");
-  cmd->add_option("--regularizer", args.regularizer, "diffusive or gaussian (default diffusive)");
+  cmd->add_option("--regularizer", args.regularizer,
+                  "diffusive, gaussian or sliding (default diffusive)");
+  cmd->add_option("--mask", args.mask,
+                  "For sliding: label image on the fixed grid; the lungs' boundary slides");
+  cmd->add_option("--mask-labels", args.mask_labels,
+                  "Labels of --mask that are inside, e.g. 2,3 (default: every label > 0)")
+      ->delimiter(',');
+  cmd->add_option("--metric-mask", args.metric_mask,
+                  "Label image on the fixed grid; the metric counts where it is > 0 (the body)");
   cmd->add_option("--alpha", args.alpha,
                   "Smoothing per iteration, diffusion time in voxels² (default 1)")
       ->check(CLI::NonNegativeNumber);
