@@ -6,7 +6,14 @@
 //
 // Samples are sent one at a time, the next only after the reader has had the previous one and
 // a pause has passed (a 50 Hz surrogate), so each latency is one sample's, not a queue's.
+//
+// Each grid is measured twice, side by side: at normal scheduling, and as a station would run
+// it, with tidal-model at SCHED_FIFO 50 (`--realtime-priority 50`) and the reader at 45, so
+// that other work on the machine (builds, here) waits instead of the field; the publishing
+// thread here, standing in for tidal-spirometry, then runs at SCHED_FIFO 40.
 #include <fmt/format.h>
+#include <pthread.h>
+#include <sched.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/mman.h>
@@ -30,6 +37,7 @@
 
 #include "bus/publisher.hpp"
 #include "bus/subscriber.hpp"
+#include "motion/thread_team.hpp"
 #include "msg/motion_field.hpp"
 #include "msg/surrogate_sample.hpp"
 #include "volume/patient.hpp"
@@ -85,8 +93,13 @@ void write_package(const fs::path& path, int n) {
   tidal::volume::write_patient(path, patient);
 }
 
+// As a station would set them: the spirometry service that stamps and publishes the sample
+// (this process), the model service, the reader (haptics or the renderer).
+constexpr int kPublisherPriority = 40, kServicePriority = 50, kReaderPriority = 45;
+
 // The reader process: holds every field once, records when, then lets it go.
-[[noreturn]] void run_reader(Shared& shared, int samples) {
+[[noreturn]] void run_reader(Shared& shared, int samples, bool realtime) {
+  if (realtime && !tidal::motion::set_realtime_priority(kReaderPriority).empty()) _exit(3);
   tidal::bus::Subscriber<tidal::msg::MotionField> fields{"/model/field"};
   shared.reader_ready = 1;
   int got = 0;
@@ -130,12 +143,13 @@ double percentile(std::vector<double> values, double p) {
 
 struct Row {
   int grid;
+  bool realtime;
   double publish_p50, publish_p99, reader_p50, reader_p99, reader_max;
 };
 
-Row measure(int n, int samples, const fs::path& model_exe, const fs::path& folder) {
+Row measure(int n, bool realtime, int samples, const fs::path& model_exe, const fs::path& folder) {
   const fs::path patient = folder / fmt::format("patient-{}.vdb", n);
-  write_package(patient, n);
+  if (!fs::exists(patient)) write_package(patient, n);
 
   auto* shared = static_cast<Shared*>(
       ::mmap(nullptr, sizeof(Shared), PROT_READ | PROT_WRITE, MAP_SHARED | MAP_ANONYMOUS, -1, 0));
@@ -143,7 +157,7 @@ Row measure(int n, int samples, const fs::path& model_exe, const fs::path& folde
   new (shared) Shared();
   const int total = samples + kWarmUp;
   const pid_t reader = ::fork();
-  if (reader == 0) run_reader(*shared, total);
+  if (reader == 0) run_reader(*shared, total, realtime);
   ChildGuard reader_guard(reader, SIGKILL);
   while (shared->reader_ready == 0) std::this_thread::sleep_for(1ms);
 
@@ -154,11 +168,14 @@ Row measure(int n, int samples, const fs::path& model_exe, const fs::path& folde
   posix_spawn_file_actions_adddup2(&actions, out[1], STDOUT_FILENO);
   posix_spawn_file_actions_addclose(&actions, out[0]);
   std::string exe = model_exe.string(), patient_arg = patient.string();
+  std::string priority = std::to_string(realtime ? kServicePriority : 0);
   std::vector<char*> argv{exe.data(),
                           const_cast<char*>("--patient"),
                           patient_arg.data(),
                           const_cast<char*>("--threads"),
                           const_cast<char*>("2"),
+                          const_cast<char*>("--realtime-priority"),
+                          priority.data(),
                           nullptr};
   pid_t service = 0;
   if (::posix_spawn(&service, exe.c_str(), &actions, nullptr, argv.data(), environ) != 0)
@@ -174,6 +191,8 @@ Row measure(int n, int samples, const fs::path& model_exe, const fs::path& folde
     throw std::runtime_error(fmt::format("{} did not start (see its error above)", exe));
 
   tidal::bus::Publisher<tidal::msg::SurrogateSample> surrogate{"/breathing/surrogate"};
+  // Between its stamp and its publish the sample must not wait for a core either.
+  if (realtime) tidal::motion::set_realtime_priority(kPublisherPriority);
   for (int s = 0; s < total; ++s) {
     tidal::msg::SurrogateSample sample;
     sample.header.seq = std::uint64_t(s + 1);
@@ -191,6 +210,10 @@ Row measure(int n, int samples, const fs::path& model_exe, const fs::path& folde
     std::this_thread::sleep_for(20ms);
   }
 
+  if (realtime) {
+    sched_param normal{};
+    ::pthread_setschedparam(::pthread_self(), SCHED_OTHER, &normal);
+  }
   service_guard.stop();
   reader_guard.stop();  // it has had every field: its results are in `shared`
   std::fclose(service_out);
@@ -198,8 +221,8 @@ Row measure(int n, int samples, const fs::path& model_exe, const fs::path& folde
   std::vector<double> publish(shared->publish_ms + kWarmUp, shared->publish_ms + total),
       held(shared->reader_ms + kWarmUp, shared->reader_ms + total);
   ::munmap(shared, sizeof(Shared));
-  fs::remove(patient);
   return {n,
+          realtime,
           percentile(publish, 0.5),
           percentile(publish, 0.99),
           percentile(held, 0.5),
@@ -212,6 +235,7 @@ Row measure(int n, int samples, const fs::path& model_exe, const fs::path& folde
 int main(int argc, char** argv) {
   bool json = false;
   int samples = 500;
+  std::vector<bool> schedulings{false, true};  // normal, then SCHED_FIFO
   std::vector<int> grids;
   for (int a = 1; a < argc; ++a) {
     const std::string_view arg = argv[a];
@@ -223,10 +247,30 @@ int main(int argc, char** argv) {
       samples = std::clamp(std::atoi(argv[++a]), 1, kMaxSamples - kWarmUp);
     } else if (arg == "--grid" && a + 1 < argc) {
       grids.push_back(std::atoi(argv[++a]));
+    } else if (arg == "--scheduling" && a + 1 < argc) {
+      const std::string_view which = argv[++a];
+      if (which != "normal" && which != "fifo" && which != "both") {
+        std::fprintf(stderr, "surrogate_to_field: --scheduling is normal, fifo or both\n");
+        return 2;
+      }
+      schedulings =
+          which == "both" ? std::vector<bool>{false, true} : std::vector<bool>{which == "fifo"};
     } else {
       std::fprintf(stderr,
-                   "usage: surrogate_to_field [--json] [--quick] [--samples N] [--grid N]...\n");
+                   "usage: surrogate_to_field [--json] [--quick] [--samples N] [--grid N]... "
+                   "[--scheduling normal|fifo|both]\n");
       return 2;
+    }
+  }
+  // Real-time rows need the permission a station would need; without it, say so and skip them.
+  if (std::find(schedulings.begin(), schedulings.end(), true) != schedulings.end()) {
+    std::string problem;
+    std::thread probe(
+        [&problem] { problem = tidal::motion::set_realtime_priority(kReaderPriority); });
+    probe.join();
+    if (!problem.empty()) {
+      std::fprintf(stderr, "surrogate_to_field: no SCHED_FIFO rows: %s\n", problem.c_str());
+      std::erase(schedulings, true);
     }
   }
   if (grids.empty()) grids = {64, 128, 256};
@@ -239,28 +283,31 @@ int main(int argc, char** argv) {
   const fs::path model_exe = fs::read_symlink("/proc/self/exe").parent_path() / "tidal-model";
 
   if (!json)
-    fmt::print("{:>6} {:>9} {:>16} {:>16} {:>15} {:>15} {:>13}\n", "grid", "field MiB",
-               "→ publish p50 ms", "→ publish p99 ms", "→ reader p50 ms", "→ reader p99 ms",
-               "reader max ms");
+    fmt::print("{:>6} {:>10} {:>9} {:>16} {:>16} {:>15} {:>15} {:>13}\n", "grid", "scheduling",
+               "field MiB", "→ publish p50 ms", "→ publish p99 ms", "→ reader p50 ms",
+               "→ reader p99 ms", "reader max ms");
   int failures = 0;
-  for (int n : grids) {
-    try {
-      const Row r = measure(n, samples, model_exe, folder);
-      if (json)
-        fmt::print(
-            "{{\"grid\":{},\"p50_ms\":{:.3f},\"p99_ms\":{:.3f},\"publish_p50_ms\":{:.3f},"
-            "\"publish_p99_ms\":{:.3f},\"max_ms\":{:.3f}}}\n",
-            r.grid, r.reader_p50, r.reader_p99, r.publish_p50, r.publish_p99, r.reader_max);
-      else
-        fmt::print("{:>6} {:>9.1f} {:>16.3f} {:>16.3f} {:>15.3f} {:>15.3f} {:>13.3f}\n", r.grid,
-                   12.0 * n * n * n / (1 << 20), r.publish_p50, r.publish_p99, r.reader_p50,
-                   r.reader_p99, r.reader_max);
-      std::fflush(stdout);
-    } catch (const std::exception& error) {
-      std::fprintf(stderr, "surrogate_to_field: %s\n", error.what());
-      ++failures;
+  for (int n : grids)
+    for (bool realtime : schedulings) {
+      try {
+        const Row r = measure(n, realtime, samples, model_exe, folder);
+        const char* scheduling = r.realtime ? "fifo" : "normal";
+        if (json)
+          fmt::print(
+              "{{\"grid\":{},\"p50_ms\":{:.3f},\"p99_ms\":{:.3f},\"scheduling\":\"{}\","
+              "\"publish_p50_ms\":{:.3f},\"publish_p99_ms\":{:.3f},\"max_ms\":{:.3f}}}\n",
+              r.grid, r.reader_p50, r.reader_p99, scheduling, r.publish_p50, r.publish_p99,
+              r.reader_max);
+        else
+          fmt::print("{:>6} {:>10} {:>9.1f} {:>16.3f} {:>16.3f} {:>15.3f} {:>15.3f} {:>13.3f}\n",
+                     r.grid, scheduling, 12.0 * n * n * n / (1 << 20), r.publish_p50, r.publish_p99,
+                     r.reader_p50, r.reader_p99, r.reader_max);
+        std::fflush(stdout);
+      } catch (const std::exception& error) {
+        std::fprintf(stderr, "surrogate_to_field: %s\n", error.what());
+        ++failures;
+      }
     }
-  }
   fs::remove_all(folder);
   return failures == 0 ? 0 : 1;
 }

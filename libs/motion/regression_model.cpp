@@ -48,9 +48,9 @@ void accumulate_span(const float* __restrict u, float p1, float p2, float p3, fl
 constexpr std::size_t kBlockFloats = 1024;
 
 template <typename Body>
-void for_each_block(std::size_t count, unsigned threads, Body&& body) {
+void for_each_block(std::size_t count, ThreadTeam& team, Body&& body) {
   const std::size_t blocks = (count + kBlockFloats - 1) / kBlockFloats;
-  parallel_for(blocks, threads, [&](std::size_t begin, std::size_t end) {
+  team.for_chunks(blocks, [&](std::size_t, std::size_t begin, std::size_t end) {
     const std::size_t first = begin * kBlockFloats, last = std::min(count, end * kBlockFloats);
     if (first < last) body(first, last - first);
   });
@@ -147,12 +147,12 @@ DisplacementField RegressionModel::coefficient(int k) const {
 }
 
 EvaluateStatus RegressionModel::evaluate_into(const BreathingState& state, std::span<float> out,
-                                              unsigned threads) const noexcept {
+                                              ThreadTeam& team) const noexcept {
   if (out.size() != a1_.size()) return EvaluateStatus::wrong_buffer_size;
   if (!std::isfinite(state.volume_ml) || !std::isfinite(state.flow_ml_s))
     return EvaluateStatus::not_finite;
   const float volume_ml = float(state.volume_ml), flow_ml_s = float(state.flow_ml_s);
-  for_each_block(out.size(), threads, [&](std::size_t first, std::size_t count) {
+  for_each_block(out.size(), team, [&](std::size_t first, std::size_t count) {
     evaluate_span(a1_.data() + first, a2_.data() + first, a3_.data() + first, volume_ml, flow_ml_s,
                   out.data() + first, count);
   });
@@ -162,7 +162,8 @@ EvaluateStatus RegressionModel::evaluate_into(const BreathingState& state, std::
 DisplacementField RegressionModel::evaluate(const BreathingState& state, unsigned threads) const {
   DisplacementField field(grid_);
   const std::span<float> out(reinterpret_cast<float*>(field.voxels.data()), a1_.size());
-  if (evaluate_into(state, out, threads) == EvaluateStatus::not_finite)
+  ThreadTeam team(threads);
+  if (evaluate_into(state, out, team) == EvaluateStatus::not_finite)
     throw ModelError(fmt::format("motion model: cannot evaluate at v = {} ml, v' = {} ml/s",
                                  state.volume_ml, state.flow_ml_s));
   return field;
@@ -229,6 +230,7 @@ RegressionModel fit_regression_model(std::span<const BreathingState> phases,
 
   Geometry grid;
   std::vector<float> a1, a2, a3;
+  ThreadTeam team(options.threads);
   for (std::size_t j = 0; j < count; ++j) {
     const DisplacementField u = load_field(j);
     const std::string what = fmt::format("motion model: the field of phase {}", j);
@@ -258,7 +260,7 @@ RegressionModel fit_regression_model(std::span<const BreathingState> phases,
     }
     const float* values = flat(u).data();
     const float p1 = float(p[j][0]), p2 = float(p[j][1]), p3 = float(p[j][2]);
-    for_each_block(a1.size(), options.threads, [&](std::size_t first, std::size_t n) {
+    for_each_block(a1.size(), team, [&](std::size_t first, std::size_t n) {
       accumulate_span(values + first, p1, p2, p3, a1.data() + first, a2.data() + first,
                       a3.data() + first, n);
     });

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "motion/breathing_state.hpp"
+#include "motion/thread_team.hpp"
 #include "volume/volume.hpp"
 
 namespace tidal::motion {
@@ -65,11 +66,11 @@ class RegressionModel {
   volume::DisplacementField coefficient(int k) const;
 
   // φ at `state` for every voxel, written into `out` (3·voxel_count() floats, the layout above),
-  // on `threads` threads (0: one per core). For the model service's hot path: never throws and
-  // allocates nothing but the helper threads; the result is the same bit for bit whatever the
-  // thread count. Extrapolation is not an error here: check extrapolates() and flag it.
+  // by the threads of `team`. For the model service's hot path: never throws and allocates
+  // nothing; the result is the same bit for bit whatever the team's size. Extrapolation is not
+  // an error here: check extrapolates() and flag it.
   EvaluateStatus evaluate_into(const BreathingState& state, std::span<float> out,
-                               unsigned threads = 0) const noexcept;
+                               ThreadTeam& team) const noexcept;
   // The same into a new field on grid(), for offline use. Throws ModelError on a non-finite
   // state.
   volume::DisplacementField evaluate(const BreathingState& state, unsigned threads = 0) const;

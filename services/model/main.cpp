@@ -33,6 +33,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--threads", options.threads, "evaluation threads (0: one per core)")
       ->capture_default_str();
+  app.add_option("--realtime-priority", options.realtime_priority,
+                 "SCHED_FIFO priority 1..99 for the service and its evaluation threads, so that "
+                 "other work on the machine does not delay a field (default 0: normal)")
+      ->check(CLI::Range(0, 99));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& error) {
@@ -44,7 +48,15 @@ int main(int argc, char** argv) {
   std::signal(SIGINT, [](int) { stop_requested = true; });
   std::signal(SIGTERM, [](int) { stop_requested = true; });
   try {
+    if (options.realtime_priority > 0)
+      if (const std::string problem =
+              tidal::motion::set_realtime_priority(options.realtime_priority);
+          !problem.empty())
+        fmt::print(stderr, "tidal-model: warning: {}; running at normal priority\n", problem);
     ModelService service(options);
+    if (!service.realtime_problem().empty())
+      fmt::print(stderr, "tidal-model: warning: evaluation threads: {}\n",
+                 service.realtime_problem());
     const auto size = service.model().grid().size;
     fmt::print("tidal-model: ready, {}×{}×{} field on {}, model hash {:016x}\n", size.x, size.y,
                size.z, options.field_topic, service.hash());

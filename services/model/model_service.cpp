@@ -138,7 +138,8 @@ ModelService::ModelService(const ModelServiceOptions& options)
       info_(options.info_topic),
       fields_(options.field_topic,
               {.slots = 0, .trailing_capacity = 3 * loaded_.model.voxel_count()}),
-      surrogate_(options.surrogate_topic) {
+      surrogate_(options.surrogate_topic),
+      team_({options.threads, options.realtime_priority}) {
   touch_field_slots();
   publish_info();
 }
@@ -193,8 +194,8 @@ void ModelService::evaluate(const msg::SurrogateSample& sample, std::uint64_t su
   const std::size_t values = 3 * loaded_.model.voxel_count();
   field->displacement_mm.resize(values);  // the capacity is exactly this (constructor)
   // Straight into shared memory: the field is never copied. A finite state cannot fail here.
-  if (loaded_.model.evaluate_into(state, {field->displacement_mm.data(), values},
-                                  options_.threads) != motion::EvaluateStatus::ok)
+  if (loaded_.model.evaluate_into(state, {field->displacement_mm.data(), values}, team_) !=
+      motion::EvaluateStatus::ok)
     return;  // the unpublished loan goes back to the topic
   field->header.stamp_ns = sample.header.stamp_ns;
   field->header.seq = fields_.published() + 1;

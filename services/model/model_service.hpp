@@ -36,6 +36,7 @@ struct ModelServiceOptions {
   std::string field_topic = "/model/field";              // MotionField out
   std::string info_topic = "/model/info";                // ModelInfo out, latched
   unsigned threads = 2;                                  // evaluation threads (0: one per core)
+  int realtime_priority = 0;  // 1..99: SCHED_FIFO for the evaluation threads; 0: normal
 };
 
 // What the patient package says about its model, besides the coefficients.
@@ -93,6 +94,8 @@ class ModelService {
            std::chrono::nanoseconds wake_every = std::chrono::milliseconds(100));
 
   const motion::RegressionModel& model() const { return loaded_.model; }
+  // Empty when the evaluation threads run at the asked real-time priority (or none was asked).
+  const std::string& realtime_problem() const { return team_.realtime_problem(); }
   std::uint64_t hash() const { return hash_; }
   const ServiceCounters& counters() const { return counters_; }
 
@@ -108,6 +111,7 @@ class ModelService {
   bus::Publisher<msg::ModelInfo> info_;
   bus::Publisher<msg::MotionField> fields_;
   bus::Subscriber<msg::SurrogateSample> surrogate_;
+  motion::ThreadTeam team_;  // started once: a field costs a wake-up, not thread starts
   ServiceCounters counters_;
   bool reported_subscriber_error_ = false;
 };

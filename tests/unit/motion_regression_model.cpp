@@ -244,9 +244,14 @@ TEST(RegressionModel, EvaluationIntoABufferEqualsOfflineEvaluationBitForBit) {
   const DisplacementField offline = model.evaluate(state, 1);
   for (unsigned threads : {1u, 2u, 3u, 7u}) {
     std::vector<float> slot(3 * model.voxel_count(), -1.0f);
-    ASSERT_EQ(model.evaluate_into(state, slot, threads), EvaluateStatus::ok);
-    EXPECT_EQ(std::memcmp(slot.data(), offline.voxels.data(), slot.size() * sizeof(float)), 0)
-        << threads << " threads";
+    ThreadTeam team(threads);
+    ASSERT_EQ(team.threads(), threads);
+    for (int again = 0; again < 3; ++again) {  // the same team, job after job
+      std::fill(slot.begin(), slot.end(), -1.0f);
+      ASSERT_EQ(model.evaluate_into(state, slot, team), EvaluateStatus::ok);
+      ASSERT_EQ(std::memcmp(slot.data(), offline.voxels.data(), slot.size() * sizeof(float)), 0)
+          << threads << " threads, job " << again;
+    }
   }
 }
 
@@ -254,9 +259,10 @@ TEST(RegressionModel, EvaluationRefusesWrongBufferAndNonFiniteState) {
   const RegressionModel model =
       fit(breathing_phases(), random_model(small_grid().voxel_count(), 6));
   std::vector<float> short_slot(3 * model.voxel_count() - 1);
-  EXPECT_EQ(model.evaluate_into({2400, 0}, short_slot), EvaluateStatus::wrong_buffer_size);
+  ThreadTeam team(2);
+  EXPECT_EQ(model.evaluate_into({2400, 0}, short_slot, team), EvaluateStatus::wrong_buffer_size);
   std::vector<float> slot(3 * model.voxel_count(), 7.0f);
-  EXPECT_EQ(model.evaluate_into({std::nan(""), 0}, slot), EvaluateStatus::not_finite);
+  EXPECT_EQ(model.evaluate_into({std::nan(""), 0}, slot, team), EvaluateStatus::not_finite);
   for (float value : slot) ASSERT_EQ(value, 7.0f);  // nothing written, so no NaN
   EXPECT_THROW(model.evaluate({0, std::numeric_limits<double>::infinity()}), ModelError);
 }
