@@ -19,7 +19,7 @@ struct FaultSpecError : std::invalid_argument {
 enum class FaultKind {
   silent,      // requests are read and never answered
   delay,       // every answer waits `delay` longer
-  garbage,     // answers are replaced by bytes of the same length that make no frame
+  garbage,     // answers are replaced by noise of their length that no master can accept
   disconnect,  // TCP: the connection is closed and nobody listens; RTU: as silent
 };
 

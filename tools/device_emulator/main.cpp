@@ -41,6 +41,16 @@ using Clock = std::chrono::steady_clock;
 
 std::atomic<bool> stop_requested{false};
 
+// Modbus RTU's CRC-16 (polynomial 0xA001 reflected, initial 0xFFFF).
+std::uint16_t modbus_crc16(const std::uint8_t* bytes, std::size_t count) {
+  std::uint16_t crc = 0xffff;
+  for (std::size_t i = 0; i < count; ++i) {
+    crc ^= bytes[i];
+    for (int bit = 0; bit < 8; ++bit) crc = (crc & 1) ? (crc >> 1) ^ 0xa001 : crc >> 1;
+  }
+  return crc;
+}
+
 struct Options {
   std::string rtu;
   int tcp_port = -1;
@@ -109,12 +119,23 @@ class Emulator {
                                                             10 * 1'000'000 / options_.baud));
     if (fault && fault->kind == FaultKind::delay) std::this_thread::sleep_for(fault->delay);
     if (fault && fault->kind == FaultKind::garbage) {
-      // Line noise over a whole answer: its length, the right slave id, bytes that fail the CRC.
+      // Noise over a whole answer, shaped so that the master must reject it rather than by luck:
+      // over RTU a read answer's own header with noise for data and a CRC that is off; over TCP
+      // noise under a transaction id that is not the request's.
       std::vector<std::uint8_t> bytes(static_cast<std::size_t>(answer_bytes));
       for (auto& byte : bytes) byte = std::uint8_t(noise_());
-      if (rtu) bytes[0] = query[0];
-      if (::write(modbus_get_socket(context), bytes.data(), bytes.size()) < 0) return false;
-      return true;
+      if (rtu && (function == 3 || function == 4)) {
+        bytes[0] = query[0];
+        bytes[1] = std::uint8_t(function);
+        bytes[2] = std::uint8_t(2 * quantity);
+        const std::uint16_t crc = modbus_crc16(bytes.data(), bytes.size() - 2) ^ 0x5a5a;
+        bytes[bytes.size() - 2] = std::uint8_t(crc & 0xff);  // the CRC goes low byte first
+        bytes[bytes.size() - 1] = std::uint8_t(crc >> 8);
+      } else if (!rtu) {
+        bytes[0] = std::uint8_t(~query[0]);
+        bytes[1] = std::uint8_t(~query[1]);
+      }
+      return ::write(modbus_get_socket(context), bytes.data(), bytes.size()) >= 0;
     }
     return modbus_reply(context, query, length, mapping_) >= 0;
   }

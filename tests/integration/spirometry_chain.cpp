@@ -1,0 +1,483 @@
+// The breathing chain as real processes on a private TIDAL_DOMAIN (issue 5, Done when):
+// tidal-device-emulator → tidal-spirometry over Modbus RTU (a socat pty pair) or Modbus TCP
+// (127.0.0.1) → tidal-model → this test, which checks every sample against the emulated trace
+// and every field against a1·v + a2·v' + a3 at that sample's v and v'. Then the same under
+// faults, and with the sim and file backends.
+#include <gtest/gtest.h>
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstring>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <numbers>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "bus/subscriber.hpp"
+#include "msg/motion_field.hpp"
+#include "msg/surrogate_sample.hpp"
+#include "services/spirometry/devices/file.hpp"
+#include "services/spirometry/devices/sim.hpp"
+#include "support/child_process.hpp"
+#include "support/domain.hpp"
+#include "volume/patient.hpp"
+
+namespace tidal::services::spirometry {
+namespace {
+
+using namespace std::chrono_literals;
+using testing::ChildProcess;
+using Sample = msg::SurrogateSample;
+
+constexpr std::uint32_t kFault =
+    Sample::QUALITY_STALE | Sample::QUALITY_DEVICE_ERROR | Sample::QUALITY_OUT_OF_RANGE;
+
+std::uint64_t realtime_ns() {
+  timespec now{};
+  ::clock_gettime(CLOCK_REALTIME, &now);
+  return std::uint64_t(now.tv_sec) * 1'000'000'000u + std::uint64_t(now.tv_nsec);
+}
+
+// A small model whose coefficients differ in every voxel and component.
+volume::Geometry small_grid() {
+  volume::Geometry g;
+  g.size = {6, 5, 4};
+  g.spacing_mm = {2.0, 2.5, 3.0};
+  g.origin_mm = {-10.0, 4.0, 1.0};
+  return g;
+}
+glm::vec3 a1_at(int i, int j, int k) {
+  return {0.01f * i, -0.02f * j, 0.005f * (k + 1)};
+}
+glm::vec3 a2_at(int i, int j, int k) {
+  return {0.001f * (j + k), 0.002f * i, -0.003f * k};
+}
+glm::vec3 a3_at(int i, int j, int k) {
+  return {0.5f * k - 1.0f, 0.25f * i, 0.125f * (i + j)};
+}
+
+volume::PatientPackage small_patient() {
+  const volume::Geometry g = small_grid();
+  volume::PatientPackage patient;
+  patient.ct = volume::Image(g, -1000.0f);
+  patient.labels = volume::Labels(g);
+  patient.a1.emplace(g);
+  patient.a2.emplace(g);
+  patient.a3.emplace(g);
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < g.size.x; ++i) {
+        patient.a1->at(i, j, k) = a1_at(i, j, k);
+        patient.a2->at(i, j, k) = a2_at(i, j, k);
+        patient.a3->at(i, j, k) = a3_at(i, j, k);
+      }
+  patient.meta.phase_count = 10;
+  patient.meta.volume_min_ml = 0;
+  patient.meta.volume_max_ml = 800;
+  patient.meta.flow_min_ml_s = -600;
+  patient.meta.flow_max_ml_s = 600;
+  patient.meta.provenance = "spirometry chain test";
+  return patient;
+}
+
+// Everything the test read off the bus.
+struct Observed {
+  std::vector<Sample> samples;  // in order
+  std::size_t fields = 0;
+};
+
+class SpirometryChain : public testing::PrivateDomain {
+ protected:
+  void SetUp() override {
+    PrivateDomain::SetUp();
+    folder_ = std::filesystem::temp_directory_path() / fmt::format("tidal-spiro-{}", domain_);
+    std::filesystem::remove_all(folder_);
+    std::filesystem::create_directories(folder_);
+    volume::write_patient(path("patient.vdb"), small_patient());
+    write_trace();
+    trace_ = read_trace(path("trace.csv"));
+  }
+  void TearDown() override {
+    if (!HasFailure()) std::filesystem::remove_all(folder_);
+    PrivateDomain::TearDown();
+  }
+  std::string path(const std::string& name) const { return (folder_ / name).string(); }
+  void write(const std::string& name, const std::string& text) const {
+    std::ofstream(folder_ / name) << text;
+  }
+
+  // 10 rows a second, 8 s, looping: 4 s breaths of 0 … 500 ml with a ripple, so that the rows'
+  // values differ from their neighbours'. At 0.1 ml resolution, as the int16 ×0.1 map holds.
+  void write_trace() const {
+    std::string csv = "time_s,volume_ml\n";
+    for (int k = 0; k < 80; ++k) {
+      const double t = k * 0.1;
+      const double v = 250 * (1 - std::cos(2 * std::numbers::pi * t / 4)) + (k * 7 % 11) * 1.3;
+      csv += fmt::format("{:.1f},{:.1f}\n", t, v);
+    }
+    write("trace.csv", csv);
+  }
+
+  std::unique_ptr<ChildProcess> start(std::vector<std::string> args, const std::string& ready) {
+    auto child = std::make_unique<ChildProcess>(args);
+    while (auto line = child->read_line(20s))
+      if (line->starts_with(ready)) return child;
+    ADD_FAILURE() << args[0] << " did not print " << ready;
+    return child;
+  }
+  std::unique_ptr<ChildProcess> start_model() {
+    return start({TIDAL_MODEL_EXE, "--patient", path("patient.vdb"), "--threads", "1"},
+                 "tidal-model: ready");
+  }
+  std::unique_ptr<ChildProcess> start_spirometry(const std::string& config) {
+    return start({TIDAL_SPIROMETRY_EXE, "--config", path(config)}, "tidal-spirometry: ready");
+  }
+
+  // A socat pty pair: the emulator opens a, the service b.
+  std::unique_ptr<ChildProcess> start_pty_pair() {
+    auto socat = std::make_unique<ChildProcess>(
+        std::vector<std::string>{"/usr/bin/socat", "-d", "-d", "pty,raw,echo=0,link=" + path("a"),
+                                 "pty,raw,echo=0,link=" + path("b")});
+    for (int i = 0;
+         i < 200 && !(std::filesystem::exists(path("a")) && std::filesystem::exists(path("b")));
+         ++i)
+      std::this_thread::sleep_for(10ms);
+    EXPECT_TRUE(std::filesystem::exists(path("b"))) << "socat made no pty pair";
+    return socat;
+  }
+
+  // Reads /breathing/surrogate and /model/field for `duration`, checking every voxel of every
+  // field against eq. 2 from the coefficients written above, at its sample's v and v'.
+  Observed observe(std::chrono::milliseconds duration,
+                   const std::function<void(std::chrono::milliseconds)>& at_time = {}) {
+    bus::Subscriber<Sample> surrogates{"/breathing/surrogate"};
+    bus::Subscriber<msg::MotionField> fields{"/model/field"};
+    Observed seen;
+    std::map<std::uint64_t, Sample> by_seq;
+    const volume::Geometry g = small_grid();
+    const auto start = std::chrono::steady_clock::now();
+    const auto drain_samples = [&] {
+      while (auto sample = surrogates.next()) {
+        by_seq[sample->header.seq] = *sample;
+        seen.samples.push_back(*sample);
+      }
+    };
+    while (true) {
+      const auto elapsed = std::chrono::duration_cast<std::chrono::milliseconds>(
+          std::chrono::steady_clock::now() - start);
+      if (elapsed > duration) break;
+      if (at_time) at_time(elapsed);
+      drain_samples();
+      while (auto field = fields.next()) {
+        drain_samples();
+        const auto found = by_seq.find(field->surrogate_seq);
+        if (found == by_seq.end()) {
+          ADD_FAILURE() << "field for surrogate sample " << field->surrogate_seq
+                        << ", which never came";
+          continue;
+        }
+        const Sample& sample = found->second;
+        ++seen.fields;
+        EXPECT_EQ(field->volume_ml, sample.volume_ml);
+        EXPECT_EQ(field->flow_ml_s, sample.flow_ml_s);
+        EXPECT_EQ(field->header.stamp_ns, sample.header.stamp_ns);
+        if (field->displacement_mm.size() != std::size_t(3 * g.voxel_count())) {
+          ADD_FAILURE() << "field of " << field->displacement_mm.size() << " values";
+          continue;
+        }
+        std::size_t wrong = 0;
+        for (int k = 0; k < g.size.z; ++k)
+          for (int j = 0; j < g.size.y; ++j)
+            for (int i = 0; i < g.size.x; ++i) {
+              const glm::dvec3 u = glm::dvec3(a1_at(i, j, k)) * sample.volume_ml +
+                                   glm::dvec3(a2_at(i, j, k)) * sample.flow_ml_s +
+                                   glm::dvec3(a3_at(i, j, k));
+              const float* got = field->displacement_mm.data() + 3 * g.index(i, j, k);
+              for (int c = 0; c < 3; ++c)
+                if (!(std::abs(got[c] - u[c]) <= 1e-4 * (1 + std::abs(u[c])))) ++wrong;
+            }
+        EXPECT_EQ(wrong, 0u) << "field of sample " << sample.header.seq
+                             << " is not a1·v + a2·v' + a3 at v = " << sample.volume_ml
+                             << ", v' = " << sample.flow_ml_s;
+      }
+      fields.wait(20ms);
+    }
+    drain_samples();
+    return seen;
+  }
+
+  // Whether a good sample's v is the trace (calibrated, within the register's 0.1 ml
+  // quantisation) at some row the emulator served around its stamp. The emulator's clock
+  // starts at its "ready", at or a little before `emulator_ready_ns`.
+  bool matches_trace(const Sample& sample, std::uint64_t emulator_ready_ns) const {
+    const double t_s = (double(sample.header.stamp_ns) - double(emulator_ready_ns)) * 1e-9;
+    for (double dt = -0.05; dt <= 0.5; dt += 0.01) {
+      const std::size_t row = trace_.row_at(std::max(0.0, t_s + dt));
+      if (std::abs(sample.volume_ml - trace_.volume_ml[row]) <= 0.05 + 1e-9) return true;
+    }
+    return false;
+  }
+
+  // Every sample: sequence numbers 1, 2, … in order, finite, from `source`; every good one
+  // matches the trace. Returns how many were good.
+  std::size_t check_samples(const Observed& seen, const std::string& source,
+                            const std::function<std::uint64_t(const Sample&)>& ready_of) const {
+    std::size_t good = 0, mismatches = 0;
+    for (std::size_t n = 0; n < seen.samples.size(); ++n) {
+      const Sample& s = seen.samples[n];
+      if (n > 0) {
+        EXPECT_EQ(s.header.seq, seen.samples[n - 1].header.seq + 1) << "a sample lost";
+      }
+      EXPECT_TRUE(std::isfinite(s.volume_ml) && std::isfinite(s.flow_ml_s) && std::isfinite(s.raw));
+      EXPECT_EQ(s.source.view(), source);
+      if (s.quality & kFault) continue;
+      ++good;
+      if (!matches_trace(s, ready_of(s)) && ++mismatches <= 5)
+        ADD_FAILURE() << "good sample " << s.header.seq << " v = " << s.volume_ml
+                      << " ml is not the trace near its stamp";
+    }
+    if (!seen.samples.empty()) {
+      EXPECT_EQ(seen.samples.front().header.seq, 1u);
+    }
+    return good;
+  }
+
+  // Stops a service with SIGINT and expects a clean exit: it never died on the way.
+  static void expect_clean_stop(ChildProcess& process) {
+    process.signal(SIGINT);
+    EXPECT_EQ(process.wait(), 0);
+  }
+
+  std::filesystem::path folder_;
+  Trace trace_;
+};
+
+std::string rtu_config(const std::string& port, int timeout_ms = 100, int initial_ms = 100) {
+  return fmt::format(R"([device]
+backend = "modbus-rtu"
+port = "{}"
+baud = 115200
+slave = 3
+poll_hz = 50
+timeout_ms = {}
+[device.registers.volume]
+address = 100
+function = 4
+type = "int16"
+scale = 0.1
+[reconnect]
+initial_ms = {}
+max_ms = 1000
+)",
+                     port, timeout_ms, initial_ms);
+}
+
+std::string tcp_config(int port) {
+  return fmt::format(R"([device]
+backend = "modbus-tcp"
+host = "127.0.0.1"
+port = {}
+unit = 1
+poll_hz = 50
+timeout_ms = 100
+[device.registers.volume]
+address = 7
+function = 3
+type = "float32"
+word_order = "little"
+scale = 0.1
+[reconnect]
+initial_ms = 100
+max_ms = 500
+)",
+                     port);
+}
+
+TEST_F(SpirometryChain, ModbusRtuOnAPtyPairReachesTheModelsFields) {
+  auto socat = start_pty_pair();
+  write("station.toml", rtu_config(path("b")));
+  auto emulator = start({TIDAL_EMULATOR_EXE, "modbus", "--rtu", path("a"), "--baud", "115200",
+                         "--map", path("station.toml"), "--trace", path("trace.csv")},
+                        "ready");
+  const std::uint64_t ready_ns = realtime_ns();
+  auto model = start_model();
+  auto service = start_spirometry("station.toml");
+  const Observed seen = observe(4s);
+  const std::size_t good =
+      check_samples(seen, "modbus-rtu", [&](const Sample&) { return ready_ns; });
+  EXPECT_GT(good, 100u) << "50 Hz for 4 s";
+  EXPECT_GT(seen.fields, 100u);
+  expect_clean_stop(*service);
+  expect_clean_stop(*model);
+}
+
+TEST_F(SpirometryChain, ModbusTcpReachesTheModelsFields) {
+  auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
+      TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "7", "--function", "3", "--type",
+      "float32", "--word-order", "little", "--scale", "0.1", "--trace", path("trace.csv")});
+  const auto port = emulator->value_of("port", 20s);
+  ASSERT_TRUE(port);
+  ASSERT_TRUE(emulator->wait_for_line("ready"));
+  const std::uint64_t ready_ns = realtime_ns();
+  write("station.toml", tcp_config(std::stoi(*port)));
+  auto model = start_model();
+  auto service = start_spirometry("station.toml");
+  const Observed seen = observe(4s);
+  const std::size_t good =
+      check_samples(seen, "modbus-tcp", [&](const Sample&) { return ready_ns; });
+  EXPECT_GT(good, 100u);
+  EXPECT_GT(seen.fields, 100u);
+  expect_clean_stop(*service);
+  expect_clean_stop(*model);
+}
+
+// Silent, then answers 300 ms late (timeout 100 ms), then noise instead of answers. The
+// back-off starts at 500 ms, above the delay: Modbus RTU has no transaction ids, so a late
+// answer must have come and gone before the next request (docs/spirometry.md).
+TEST_F(SpirometryChain, RtuFaultsAreFlaggedAndNoWrongValueIsPublished) {
+  auto socat = start_pty_pair();
+  write("station.toml", rtu_config(path("b"), 100, 500));
+  auto emulator =
+      start({TIDAL_EMULATOR_EXE, "modbus", "--rtu", path("a"), "--map", path("station.toml"),
+             "--trace", path("trace.csv"), "--fault", "silent@1.5s+1s", "--fault",
+             "delay=300ms@4s+1.5s", "--fault", "garbage@7s+1s"},
+            "ready");
+  const std::uint64_t ready_ns = realtime_ns();
+  auto model = start_model();
+  auto service = start_spirometry("station.toml");
+  const Observed seen = observe(10s);
+  check_samples(seen, "modbus-rtu", [&](const Sample&) { return ready_ns; });
+  // Each fault shows as DEVICE_ERROR samples within it, and good samples follow it.
+  const auto window_of = [&](const Sample& s) {
+    return (double(s.header.stamp_ns) - double(ready_ns)) * 1e-9;
+  };
+  const std::pair<double, double> faults[] = {{1.5, 2.5}, {4.0, 5.5}, {7.0, 8.0}};
+  for (const auto& [from_s, to_s] : faults) {
+    std::size_t flagged = 0, good_after = 0;
+    for (const Sample& s : seen.samples) {
+      const double t = window_of(s);
+      if (t > from_s && t < to_s + 0.1 && (s.quality & Sample::QUALITY_DEVICE_ERROR)) ++flagged;
+      if (t > to_s + 1.2 && t < to_s + 2.0 && !(s.quality & kFault)) ++good_after;
+    }
+    EXPECT_GT(flagged, 5u) << "fault at " << from_s << " s not flagged";
+    if (to_s + 2.0 < 10) {
+      EXPECT_GT(good_after, 5u) << "no recovery after the fault at " << from_s << " s";
+    }
+  }
+  expect_clean_stop(*service);
+  expect_clean_stop(*model);
+}
+
+TEST_F(SpirometryChain, TcpEmulatorKilledAndRestartedIsReconnected) {
+  auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
+      TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "7", "--function", "3", "--type",
+      "float32", "--word-order", "little", "--scale", "0.1", "--trace", path("trace.csv"),
+      "--fault", "garbage@1s+0.5s"});
+  const auto port = emulator->value_of("port", 20s);
+  ASSERT_TRUE(port);
+  ASSERT_TRUE(emulator->wait_for_line("ready"));
+  std::uint64_t first_ready_ns = realtime_ns(), second_ready_ns = UINT64_MAX;
+  write("station.toml", tcp_config(std::stoi(*port)));
+  auto model = start_model();
+  auto service = start_spirometry("station.toml");
+  std::unique_ptr<ChildProcess> restarted;
+  std::uint64_t killed_ns = 0;
+  const Observed seen = observe(8s, [&](std::chrono::milliseconds t) {
+    if (t > 2500ms && !killed_ns) {
+      emulator->signal(SIGKILL);
+      emulator->wait();
+      killed_ns = realtime_ns();
+    }
+    if (t > 4000ms && !restarted) {
+      restarted = std::make_unique<ChildProcess>(
+          std::vector<std::string>{TIDAL_EMULATOR_EXE, "modbus", "--tcp", *port, "--address", "7",
+                                   "--function", "3", "--type", "float32", "--word-order", "little",
+                                   "--scale", "0.1", "--trace", path("trace.csv")});
+      EXPECT_TRUE(restarted->wait_for_line("ready"));
+      second_ready_ns = realtime_ns();
+    }
+  });
+  check_samples(seen, "modbus-tcp", [&](const Sample& s) {
+    return s.header.stamp_ns >= second_ready_ns ? second_ready_ns : first_ready_ns;
+  });
+  std::size_t flagged_while_gone = 0, good_after = 0, good_while_gone = 0;
+  for (const Sample& s : seen.samples) {
+    const bool good = !(s.quality & kFault);
+    if (s.header.stamp_ns > killed_ns && s.header.stamp_ns < second_ready_ns) {
+      if (s.quality & Sample::QUALITY_DEVICE_ERROR) ++flagged_while_gone;
+      if (good) ++good_while_gone;
+    }
+    if (s.header.stamp_ns > second_ready_ns && good) ++good_after;
+  }
+  EXPECT_GT(flagged_while_gone, 20u);
+  EXPECT_EQ(good_while_gone, 0u);
+  EXPECT_GT(good_after, 50u);
+  expect_clean_stop(*service);
+  expect_clean_stop(*model);
+}
+
+TEST_F(SpirometryChain, SimBackendDrivesTheChainDeterministically) {
+  write("sim.toml", "[device]\nbackend = \"sim\"\nseed = 11\nrate_hz = 50\nnoise_ml = 3\n");
+  auto model = start_model();
+  auto service = start_spirometry("sim.toml");
+  const Observed seen = observe(3s);
+  // The good samples' raw values are the generator's sequence, whatever the timing.
+  SimSettings settings;
+  settings.seed = 11;
+  settings.noise_ml = 3;
+  SimGenerator generator(settings);
+  std::size_t good = 0;
+  for (const Sample& s : seen.samples) {
+    EXPECT_EQ(s.source.view(), "sim");
+    if (s.quality & kFault) continue;
+    ++good;
+    EXPECT_EQ(s.raw, generator.next()) << "sample " << s.header.seq;
+    EXPECT_EQ(s.volume_ml, s.raw);  // no drift correction, identity calibration
+  }
+  EXPECT_GT(good, 75u);
+  EXPECT_GT(seen.fields, 75u);
+  expect_clean_stop(*service);
+  expect_clean_stop(*model);
+}
+
+TEST_F(SpirometryChain, FileBackendReplaysTheTraceRowByRow) {
+  write("file.toml", "[device]\nbackend = \"file\"\npath = \"trace.csv\"\nloop = true\n");
+  auto model = start_model();
+  auto service = start_spirometry("file.toml");
+  const Observed seen = observe(3s);
+  std::size_t row = 0, good = 0;
+  for (const Sample& s : seen.samples) {
+    EXPECT_EQ(s.source.view(), "file");
+    if (s.quality & kFault) continue;
+    EXPECT_EQ(s.volume_ml, trace_.volume_ml[row]) << "sample " << s.header.seq;
+    row = (row + 1) % trace_.volume_ml.size();
+    ++good;
+  }
+  EXPECT_GT(good, 20u) << "10 rows a second for 3 s";
+  EXPECT_GT(seen.fields, 20u);
+  expect_clean_stop(*service);
+  expect_clean_stop(*model);
+}
+
+TEST_F(SpirometryChain, BadConfigurationExits1NamingFileLineAndKey) {
+  write("bad.toml", "[device]\nbackend = \"modbus-tcp\"\n[device.registers.volume]\nadress = 3\n");
+  const testing::Result result = testing::run({TIDAL_SPIROMETRY_EXE, "--config", path("bad.toml")});
+  EXPECT_EQ(result.exit_code, 1);
+  EXPECT_TRUE(testing::contains(result.output, path("bad.toml") + ":4:1: [device.registers.volume] "
+                                                                  "key \"adress\" is unknown"))
+      << result.output;
+  const testing::Result usage = testing::run({TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--trace",
+                                              path("trace.csv"), "--fault", "loud@1s+1s"});
+  EXPECT_EQ(usage.exit_code, 2);
+  EXPECT_TRUE(testing::contains(usage.output, "unknown kind \"loud\"")) << usage.output;
+}
+
+}  // namespace
+}  // namespace tidal::services::spirometry
