@@ -43,3 +43,8 @@ tidal_integration_test(model_service_tests model_service.cpp
 # `tidal register` on two small images.
 tidal_integration_test(register_tool_tests tidal_register.cpp
   LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
+# tidal-device-emulator → tidal-spirometry → tidal-model → a reader, over Modbus RTU and TCP,
+# with faults, and with the sim and file backends.
+tidal_integration_test(spirometry_tests spirometry_chain.cpp
+  LIBS tidal_spirometry_service tidal_volume
+  RUNS TIDAL_SPIROMETRY_EXE=tidal-spirometry TIDAL_EMULATOR_EXE=tidal-device-emulator TIDAL_MODEL_EXE=tidal-model)
