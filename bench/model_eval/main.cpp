@@ -15,7 +15,6 @@
 #include <string_view>
 #include <vector>
 
-#include "motion/parallel.hpp"
 #include "motion/regression_model.hpp"
 
 namespace {
