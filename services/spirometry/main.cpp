@@ -9,6 +9,7 @@
 #include <exception>
 
 #include "services/spirometry/config.hpp"
+#include "services/spirometry/devices/hid.hpp"
 #include "services/spirometry/spirometry.hpp"
 
 namespace {
@@ -22,14 +23,30 @@ int main(int argc, char** argv) {
   std::string topic = "/breathing/surrogate";
   CLI::App app{"tidal-spirometry: turns a breathing device into /breathing/surrogate samples",
                "tidal-spirometry"};
-  app.add_option("--config", config_path, "the device's TOML file (docs/spirometry.md)")
-      ->required();
+  auto* config_option =
+      app.add_option("--config", config_path, "the device's TOML file (docs/spirometry.md)");
   app.add_option("--topic", topic, "SurrogateSample topic to publish")->capture_default_str();
+  bool list_hid = false;
+  app.add_flag("--list-hid", list_hid, "list the HID devices hidapi sees (for [device] path)")
+      ->excludes(config_option);
   try {
     app.parse(argc, argv);
+    if (!list_hid && config_option->count() == 0)
+      throw CLI::RequiredError("--config FILE.toml (or --list-hid)");
   } catch (const CLI::ParseError& error) {
     const int code = app.exit(error);
     return code == 0 ? 0 : 2;  // --help is 0; bad usage is 2 (ARCHITECTURE §4)
+  }
+  if (list_hid) {
+    try {
+      for (const HidDeviceInfo& device : list_hid_devices())
+        fmt::print("{}  {:04x}:{:04x}  interface {}  {} {}\n", device.path, device.vendor_id,
+                   device.product_id, device.interface_number, device.manufacturer, device.product);
+      return 0;
+    } catch (const DeviceError& error) {
+      fmt::print(stderr, "tidal-spirometry: {}\n", error.what());
+      return 1;
+    }
   }
 
   // Handlers only set a flag: the loop sees it within one sample period or back-off step.
