@@ -6,7 +6,6 @@
 #include <bit>
 #include <cctype>
 #include <cmath>
-#include <cwchar>
 #include <fstream>
 #include <thread>
 #include <utility>
