@@ -2,6 +2,7 @@
 add_library(tidal_motion STATIC
   evaluation.cpp
   field_algebra.cpp
+  model_building.cpp
   thread_team.cpp
   phantom.cpp
   regression_model.cpp
