@@ -1,10 +1,13 @@
 // tidal model fit | info: fit the regression motion model (paper eq. 2) to registered phase
-// fields and keep it in a patient package; describe a package.
+// fields and keep it in a patient package; describe a package. The verbs build, transfer and
+// eval live in model_build.cpp, model_transfer.cpp and model_eval.cpp.
 #include <fmt/format.h>
 #include <algorithm>
+#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "cli.hpp"
+#include "model_cli.hpp"
 #include "motion/regression_model.hpp"
 #include "motion/surrogate_table.hpp"
 #include "motion_cli.hpp"
@@ -13,7 +16,6 @@
 #include "volume/picture.hpp"
 
 namespace tidal::cli {
-namespace {
 
 using volume::DisplacementField;
 
@@ -22,11 +24,48 @@ std::string grid_text(const volume::Geometry& g) {
                      g.origin_mm.z);
 }
 
-// The largest displacement a coefficient field contributes when multiplied by `range`.
-double largest_motion_mm(const DisplacementField& a, double range) {
-  double largest = 0;
-  for (const glm::vec3& d : a.voxels) largest = std::max(largest, double(glm::length(d)));
-  return largest * range;
+void store_model(volume::PatientPackage& patient, const motion::RegressionModel& model,
+                 int reference_phase, int phase_count) {
+  const motion::SurrogateRange range = model.training_range();
+  patient.a1 = model.coefficient(1);
+  patient.a2 = model.coefficient(2);
+  patient.a3 = model.coefficient(3);
+  patient.meta.volume_min_ml = range.volume_min_ml;
+  patient.meta.volume_max_ml = range.volume_max_ml;
+  patient.meta.flow_min_ml_s = range.flow_min_ml_s;
+  patient.meta.flow_max_ml_s = range.flow_max_ml_s;
+  patient.meta.reference_phase = reference_phase;
+  patient.meta.phase_count = phase_count;
+}
+
+motion::RegressionModel model_of(const volume::PatientPackage& patient, const std::string& path) {
+  if (!patient.a1 || !patient.a2 || !patient.a3)
+    throw Failure(
+        fmt::format("{} holds no motion model; build one with `tidal model build` or "
+                    "`tidal model fit`",
+                    path));
+  const volume::PatientMetadata& m = patient.meta;
+  return motion::RegressionModel::from_fields(
+      *patient.a1, *patient.a2, *patient.a3,
+      {m.volume_min_ml, m.volume_max_ml, m.flow_min_ml_s, m.flow_max_ml_s});
+}
+
+std::filesystem::path report_beside(const std::filesystem::path& package) {
+  return picture_beside(package).replace_extension(".json");
+}
+
+void write_report(const std::filesystem::path& path, const nlohmann::ordered_json& report) {
+  std::ofstream out(path);
+  out << report.dump(2) << "\n";
+  if (!out.flush())
+    throw Failure(fmt::format("cannot write {}; check the folder is writable", path.string()));
+}
+
+nlohmann::ordered_json error_json(const motion::ErrorStats& stats) {
+  return {{"mean", stats.mean_mm},
+          {"p95", stats.p95_mm},
+          {"max", stats.max_mm},
+          {"voxels", stats.voxels}};
 }
 
 // Pictures of what the model does over its training range: the reference with its labels,
@@ -47,6 +86,15 @@ volume::Picture model_picture(const volume::PatientPackage& patient) {
                              &patient.ct),
        volume::coronal_field(scaled(*patient.a2, m.flow_max_ml_s - m.flow_min_ml_s), -1, 0,
                              &patient.ct)});
+}
+
+namespace {
+
+// The largest displacement a coefficient field contributes when multiplied by `range`.
+double largest_motion_mm(const DisplacementField& a, double range) {
+  double largest = 0;
+  for (const glm::vec3& d : a.voxels) largest = std::max(largest, double(glm::length(d)));
+  return largest * range;
 }
 
 struct FitArguments {
@@ -118,15 +166,7 @@ void fit(const FitArguments& args) {
         &report);
 
     const motion::SurrogateRange range = model.training_range();
-    patient.a1 = model.coefficient(1);
-    patient.a2 = model.coefficient(2);
-    patient.a3 = model.coefficient(3);
-    patient.meta.volume_min_ml = range.volume_min_ml;
-    patient.meta.volume_max_ml = range.volume_max_ml;
-    patient.meta.flow_min_ml_s = range.flow_min_ml_s;
-    patient.meta.flow_max_ml_s = range.flow_max_ml_s;
-    patient.meta.reference_phase = table.reference_phase;
-    patient.meta.phase_count = int(states.size());
+    store_model(patient, model, table.reference_phase, int(states.size()));
     patient.meta.provenance =
         args.provenance.empty()
             ? fmt::format(
@@ -237,6 +277,10 @@ void add_model_commands(CLI::App& app) {
   info_cmd->add_option("PATIENT", info_path, "Patient package (.vdb)")->required();
   info_cmd->add_flag("--json", info_json, "As one JSON object");
   info_cmd->callback([] { info(info_path, info_json); });
+
+  add_model_build_command(*model);
+  add_model_transfer_command(*model);
+  add_model_eval_command(*model);
 }
 
 const Verb model_verb{"model", add_model_commands};

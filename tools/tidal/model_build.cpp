@@ -1,0 +1,217 @@
+// tidal model build: the reference motion model from a 4D study (paper eqs. 1–2): every phase
+// registered to the reference phase, the regression model fitted on the fields, its
+// leave-one-phase-out error, and the patient package with a JSON report beside it.
+#include <fmt/format.h>
+
+#include <chrono>
+#include <nlohmann/json.hpp>
+
+#include "cli.hpp"
+#include "model_cli.hpp"
+#include "motion/field_algebra.hpp"
+#include "motion/model_building.hpp"
+#include "motion_cli.hpp"
+#include "registration/registration.hpp"
+#include "volume/io.hpp"
+
+namespace tidal::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using volume::DisplacementField;
+using volume::Image;
+
+struct BuildArguments {
+  std::string study, out;
+  int reference = -1;  // -1: the surrogate table's reference
+  std::string metric = "ssd";
+  std::string regularizer = "diffusive";
+  double alpha = 1.0;
+  int levels = 5;
+};
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+nlohmann::ordered_json leave_one_out_json(const motion::LeaveOneOut& result,
+                                          const motion::Study& study) {
+  nlohmann::ordered_json phases = nlohmann::ordered_json::array();
+  for (const motion::LeftOutPhase& phase : result.phases) {
+    nlohmann::ordered_json row = {{"phase", phase.phase}};
+    if (phase.error.empty()) row["skipped"] = "the other phases cannot be fitted alone";
+    for (std::size_t r = 0; r < phase.error.size(); ++r)
+      row[result.regions[r]] = error_json(phase.error[r]);
+    phases.push_back(row);
+  }
+  nlohmann::ordered_json mean;
+  for (std::size_t r = 0; r < result.regions.size(); ++r)
+    mean[result.regions[r]] = result.mean_mm[r];
+  return {{"regions_from", study.reference_labels.string()}, {"mean_mm", mean}, {"phases", phases}};
+}
+
+void build(const BuildArguments& args) {
+  registration::Options options;
+  try {
+    options.metric = registration::parse_metric(args.metric);
+    options.regularizer = registration::parse_regularizer(args.regularizer);
+  } catch (const std::invalid_argument& error) {
+    throw BadUsage(error.what());
+  }
+  options.alpha = args.alpha;
+  options.levels = args.levels;
+
+  run_reporting_failures([&] {
+    const auto start = std::chrono::steady_clock::now();
+    const motion::Study study = motion::find_study(
+        args.study, args.reference < 0 ? std::nullopt : std::optional<int>(args.reference));
+    const std::size_t count = study.phase_images.size();
+    const int reference = study.surrogate.reference_phase;
+    const fs::path& reference_path = study.phase_images[std::size_t(reference)];
+
+    volume::PatientPackage patient;
+    patient.labels = volume::read_labels(study.reference_labels);
+    // Every image first, so that a study whose grids differ fails before minutes of work.
+    std::vector<Image> phases;
+    for (std::size_t j = 0; j < count; ++j) {
+      phases.push_back(volume::read_image(study.phase_images[j]));
+      if (!phases[j].geometry.same_grid(phases.front().geometry))
+        throw Failure(fmt::format(
+            "{} lies on {}, but {} on {}; every phase of a 4D study must lie on one grid "
+            "(resample the phases onto one)",
+            study.phase_images[j].string(), grid_text(phases[j].geometry),
+            study.phase_images.front().string(), grid_text(phases.front().geometry)));
+    }
+    if (!patient.labels.geometry.same_grid(phases.front().geometry))
+      throw Failure(
+          fmt::format("{} lies on {}, but the phases on {}; give the labels of the "
+                      "reference phase {}",
+                      study.reference_labels.string(), grid_text(patient.labels.geometry),
+                      grid_text(phases.front().geometry), reference_path.string()));
+
+    // Fixed = the phase, moving = the reference: the field lies on the phase's grid and points
+    // from where tissue is seen in the phase into the reference, as the model expects.
+    std::vector<DisplacementField> fields;
+    nlohmann::ordered_json phase_reports = nlohmann::ordered_json::array();
+    const Image& reference_ct = phases[std::size_t(reference)];
+    for (std::size_t j = 0; j < count; ++j) {
+      const std::string name = study.phase_images[j].filename().string();
+      nlohmann::ordered_json report = {{"phase", j},
+                                       {"image", study.phase_images[j].string()},
+                                       {"volume_ml", study.surrogate.phases[j].state.volume_ml},
+                                       {"flow_ml_s", study.surrogate.phases[j].state.flow_ml_s}};
+      if (int(j) == reference) {
+        fields.emplace_back(reference_ct.geometry);  // the reference's own field is zero
+        report["reference"] = true;
+        fmt::print(stderr, "tidal model build: phase {} of {} ({}): the reference, field 0\n",
+                   j + 1, count, name);
+        phase_reports.push_back(report);
+        continue;
+      }
+      const auto phase_start = std::chrono::steady_clock::now();
+      registration::Result result;
+      try {
+        result = registration::register_images(phases[j], reference_ct, options);
+      } catch (const registration::RegistrationError& error) {
+        throw Failure(fmt::format("cannot register {} (reference) to {}: {}",
+                                  reference_path.string(), study.phase_images[j].string(),
+                                  error.what()));
+      }
+      const double seconds = seconds_since(phase_start);
+      const motion::JacobianDeterminant jacobian = motion::jacobian_determinant(result.field);
+      fmt::print(stderr,
+                 "tidal model build: phase {} of {} ({}): {} {:.6g} → {:.6g} in {:.1f} s, {} "
+                 "iterations, Jacobian min {:.3f}\n",
+                 j + 1, count, name, registration::name_of(options.metric), result.metric_before,
+                 result.metric_after, seconds, result.iterations, jacobian.min);
+      report["metric_before"] = result.metric_before;
+      report["metric_after"] = result.metric_after;
+      report["iterations"] = result.iterations;
+      report["seconds"] = seconds;
+      report["jacobian"] = {{"min", jacobian.min},
+                            {"max", jacobian.max},
+                            {"folded_voxels", jacobian.folded_voxels},
+                            {"folded_fraction", jacobian.folded_fraction}};
+      phase_reports.push_back(report);
+      fields.push_back(std::move(result.field));
+    }
+    const double registration_seconds = seconds_since(start);
+
+    const std::vector<motion::BreathingState> states = study.surrogate.states();
+    motion::FitReport fit;
+    const motion::RegressionModel model = motion::fit_regression_model(
+        states, [&](std::size_t j) { return fields[j]; }, {}, &fit);
+    const motion::LeaveOneOut leave_one_out =
+        motion::leave_one_phase_out(states, fields, motion::summary_regions(patient.labels));
+
+    patient.ct = reference_ct;
+    store_model(patient, model, reference, int(count));
+    patient.meta.provenance = fmt::format(
+        "tidal model build: {} phases of {} registered to phase {} ({}, {}, alpha {:g}, {} "
+        "levels); labels {}",
+        count, study.folder.string(), reference, registration::name_of(options.metric),
+        registration::name_of(options.regularizer), options.alpha, options.levels,
+        study.reference_labels.string());
+    volume::write_patient(args.out, patient);
+
+    const nlohmann::ordered_json report = {
+        {"package", args.out},
+        {"study", study.folder.string()},
+        {"reference_phase", reference},
+        {"registration",
+         {{"metric", registration::name_of(options.metric)},
+          {"regularizer", registration::name_of(options.regularizer)},
+          {"alpha", options.alpha},
+          {"levels", options.levels}}},
+        {"condition_number", fit.condition_number},
+        {"phases", phase_reports},
+        {"leave_one_phase_out", leave_one_out_json(leave_one_out, study)},
+        {"registration_seconds", registration_seconds},
+        {"seconds", seconds_since(start)}};
+    const fs::path report_path = report_beside(args.out);
+    write_report(report_path, report);
+    write_picture(args.out, model_picture(patient));
+
+    const motion::SurrogateRange range = model.training_range();
+    fmt::print(
+        "{}: model built from {} phases of {} (reference phase {}, condition number {:.3g}), v "
+        "{:g} … {:g} ml, v' {:g} … {:g} ml/s, in {:.1f} s ({:.1f} s registering)\n",
+        args.out, count, study.folder.string(), reference, fit.condition_number,
+        range.volume_min_ml, range.volume_max_ml, range.flow_min_ml_s, range.flow_max_ml_s,
+        seconds_since(start), registration_seconds);
+    std::string errors;
+    for (std::size_t r = 0; r < leave_one_out.regions.size(); ++r)
+      errors += fmt::format("{}{} {:.3f} mm", r ? ", " : "", leave_one_out.regions[r],
+                            leave_one_out.mean_mm[r]);
+    fmt::print("leave-one-phase-out error (mean over phases): {}; report {}\n", errors,
+               report_path.string());
+  });
+}
+
+}  // namespace
+
+void add_model_build_command(CLI::App& model) {
+  static BuildArguments args;
+  auto* cmd = model.add_subcommand(
+      "build",
+      "Register every phase of a 4D study to its reference, fit the model, write a package");
+  cmd->add_option("--study", args.study,
+                  "4D study folder: phase-NN.nii.gz, labels-NN.nii.gz of the reference, "
+                  "surrogate.csv")
+      ->required();
+  cmd->add_option("--out", args.out, "Patient package to write (.vdb); its report goes beside it")
+      ->required();
+  cmd->add_option("--reference", args.reference,
+                  "Reference phase (default: the one surrogate.csv flags)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--metric", args.metric, "ssd or nssd (default ssd)");
+  cmd->add_option("--regularizer", args.regularizer, "diffusive or gaussian (default diffusive)");
+  cmd->add_option("--alpha", args.alpha,
+                  "Smoothing per iteration, diffusion time in voxels² (default 1)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--levels", args.levels, "Pyramid levels, at most (default 5)")
+      ->check(CLI::Range(1, 8));
+  cmd->callback([] { build(args); });
+}
+
+}  // namespace tidal::cli

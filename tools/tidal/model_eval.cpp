@@ -1,0 +1,305 @@
+// tidal model eval: how good a patient package's model is, against what is known: true
+// fields at their surrogate values (the phantom's), true labels, landmark pairs, the model's
+// own folding over its training range and its leave-one-phase-out error from the build.
+// Every number comes from libs/motion/evaluation.
+#include <fmt/format.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "cli.hpp"
+#include "model_cli.hpp"
+#include "motion/field_algebra.hpp"
+#include "motion/model_building.hpp"
+#include "motion/surrogate_table.hpp"
+#include "motion_cli.hpp"
+#include "volume/io.hpp"
+#include "volume/sampling.hpp"
+
+namespace tidal::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::ordered_json;
+using volume::DisplacementField;
+
+struct EvalArguments {
+  std::string model, truth, truth_labels, picture;
+  std::vector<std::string> landmarks;
+  double landmark_volume_ml = NAN;
+  double landmark_flow_ml_s = 0;
+  bool json = false;
+};
+
+// One point per line, "x y z" in mm (LPS); blank lines and lines starting with # are skipped.
+std::vector<glm::dvec3> read_points(const std::string& path) {
+  std::ifstream in(path);
+  if (!in)
+    throw Failure(
+        fmt::format("{}: cannot open it; give a landmark file with one point per line, "
+                    "\"x y z\" in mm (LPS)",
+                    path));
+  std::vector<glm::dvec3> points;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
+    std::istringstream fields(line);
+    glm::dvec3 p;
+    std::string rest;
+    if (!(fields >> p.x >> p.y >> p.z) || (fields >> rest))
+      throw Failure(fmt::format("{}:{}: '{}' is not a point; write \"x y z\" in mm (LPS)", path,
+                                number, line));
+    points.push_back(p);
+  }
+  return points;
+}
+
+// What the model's prediction is scored against in one region, over the phases of --truth.
+struct RegionScore {
+  double mean_mm = 0, p95_mm = 0, max_mm = 0, motion_mm = 0;
+  std::size_t voxels = 0;
+};
+
+ordered_json score_json(const RegionScore& s) {
+  return {{"mean", s.mean_mm},
+          {"p95", s.p95_mm},
+          {"max", s.max_mm},
+          {"true_motion_mean", s.motion_mm},
+          {"voxels", s.voxels}};
+}
+
+volume::Image magnitude(const DisplacementField& u) {
+  volume::Image out(u.geometry);
+  for (std::size_t n = 0; n < u.voxels.size(); ++n) out.voxels[n] = glm::length(u.voxels[n]);
+  return out;
+}
+
+void evaluate(const EvalArguments& args) {
+  run_reporting_failures([&] {
+    const volume::PatientPackage patient = volume::read_patient(args.model);
+    const motion::RegressionModel model = model_of(patient, args.model);
+    const std::vector<motion::Region> regions = motion::tissue_regions(patient.labels);
+    // The two keys every caller can rely on, empty when nothing was compared.
+    ordered_json out = {{"model", args.model},
+                        {"dice", ordered_json::object()},
+                        {"field_error_mm", ordered_json::object()}};
+    std::vector<std::string> lines;
+
+    // The phase of largest true motion, for the picture.
+    std::optional<DisplacementField> shown_truth, shown_prediction;
+    double shown_motion = -1;
+    if (!args.truth.empty()) {
+      const motion::SurrogateTable table =
+          motion::read_surrogate_table(fs::path(args.truth) / "surrogate.csv");
+      std::vector<RegionScore> scores(regions.size());
+      ordered_json phases = ordered_json::array();
+      const double count = double(table.phases.size());
+      for (const motion::SurrogatePhase& row : table.phases) {
+        const fs::path path =
+            fs::path(args.truth) / fmt::format("true-field-{:02}.nii.gz", row.phase);
+        if (!fs::exists(path))
+          throw Failure(
+              fmt::format("{}: missing; --truth takes a patient folder as `tidal "
+                          "phantom` writes it, with a true field per row of "
+                          "surrogate.csv",
+                          path.string()));
+        DisplacementField truth = volume::read_field(path);
+        if (!truth.geometry.same_grid(model.grid()))
+          throw Failure(fmt::format(
+              "{} lies on {}, but the model of {} on {}; give the true "
+              "fields of the patient the package is of",
+              path.string(), grid_text(truth.geometry), args.model, grid_text(model.grid())));
+        DisplacementField prediction = model.evaluate(row.state);
+        ordered_json phase = {{"phase", row.phase},
+                              {"volume_ml", row.state.volume_ml},
+                              {"flow_ml_s", row.state.flow_ml_s},
+                              {"extrapolated", model.extrapolates(row.state)}};
+        for (std::size_t r = 0; r < regions.size(); ++r) {
+          const motion::ErrorStats error = motion::field_error(prediction, truth, regions[r].mask);
+          const motion::ErrorStats motion = motion::field_magnitude(truth, regions[r].mask);
+          // Every phase is scored in the same regions, so the mean of the means is the mean
+          // over all phases' voxels; p95 is the mean of the phases' p95.
+          scores[r].mean_mm += error.mean_mm / count;
+          scores[r].p95_mm += error.p95_mm / count;
+          scores[r].max_mm = std::max(scores[r].max_mm, error.max_mm);
+          scores[r].motion_mm += motion.mean_mm / count;
+          scores[r].voxels = error.voxels;
+          if (regions[r].name == "liver" || regions[r].name == "lungs")
+            phase[regions[r].name] = error_json(error);
+          if (regions[r].name == "lungs" && motion.mean_mm > shown_motion) {
+            shown_motion = motion.mean_mm;
+            shown_truth = truth;
+            shown_prediction = prediction;
+          }
+        }
+        phases.push_back(phase);
+      }
+      ordered_json field_error;
+      for (std::size_t r = 0; r < regions.size(); ++r)
+        field_error[regions[r].name] = score_json(scores[r]);
+      out["truth"] = args.truth;
+      out["field_error_mm"] = field_error;
+      out["phases"] = phases;
+      lines.push_back(fmt::format(
+          "{:<14} {:>9} {:>9} {:>9} {:>12}   |φ − u_true| in mm over {} "
+          "phases of {}",
+          "region", "mean", "p95", "max", "true motion", table.phases.size(), args.truth));
+      for (std::size_t r = 0; r < regions.size(); ++r)
+        if (scores[r].voxels > 0)
+          lines.push_back(fmt::format("{:<14} {:>9.3f} {:>9.3f} {:>9.3f} {:>12.3f}",
+                                      regions[r].name, scores[r].mean_mm, scores[r].p95_mm,
+                                      scores[r].max_mm, scores[r].motion_mm));
+    }
+
+    if (!args.truth_labels.empty()) {
+      const volume::Labels truth = volume::read_labels(args.truth_labels);
+      if (!truth.geometry.same_grid(patient.labels.geometry))
+        throw Failure(
+            fmt::format("{} lies on {}, but the labels of {} on {}; give labels of the "
+                        "package's CT",
+                        args.truth_labels, grid_text(truth.geometry), args.model,
+                        grid_text(patient.labels.geometry)));
+      ordered_json dice;
+      std::string text;
+      for (const motion::Region& region : regions) {
+        dice[region.name] = motion::dice(patient.labels, truth, region.ids);
+        text += fmt::format("{}{} {:.3f}", text.empty() ? "" : ", ", region.name,
+                            dice[region.name].get<double>());
+      }
+      out["truth_labels"] = args.truth_labels;
+      out["dice"] = dice;
+      lines.push_back(fmt::format("DICE against {}: {}", args.truth_labels, text));
+    }
+
+    if (!args.landmarks.empty()) {
+      // TRE = |p_A + φ(p_A; v, v') − p_B|: A are the points seen at the state (v, v'), B the
+      // same points in the reference CT, where φ should carry them.
+      const std::vector<glm::dvec3> seen = read_points(args.landmarks[0]);
+      const std::vector<glm::dvec3> reference = read_points(args.landmarks[1]);
+      if (seen.size() != reference.size() || seen.empty())
+        throw Failure(
+            fmt::format("{} holds {} points and {} {}; give the same points, in the "
+                        "same order, in both",
+                        args.landmarks[0], seen.size(), args.landmarks[1], reference.size()));
+      if (std::isnan(args.landmark_volume_ml))
+        throw BadUsage(
+            "--landmarks needs --landmark-volume (and --landmark-flow, default 0): "
+            "the breathing state the first file's points were seen at");
+      const motion::BreathingState state{args.landmark_volume_ml, args.landmark_flow_ml_s};
+      const DisplacementField phi = model.evaluate(state);
+      // As a row of points, so that the statistics are those of every other error.
+      volume::Geometry row;
+      row.size = {int(seen.size()), 1, 1};
+      DisplacementField moved(row), target(row), unmoved(row);
+      for (std::size_t n = 0; n < seen.size(); ++n) {
+        moved.voxels[n] = glm::vec3(seen[n] + glm::dvec3(volume::sample_linear(phi, seen[n])));
+        unmoved.voxels[n] = glm::vec3(seen[n]);
+        target.voxels[n] = glm::vec3(reference[n]);
+      }
+      const motion::Mask all(row, 1);
+      const motion::ErrorStats tre = motion::field_error(moved, target, all);
+      const motion::ErrorStats before = motion::field_error(unmoved, target, all);
+      out["landmarks"] = {{"points", seen.size()},
+                          {"volume_ml", state.volume_ml},
+                          {"flow_ml_s", state.flow_ml_s},
+                          {"tre_mm", error_json(tre)},
+                          {"before_mm", error_json(before)}};
+      lines.push_back(fmt::format(
+          "landmark TRE at v {:g} ml, v' {:g} ml/s: mean {:.3f} mm, max {:.3f} mm over {} "
+          "points (before: mean {:.3f} mm)",
+          state.volume_ml, state.flow_ml_s, tre.mean_mm, tre.max_mm, seen.size(), before.mean_mm));
+    }
+
+    // Folding over the training range: the model on the grid of states the transfer uses.
+    double jacobian_min = INFINITY;
+    std::size_t folded = 0;
+    for (const motion::BreathingState& state : motion::training_grid(model.training_range())) {
+      const motion::JacobianDeterminant jacobian =
+          motion::jacobian_determinant(model.evaluate(state));
+      jacobian_min = std::min(jacobian_min, jacobian.min);
+      folded = std::max(folded, jacobian.folded_voxels);
+    }
+    out["jacobian"] = {{"min", jacobian_min},
+                       {"folded_voxels", folded},
+                       {"folded_fraction", double(folded) / double(model.voxel_count())}};
+    lines.push_back(
+        fmt::format("Jacobian over the training range: min {:.3f}, at most {} voxels "
+                    "fold",
+                    jacobian_min, folded));
+
+    const fs::path build_report = report_beside(args.model);
+    if (fs::exists(build_report)) {
+      std::ifstream in(build_report);
+      const nlohmann::json report = nlohmann::json::parse(in, nullptr, false);
+      if (!report.is_discarded() && report.contains("leave_one_phase_out")) {
+        out["leave_one_phase_out_mm"] = report["leave_one_phase_out"]["mean_mm"];
+        std::string text;
+        for (const auto& [region, mean] : report["leave_one_phase_out"]["mean_mm"].items())
+          text +=
+              fmt::format("{}{} {:.3f} mm", text.empty() ? "" : ", ", region, mean.get<double>());
+        lines.push_back(
+            fmt::format("leave-one-phase-out (from {}): {}", build_report.string(), text));
+      }
+      if (!report.is_discarded() && report.contains("inverse_consistency_mm"))
+        out["inverse_consistency_mm"] = report["inverse_consistency_mm"];
+    }
+
+    // Coronal: the CT with the package's labels; with --truth, |φ| and |u_true| on one scale
+    // and |φ − u_true| of the phase of largest lung motion.
+    std::vector<volume::Picture> pictures;
+    pictures.push_back(volume::coronal(patient.ct));
+    volume::overlay_labels(pictures.back(), patient.labels);
+    if (shown_truth) {
+      const volume::Image truth = magnitude(*shown_truth);
+      const float largest =
+          std::max(1.0f, *std::max_element(truth.voxels.begin(), truth.voxels.end()));
+      DisplacementField error = *shown_prediction;
+      for (std::size_t n = 0; n < error.voxels.size(); ++n)
+        error.voxels[n] -= shown_truth->voxels[n];
+      pictures.push_back(volume::coronal(magnitude(*shown_prediction), -1, 0.0f, largest));
+      pictures.push_back(volume::coronal(truth, -1, 0.0f, largest));
+      pictures.push_back(volume::coronal(magnitude(error), -1, 0.0f, largest / 4));
+    }
+    const fs::path picture_path =
+        args.picture.empty()
+            ? fs::path(picture_beside(args.model)).replace_extension().concat("-eval.png")
+            : fs::path(args.picture);
+    volume::write_png(picture_path, volume::beside(pictures));
+    fmt::print(stderr, "picture: {}\n", picture_path.string());
+    out["picture"] = picture_path.string();
+
+    if (args.json) {
+      fmt::print("{}\n", out.dump());
+      return;
+    }
+    fmt::print("{}\n", args.model);
+    for (const std::string& line : lines) fmt::print("{}\n", line);
+  });
+}
+
+}  // namespace
+
+void add_model_eval_command(CLI::App& model) {
+  static EvalArguments args;
+  auto* cmd = model.add_subcommand(
+      "eval", "Score a package's model: true fields, true labels, landmarks, folding");
+  cmd->add_option("--model", args.model, "Patient package (.vdb)")->required();
+  cmd->add_option("--truth", args.truth,
+                  "Patient folder as `tidal phantom` writes it: surrogate.csv and "
+                  "true-field-NN.nii.gz, compared with the model at each row's v and v'");
+  cmd->add_option("--truth-labels", args.truth_labels,
+                  "Labels to compare with the package's by DICE");
+  cmd->add_option("--landmarks", args.landmarks,
+                  "A.txt B.txt: points seen at --landmark-volume/--landmark-flow, and the same "
+                  "points in the reference CT; one \"x y z\" (mm, LPS) per line")
+      ->expected(2);
+  cmd->add_option("--landmark-volume", args.landmark_volume_ml,
+                  "Breathing volume v (ml) the first landmark file was seen at");
+  cmd->add_option("--landmark-flow", args.landmark_flow_ml_s, "Its flow v' (ml/s, default 0)");
+  cmd->add_option("--picture", args.picture, "PNG report to write (default: MODEL-eval.png)");
+  cmd->add_flag("--json", args.json, "As one JSON object");
+  cmd->callback([] { evaluate(args); });
+}
+
+}  // namespace tidal::cli
