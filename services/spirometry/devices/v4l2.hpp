@@ -26,7 +26,9 @@
 namespace tidal::services::spirometry {
 
 // What the camera sends. MJPEG is decoded by libv4l2: the backend asks libv4l2 for YUV420
-// and tracks on its Y plane, so no JPEG code is ours.
+// and tracks on its Y plane, so no JPEG code is ours. The synthetic source hands over YUV420
+// for MJPEG, i.e. what libv4l2 gives after decoding: libv4l2's decoding itself is exercised
+// only with a real camera.
 enum class PixelFormat { yuyv, mjpeg, grey };
 enum class MarkerAxis { vertical, horizontal };  // which centroid coordinate is the breathing
 
@@ -127,9 +129,10 @@ struct MarkerFix {
 };
 
 // Finds the marker: the connected (8-neighbour) component above threshold inside the region
-// with the most light above the background, its centroid weighted by luma minus background
-// over the blob and its one-pixel rim (so partly covered edge pixels count, for sub-pixel
-// accuracy). Keeps its working memory between frames: no allocation once warmed up.
+// with the most light above the background (so the region must exclude lamps and reflections
+// brighter than the marker: one on the region's edge hides the marker), its centroid weighted by
+// luma minus background over the blob and its one-pixel rim (so partly covered edge pixels count,
+// for sub-pixel accuracy). Keeps its working memory between frames: no allocation once warmed up.
 class MarkerTracker {
  public:
   explicit MarkerTracker(const CameraSettings& settings);
