@@ -1,0 +1,464 @@
+// registration_bench: Tidal's registration side by side with elastix and plastimatch on the
+// phantom's intra-patient pair (issue 4, ARCHITECTURE §5: mean error ≤ 0.5 mm at 128³, faster
+// than elastix). Patient A (seed 1) of `tidal phantom`, generated in process: fixed = the
+// phase of deepest exhalation (smallest volume), moving = the reference (maximum inhalation),
+// as in docs/registration.md. Every field is scored against the phantom's true field of the
+// fixed phase, in the fixed phase's labels, with motion/evaluation.hpp.
+//
+// Tidal's time is register_images() alone; a peer's is its subprocesses' wall time, their own
+// reading and writing included (elastix + transformix, plastimatch register).
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <optional>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "motion/evaluation.hpp"
+#include "motion/field_algebra.hpp"
+#include "motion/phantom.hpp"
+#include "registration/registration.hpp"
+#include "volume/metaimage.hpp"
+
+extern char** environ;
+
+namespace {
+
+namespace fs = std::filesystem;
+using tidal::motion::Mask;
+using tidal::motion::Tissue;
+using tidal::volume::DisplacementField;
+using tidal::volume::Image;
+using Clock = std::chrono::steady_clock;
+
+constexpr double kFieldOfViewMm = 384;  // as `tidal phantom`: the grid sets the spacing
+constexpr int kPhases = 14;
+constexpr double kPleuraBandMm = 10;  // issue 4: sliding must win within 10 mm of the pleura
+// Peers take minutes from 128³ on (PLATFORM.md: ~113 s elastix, ~221 s plastimatch); larger
+// grids are Tidal's alone.
+constexpr int kLargestPeerGrid = 128;
+constexpr int kQuickGrid = 32;
+constexpr int kQuickPeerIterations = 20;
+
+struct Pair {
+  int grid = 0;
+  Image fixed, moving;
+  tidal::volume::Labels labels;  // the fixed phase's
+  DisplacementField truth;       // the fixed phase's true field into the reference
+};
+
+Pair make_pair(int n) {
+  const tidal::motion::Patient patient = tidal::motion::Patient::from_seed(1);
+  const tidal::motion::SpirometrySignal signal(patient);
+  const tidal::motion::Acquisition acquisition = tidal::motion::acquire_cycle(signal, kPhases);
+  const auto deepest = std::min_element(
+      acquisition.phases.begin(), acquisition.phases.end(),
+      [](const auto& a, const auto& b) { return a.state.volume_ml < b.state.volume_ml; });
+  const double spacing_mm = kFieldOfViewMm / n;
+  tidal::volume::Geometry grid;
+  grid.size = glm::ivec3(n);
+  grid.spacing_mm = glm::dvec3(spacing_mm);
+  grid.origin_mm = glm::dvec3(-0.5 * (n - 1) * spacing_mm);
+  const tidal::motion::BreathingState reference = acquisition.phases[acquisition.reference].state;
+  const tidal::motion::Phantom phantom(patient, grid, reference);
+  tidal::motion::Phantom::Frame exhale = phantom.frame(deepest->state);
+  return {n, std::move(exhale.ct), phantom.frame(reference).ct, std::move(exhale.labels),
+          std::move(exhale.field)};
+}
+
+struct Regions {
+  Mask lungs, liver, lungs_liver, body, pleura;
+};
+
+Regions regions_of(const tidal::volume::Labels& labels) {
+  const std::int32_t lungs[] = {std::int32_t(Tissue::lung_left), std::int32_t(Tissue::lung_right)};
+  const std::int32_t liver[] = {std::int32_t(Tissue::liver)};
+  const std::int32_t lungs_liver[] = {lungs[0], lungs[1], liver[0]};
+  std::vector<std::int32_t> body;  // every tissue: the patient, not air
+  for (const auto& [tissue, name] : tidal::motion::tissue_names())
+    if (tissue != Tissue::background) body.push_back(std::int32_t(tissue));
+  Regions regions{tidal::motion::label_mask(labels, lungs),
+                  tidal::motion::label_mask(labels, liver),
+                  tidal::motion::label_mask(labels, lungs_liver),
+                  tidal::motion::label_mask(labels, body),
+                  {}};
+  regions.pleura = tidal::motion::intersection(
+      tidal::motion::boundary_band(regions.lungs, kPleuraBandMm), regions.body);
+  return regions;
+}
+
+struct Row {
+  std::string tool;
+  int grid = 0;
+  double seconds = 0;
+  tidal::motion::ErrorStats lungs_liver, lungs, liver, body, pleura;
+  double min_jacobian = 0;
+  std::size_t folded_voxels = 0;  // in the body
+  double ssd_before = 0, ssd_after = 0;
+  double motion_mm = 0;  // mean true motion in lungs and liver
+};
+
+// Scores a field; also checks, on the data, that it follows Tidal's convention (moving
+// sampled at x + u(x) looks like fixed): a field that does not lower the SSD fails its row.
+Row score(std::string tool, double seconds, const Pair& pair, const Regions& regions,
+          const DisplacementField& field) {
+  if (!field.geometry.same_grid(pair.fixed.geometry))
+    throw std::runtime_error(fmt::format("{}'s field lies on {}, not on the fixed image's {}", tool,
+                                         field.geometry.describe(),
+                                         pair.fixed.geometry.describe()));
+  Row row;
+  row.tool = std::move(tool);
+  row.grid = pair.grid;
+  row.seconds = seconds;
+  row.lungs_liver = tidal::motion::field_error(field, pair.truth, regions.lungs_liver);
+  row.lungs = tidal::motion::field_error(field, pair.truth, regions.lungs);
+  row.liver = tidal::motion::field_error(field, pair.truth, regions.liver);
+  row.body = tidal::motion::field_error(field, pair.truth, regions.body);
+  row.pleura = tidal::motion::field_error(field, pair.truth, regions.pleura);
+  row.motion_mm = tidal::motion::field_magnitude(pair.truth, regions.lungs_liver).mean_mm;
+  const tidal::motion::JacobianDeterminant jacobian = tidal::motion::jacobian_determinant(field);
+  row.min_jacobian = std::numeric_limits<double>::infinity();
+  for (std::size_t v = 0; v < regions.body.voxels.size(); ++v) {
+    if (!regions.body.voxels[v]) continue;
+    const double determinant = jacobian.determinant.voxels[v];
+    row.min_jacobian = std::min(row.min_jacobian, determinant);
+    if (determinant <= 0) ++row.folded_voxels;
+  }
+  using tidal::registration::Metric;
+  row.ssd_before = tidal::registration::metric_value(Metric::ssd, pair.fixed, pair.moving);
+  row.ssd_after = tidal::registration::metric_value(
+      Metric::ssd, pair.fixed, tidal::motion::warp_image_extending(pair.moving, field));
+  if (!(row.ssd_after < row.ssd_before))
+    throw std::runtime_error(fmt::format(
+        "{}'s field does not make the moving image look like the fixed one (SSD {:.1f} → "
+        "{:.1f}): it is not x ↦ x + u(x) from fixed to moving, or the registration failed",
+        row.tool, row.ssd_before, row.ssd_after));
+  return row;
+}
+
+// Registration defaults; sliding along the boundary of the fixed image's lungs when asked.
+Row run_tidal(const Pair& pair, const Regions& regions, bool sliding) {
+  tidal::registration::Options options;
+  if (sliding) {
+    options.regularizer = tidal::registration::Regularizer::sliding;
+    options.sliding_mask = regions.lungs;
+  }
+  const auto start = Clock::now();
+  const tidal::registration::Result result =
+      tidal::registration::register_images(pair.fixed, pair.moving, options);
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  return score(sliding ? "tidal-sliding" : "tidal-diffusive", seconds, pair, regions, result.field);
+}
+
+// --- Peers: subprocesses in a scratch folder, their output in a log there.
+
+std::optional<fs::path> on_path(const std::string& program) {
+  const char* path = std::getenv("PATH");
+  std::istringstream folders(path ? path : "");
+  for (std::string folder; std::getline(folders, folder, ':');) {
+    const fs::path candidate = fs::path(folder.empty() ? "." : folder) / program;
+    if (::access(candidate.c_str(), X_OK) == 0) return candidate;
+  }
+  return std::nullopt;
+}
+
+// The last lines of a log, for an error message.
+std::string tail_of(const fs::path& log, std::size_t lines = 15) {
+  std::ifstream in(log);
+  std::vector<std::string> all;
+  for (std::string line; std::getline(in, line);) all.push_back(line);
+  std::string tail;
+  for (std::size_t n = all.size() > lines ? all.size() - lines : 0; n < all.size(); ++n)
+    tail += "  " + all[n] + "\n";
+  return tail;
+}
+
+// Runs argv to the end with stdout and stderr appended to `log`; throws unless it exits 0.
+void run_program(const std::vector<std::string>& argv, const fs::path& log) {
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(),
+                                   O_WRONLY | O_CREAT | O_APPEND, 0644);
+  posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
+  std::vector<char*> args;
+  for (const std::string& arg : argv) args.push_back(const_cast<char*>(arg.c_str()));
+  args.push_back(nullptr);
+  pid_t child = 0;
+  const int spawned = ::posix_spawnp(&child, args[0], &actions, nullptr, args.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (spawned != 0)
+    throw std::runtime_error(fmt::format("cannot start {}: {}", argv[0], std::strerror(spawned)));
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
+    throw std::runtime_error(fmt::format("{} failed ({}); the end of its log {}:\n{}", argv[0],
+                                         WIFEXITED(status)
+                                             ? fmt::format("exit {}", WEXITSTATUS(status))
+                                             : fmt::format("signal {}", WTERMSIG(status)),
+                                         log.string(), tail_of(log)));
+}
+
+std::string read_text(const fs::path& path) {
+  std::ifstream in(path);
+  if (!in)
+    throw std::runtime_error(
+        fmt::format("cannot read {}; run the benchmark from its build folder", path.string()));
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+void write_text(const fs::path& path, const std::string& text) {
+  std::ofstream out(path);
+  out << text;
+  if (!out) throw std::runtime_error(fmt::format("cannot write {}", path.string()));
+}
+
+// Every line that starts with `prefix` gets `line` instead (the parameter files' max-iteration
+// lines, for --quick).
+std::string replace_lines(const std::string& text, std::string_view prefix,
+                          const std::string& line) {
+  std::istringstream in(text);
+  std::string out;
+  for (std::string current; std::getline(in, current);)
+    out += (current.starts_with(prefix) ? line : current) + "\n";
+  return out;
+}
+
+struct Scratch {
+  fs::path folder;
+  fs::path fixed, moving;  // uncompressed MetaImage: LPS like Tidal, no orientation to convert
+};
+
+Row run_elastix(const Pair& pair, const Regions& regions, const Scratch& scratch,
+                const fs::path& parameters, bool quick) {
+  const fs::path out = scratch.folder / fmt::format("elastix-{}", pair.grid);
+  fs::create_directories(out);
+  std::string text = read_text(parameters);
+  if (quick)
+    text = replace_lines(text, "(MaximumNumberOfIterations",
+                         fmt::format("(MaximumNumberOfIterations {})", kQuickPeerIterations));
+  const fs::path used = out / "parameters.txt";
+  write_text(used, text);
+  const fs::path log = out / "log.txt";
+  const auto start = Clock::now();
+  run_program({"elastix", "-f", scratch.fixed.string(), "-m", scratch.moving.string(), "-p",
+               used.string(), "-out", out.string(), "-threads", "2"},
+              log);
+  run_program({"transformix", "-def", "all", "-tp", (out / "TransformParameters.0.txt").string(),
+               "-out", out.string(), "-threads", "2"},
+              log);
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  return score("elastix", seconds, pair, regions,
+               tidal::volume::read_metaimage_field(out / "deformationField.mha"));
+}
+
+Row run_plastimatch(const Pair& pair, const Regions& regions, const Scratch& scratch,
+                    const fs::path& stages, bool quick) {
+  const fs::path out = scratch.folder / fmt::format("plastimatch-{}", pair.grid);
+  fs::create_directories(out);
+  const fs::path field = out / "field.mha";
+  std::string text = read_text(stages);
+  if (quick)
+    text = replace_lines(text, "max_its=", fmt::format("max_its={}", kQuickPeerIterations));
+  const fs::path command = out / "register.txt";
+  write_text(command,
+             fmt::format("[GLOBAL]\nfixed={}\nmoving={}\nvf_out={}\n\n{}", scratch.fixed.string(),
+                         scratch.moving.string(), field.string(), text));
+  const auto start = Clock::now();
+  run_program({"plastimatch", "register", command.string()}, out / "log.txt");
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  return score("plastimatch", seconds, pair, regions, tidal::volume::read_metaimage_field(field));
+}
+
+// --- Output
+
+void print_header() {
+  fmt::print("{:<16} {:>5} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>8} {:>10} {:>8} {:>7}\n",
+             "tool", "grid", "seconds", "mean_mm", "p95_mm", "lungs_mm", "lungs_p95", "liver_mm",
+             "liver_p95", "body_mm", "pleura_mm", "min_jac", "folded");
+}
+
+// The band along the pleura holds no voxel centre on grids coarser than kPleuraBandMm.
+std::string pleura_mean(const Row& row, bool json) {
+  if (row.pleura.voxels == 0) return json ? "null" : "-";
+  return json ? fmt::format("{:.4f}", row.pleura.mean_mm)
+              : fmt::format("{:.2f}", row.pleura.mean_mm);
+}
+
+void print_row(const Row& row, bool json) {
+  if (json)
+    fmt::print(
+        "{{\"tool\":\"{}\",\"grid\":{},\"seconds\":{:.3f},\"mean_mm\":{:.4f},\"p95_mm\":{:.4f},"
+        "\"min_jacobian\":{:.4f},\"lungs_mean_mm\":{:.4f},\"lungs_p95_mm\":{:.4f},"
+        "\"liver_mean_mm\":{:.4f},\"liver_p95_mm\":{:.4f},\"body_mean_mm\":{:.4f},"
+        "\"pleura_mean_mm\":{},\"folded_voxels\":{},\"motion_mm\":{:.4f},"
+        "\"ssd_before\":{:.3f},\"ssd_after\":{:.3f}}}\n",
+        row.tool, row.grid, row.seconds, row.lungs_liver.mean_mm, row.lungs_liver.p95_mm,
+        row.min_jacobian, row.lungs.mean_mm, row.lungs.p95_mm, row.liver.mean_mm, row.liver.p95_mm,
+        row.body.mean_mm, pleura_mean(row, json), row.folded_voxels, row.motion_mm, row.ssd_before,
+        row.ssd_after);
+  else
+    fmt::print(
+        "{:<16} {:>4}³ {:>8.1f} {:>8.2f} {:>8.2f} {:>9.2f} {:>9.2f} {:>9.2f} {:>9.2f} {:>8.2f} "
+        "{:>10} {:>8.3f} {:>7}\n",
+        row.tool, row.grid, row.seconds, row.lungs_liver.mean_mm, row.lungs_liver.p95_mm,
+        row.lungs.mean_mm, row.lungs.p95_mm, row.liver.mean_mm, row.liver.p95_mm, row.body.mean_mm,
+        pleura_mean(row, json), row.min_jacobian, row.folded_voxels);
+  std::fflush(stdout);
+}
+
+[[noreturn]] void usage(int code) {
+  std::fprintf(
+      code == 0 ? stdout : stderr,
+      "usage: registration_bench [--json] [--grids 64,128] [--tools tidal,elastix,plastimatch] "
+      "[--quick]\n"
+      "                          [--elastix-parameters FILE] [--plastimatch-stages FILE]\n"
+      "  --json    one JSON object per row on stdout, notes on stderr\n"
+      "  --grids   phantom grids (voxels per axis over 384 mm; default 64,128); peers only up "
+      "to %d\n"
+      "  --tools   which rows (default all); tidal gives Tidal's rows\n"
+      "  --quick   a %d³ pair, peers at %d iterations per stage (a smoke test, not a "
+      "measurement)\n"
+      "  --elastix-parameters FILE  instead of bench/registration/elastix-lung-bspline.txt\n"
+      "  --plastimatch-stages FILE  instead of bench/registration/plastimatch-bspline.txt\n"
+      "                             ([STAGE] sections; the benchmark writes [GLOBAL])\n",
+      kLargestPeerGrid, kQuickGrid, kQuickPeerIterations);
+  std::exit(code);
+}
+
+std::vector<std::string> split(std::string_view list) {
+  std::vector<std::string> items;
+  while (!list.empty()) {
+    const std::size_t comma = list.find(',');
+    items.emplace_back(list.substr(0, comma));
+    list = comma == std::string_view::npos ? std::string_view{} : list.substr(comma + 1);
+  }
+  return items;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bool json = false, quick = false;
+  std::vector<int> grids{64, 128};
+  std::vector<std::string> tools{"tidal", "elastix", "plastimatch"};
+  fs::path elastix_parameters = fs::path(TIDAL_BENCH_REGISTRATION_DIR) / "elastix-lung-bspline.txt";
+  fs::path plastimatch_stages = fs::path(TIDAL_BENCH_REGISTRATION_DIR) / "plastimatch-bspline.txt";
+  for (int a = 1; a < argc; ++a) {
+    const std::string_view arg = argv[a];
+    if (arg == "--json") {
+      json = true;
+    } else if (arg == "--quick") {
+      quick = true;
+    } else if (arg == "--grids" && a + 1 < argc) {
+      grids.clear();
+      for (const std::string& item : split(argv[++a])) {
+        char* end = nullptr;
+        const long n = std::strtol(item.c_str(), &end, 10);
+        if (item.empty() || *end != '\0' || n < 16 || n > 512) {
+          std::fprintf(stderr, "registration_bench: --grids: '%s' is not a grid of 16..512\n",
+                       item.c_str());
+          return 2;
+        }
+        grids.push_back(int(n));
+      }
+    } else if (arg == "--tools" && a + 1 < argc) {
+      tools = split(argv[++a]);
+      for (const std::string& tool : tools)
+        if (tool != "tidal" && tool != "elastix" && tool != "plastimatch") {
+          std::fprintf(stderr,
+                       "registration_bench: --tools: unknown tool '%s' (tidal, elastix, "
+                       "plastimatch)\n",
+                       tool.c_str());
+          return 2;
+        }
+    } else if (arg == "--elastix-parameters" && a + 1 < argc) {
+      elastix_parameters = argv[++a];
+    } else if (arg == "--plastimatch-stages" && a + 1 < argc) {
+      plastimatch_stages = argv[++a];
+    } else {
+      usage(arg == "--help" || arg == "-h" ? 0 : 2);
+    }
+  }
+  if (quick) grids = {kQuickGrid};
+  auto wanted = [&](const std::string& tool) {
+    return std::find(tools.begin(), tools.end(), tool) != tools.end();
+  };
+  const bool elastix =
+      wanted("elastix") && on_path("elastix").has_value() && on_path("transformix").has_value();
+  const bool plastimatch = wanted("plastimatch") && on_path("plastimatch").has_value();
+  if (wanted("elastix") && !elastix)
+    std::fprintf(stderr,
+                 "registration_bench: elastix or transformix is not on PATH: no elastix rows "
+                 "(apt install elastix, see scripts/install-deps.sh)\n");
+  if (wanted("plastimatch") && !plastimatch)
+    std::fprintf(stderr,
+                 "registration_bench: plastimatch is not on PATH: no plastimatch rows (apt "
+                 "install plastimatch, see scripts/install-deps.sh)\n");
+  // Peers get two threads, as many as Tidal's default on the reference machine.
+  ::setenv("OMP_NUM_THREADS", "2", 1);
+
+  char pattern[] = "/tmp/tidal-registration-bench-XXXXXX";
+  if (::mkdtemp(pattern) == nullptr) {
+    std::perror("registration_bench: cannot create a scratch folder in /tmp");
+    return 1;
+  }
+  Scratch scratch{pattern, fs::path(pattern) / "fixed.mha", fs::path(pattern) / "moving.mha"};
+
+  if (!json) print_header();
+  int failures = 0;
+  auto attempt = [&](const std::string& what, auto&& measure) {
+    try {
+      print_row(measure(), json);
+    } catch (const std::exception& error) {
+      std::fprintf(stderr, "registration_bench: %s: %s\n", what.c_str(), error.what());
+      ++failures;
+    }
+  };
+  for (int n : grids) {
+    const Pair pair = make_pair(n);
+    const Regions regions = regions_of(pair.labels);
+    if (wanted("tidal"))
+      for (const bool sliding : {false, true})
+        attempt(fmt::format("tidal-{} at {}³", sliding ? "sliding" : "diffusive", n),
+                [&] { return run_tidal(pair, regions, sliding); });
+    if (n > kLargestPeerGrid) {
+      if (elastix || plastimatch)
+        std::fprintf(stderr, "registration_bench: %d³ is for Tidal alone (peers up to %d³)\n", n,
+                     kLargestPeerGrid);
+      continue;
+    }
+    if (elastix || plastimatch) {
+      tidal::volume::write_metaimage_image(scratch.fixed, pair.fixed, false);
+      tidal::volume::write_metaimage_image(scratch.moving, pair.moving, false);
+    }
+    if (elastix)
+      attempt(fmt::format("elastix at {}³", n),
+              [&] { return run_elastix(pair, regions, scratch, elastix_parameters, quick); });
+    if (plastimatch)
+      attempt(fmt::format("plastimatch at {}³", n),
+              [&] { return run_plastimatch(pair, regions, scratch, plastimatch_stages, quick); });
+  }
+  // The peers' logs and fields go with the folder; failures named their logs above.
+  if (failures == 0)
+    fs::remove_all(scratch.folder);
+  else
+    std::fprintf(stderr, "registration_bench: kept %s for the logs\n", scratch.folder.c_str());
+  return failures == 0 ? 0 : 1;
+}
