@@ -39,9 +39,37 @@ set_tests_properties(bench.model_eval.rows PROPERTIES LABELS bench RUN_SERIAL TR
 
 # surrogate_to_field: surrogate publish → tidal-model's field published → a third process holds it.
 add_executable(surrogate_to_field surrogate_to_field/main.cpp)
-target_link_libraries(surrogate_to_field PRIVATE tidal_bus tidal_msg tidal_motion tidal_volume fmt::fmt)
+target_link_libraries(surrogate_to_field PRIVATE tidal_bus tidal_msg tidal_volume fmt::fmt)
 add_dependencies(surrogate_to_field tidal-model)  # it runs build/bin/tidal-model
 # Smoke test: a short run at 64³ prints a row with the documented keys; no timing is checked.
 add_test(NAME bench.surrogate_to_field.rows COMMAND surrogate_to_field --json --samples 20 --grid 64)
 set_tests_properties(bench.surrogate_to_field.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 120
                      PASS_REGULAR_EXPRESSION "\"grid\":64,\"p50_ms\":[0-9.]+,\"p99_ms\":[0-9.]+")
+
+# registration_bench: Tidal's registration beside elastix and plastimatch on the phantom pair.
+add_executable(registration_bench registration/main.cpp)
+target_link_libraries(registration_bench PRIVATE tidal_registration tidal_motion tidal_volume fmt::fmt)
+# The peers' parameter files are read from the source tree, where a lab edits them.
+target_compile_definitions(registration_bench PRIVATE
+  TIDAL_BENCH_REGISTRATION_DIR="${CMAKE_CURRENT_SOURCE_DIR}/registration")
+find_program(registration_bench_elastix elastix)
+find_program(registration_bench_transformix transformix)
+find_program(registration_bench_plastimatch plastimatch)
+if(registration_bench_elastix AND registration_bench_transformix)
+  set(registration_bench_expect_elastix ON)
+else()
+  set(registration_bench_expect_elastix OFF)
+endif()
+if(registration_bench_plastimatch)
+  set(registration_bench_expect_plastimatch ON)
+else()
+  set(registration_bench_expect_plastimatch OFF)
+endif()
+# Smoke test: `--quick --json` (a 32³ pair, peers at few iterations) prints every row with the
+# documented keys and finite numbers; values and timings are not checked.
+add_test(NAME bench.registration.rows
+         COMMAND ${CMAKE_COMMAND} -DBENCH=$<TARGET_FILE:registration_bench>
+                 -DEXPECT_ELASTIX=${registration_bench_expect_elastix}
+                 -DEXPECT_PLASTIMATCH=${registration_bench_expect_plastimatch}
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/registration/check_rows.cmake)
+set_tests_properties(bench.registration.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 120)
