@@ -39,7 +39,7 @@ set_tests_properties(bench.model_eval.rows PROPERTIES LABELS bench RUN_SERIAL TR
 
 # surrogate_to_field: surrogate publish → tidal-model's field published → a third process holds it.
 add_executable(surrogate_to_field surrogate_to_field/main.cpp)
-target_link_libraries(surrogate_to_field PRIVATE tidal_bus tidal_msg tidal_volume fmt::fmt)
+target_link_libraries(surrogate_to_field PRIVATE tidal_bus tidal_msg tidal_motion tidal_volume fmt::fmt)
 add_dependencies(surrogate_to_field tidal-model)  # it runs build/bin/tidal-model
 # Smoke test: a short run at 64³ prints a row with the documented keys; no timing is checked.
 add_test(NAME bench.surrogate_to_field.rows COMMAND surrogate_to_field --json --samples 20 --grid 64)
