@@ -14,6 +14,7 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <map>
 #include <numbers>
 #include <string>
@@ -338,6 +339,71 @@ TEST_F(SpirometryChain, ModbusTcpReachesTheModelsFields) {
   expect_clean_stop(*model);
 }
 
+// A flow register (int32, input registers): the service integrates it into v and publishes
+// it as v'. v' is the emulated flow (the trace's backward difference, 0.01 ml/s resolution);
+// v follows the trace's volume up to the constant it started at.
+TEST_F(SpirometryChain, ModbusFlowRegisterIsIntegratedIntoTheVolume) {
+  auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
+      TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "20", "--function", "4", "--type",
+      "int32", "--scale", "0.01", "--quantity", "flow", "--trace", path("trace.csv")});
+  const auto port = emulator->value_of("port", 20s);
+  ASSERT_TRUE(port);
+  ASSERT_TRUE(emulator->wait_for_line("ready"));
+  const std::uint64_t ready_ns = realtime_ns();
+  write("flow.toml", fmt::format(R"([device]
+backend = "modbus-tcp"
+port = {}
+poll_hz = 50
+timeout_ms = 100
+[device.registers.flow]
+address = 20
+function = 4
+type = "int32"
+scale = 0.01
+)",
+                                 *port));
+  auto model = start_model();
+  auto service = start_spirometry("flow.toml");
+  const Observed seen = observe(4s);
+  const auto flow_at_row = [&](std::size_t row) {
+    const std::size_t before = row == 0 ? trace_.time_s.size() - 1 : row - 1;
+    const double dt = row == 0 ? 0.1 : trace_.time_s[row] - trace_.time_s[before];
+    return row == 0 ? 0.0 : (trace_.volume_ml[row] - trace_.volume_ml[before]) / dt;
+  };
+  std::size_t good = 0, wrong_flow = 0;
+  double v_min = 1e9, v_max = -1e9, t_first_s = 1e9, t_last_s = 0;
+  for (const Sample& s : seen.samples) {
+    if (s.quality & kFault) continue;
+    ++good;
+    const double t_s = (double(s.header.stamp_ns) - double(ready_ns)) * 1e-9;
+    bool flow_matches = false;
+    for (double dt = -0.05; dt <= 0.5 && !flow_matches; dt += 0.01)
+      flow_matches = std::abs(s.flow_ml_s - flow_at_row(trace_.row_at(std::max(0.0, t_s + dt)))) <=
+                     0.005 + 1e-9;
+    if (!flow_matches && ++wrong_flow <= 5)
+      ADD_FAILURE() << "good sample " << s.header.seq << " v' = " << s.flow_ml_s
+                    << " ml/s is not the emulated flow near its stamp";
+    v_min = std::min(v_min, s.volume_ml);
+    v_max = std::max(v_max, s.volume_ml);
+    t_first_s = std::min(t_first_s, t_s);
+    t_last_s = std::max(t_last_s, t_s);
+  }
+  EXPECT_GT(good, 100u);
+  // The integral spans what the trace's volume spans over the same time (a trough and a peak):
+  // no gain error, no drift. The held rows make the integral lag a row, hence the margin.
+  double trace_min = 1e9, trace_max = -1e9;
+  for (double t = t_first_s - 0.1; t <= t_last_s; t += 0.01) {
+    const double v = trace_.volume_ml[trace_.row_at(std::max(0.0, t))];
+    trace_min = std::min(trace_min, v);
+    trace_max = std::max(trace_max, v);
+  }
+  EXPECT_NEAR(v_max - v_min, trace_max - trace_min, 25) << "v does not follow the trace's volume";
+  std::cerr << "flow register: v spans " << v_max - v_min << " ml, the trace "
+            << trace_max - trace_min << " ml, over " << good << " samples\n";
+  expect_clean_stop(*service);
+  expect_clean_stop(*model);
+}
+
 // Silent, then answers 300 ms late (timeout 100 ms), then noise instead of answers. The
 // back-off starts at 500 ms, above the delay: Modbus RTU has no transaction ids, so a late
 // answer must have come and gone before the next request (docs/spirometry.md).
@@ -462,6 +528,79 @@ TEST_F(SpirometryChain, FileBackendReplaysTheTraceRowByRow) {
   }
   EXPECT_GT(good, 20u) << "10 rows a second for 3 s";
   EXPECT_GT(seen.fields, 20u);
+  expect_clean_stop(*service);
+  expect_clean_stop(*model);
+}
+
+// The hid backend's recorded reports and the v4l2 backend's synthetic marker through the same
+// chain, with the calibration from [device] scale and offset.
+TEST_F(SpirometryChain, HidRecordingDrivesTheChain) {
+  std::string recording = "# int16 little-endian volume [ml], no report id\n";
+  std::vector<double> volumes;
+  for (int k = 0; k < 200; ++k) {
+    const int v = int(std::lround(250 * (1 - std::cos(2 * std::numbers::pi * k * 0.02 / 4))));
+    volumes.push_back(v * 2.0 - 10);
+    recording += fmt::format("{:.1f} {:02x} {:02x}\n", k * 20.0, v & 0xff, (v >> 8) & 0xff);
+  }
+  write("reports.txt", recording);
+  write("hid.toml", R"([device]
+backend = "hid"
+recording = "reports.txt"
+vendor_id = 0x16c0
+product_id = 0x0486
+byte_offset = 0
+type = "int16"
+report_size_bytes = 2
+rate_hz = 50
+scale = 2.0
+offset = -10.0
+)");
+  auto model = start_model();
+  auto service = start_spirometry("hid.toml");
+  const Observed seen = observe(2500ms);
+  std::size_t good = 0;
+  for (const Sample& s : seen.samples) {
+    EXPECT_EQ(s.source.view(), "hid");
+    if (s.quality & kFault) continue;
+    ASSERT_LT(good, volumes.size());
+    EXPECT_EQ(s.volume_ml, volumes[good]) << "report " << good;
+    ++good;
+  }
+  EXPECT_GT(good, 60u);
+  EXPECT_GT(seen.fields, 60u);
+  expect_clean_stop(*service);
+  expect_clean_stop(*model);
+}
+
+TEST_F(SpirometryChain, V4l2SyntheticMarkerDrivesTheChain) {
+  // 320×240: the synthetic marker rests at y = 149.5 px and rises 60 px; -500/60 ml a pixel.
+  write("camera.toml", R"([device]
+backend = "v4l2"
+synthetic = true
+width = 320
+height = 240
+pixel_format = "grey"
+fps = 30
+scale = -8.333333
+offset = 1245.83
+)");
+  auto model = start_model();
+  auto service = start_spirometry("camera.toml");
+  const Observed seen = observe(3s);
+  std::size_t good = 0;
+  double lowest = 1e9, highest = -1e9;
+  for (const Sample& s : seen.samples) {
+    EXPECT_EQ(s.source.view(), "v4l2");
+    if (s.quality & kFault) continue;
+    ++good;
+    lowest = std::min(lowest, s.volume_ml);
+    highest = std::max(highest, s.volume_ml);
+  }
+  EXPECT_GT(good, 45u);
+  EXPECT_GT(seen.fields, 45u);
+  EXPECT_GT(lowest, -20);  // 3 s of a 4 s breath from end-expiration: 0 … 500 ml, ±noise
+  EXPECT_LT(highest, 520);
+  EXPECT_GT(highest - lowest, 400);
   expect_clean_stop(*service);
   expect_clean_stop(*model);
 }
