@@ -22,13 +22,42 @@ using volume::DisplacementField;
 using volume::Image;
 
 struct BuildArguments {
-  std::string study, out;
+  std::string study, out, lung_mask;
   int reference = -1;  // -1: the surrogate table's reference
   std::string metric = "ssd";
-  std::string regularizer = "diffusive";
+  std::string regularizer = "sliding";
   double alpha = 1.0;
   int levels = 5;
+  bool warp_lung_mask = false;
 };
+
+// The lungs of the reference: --lung-mask (every voxel ≠ 0) or labels 2 and 3 of the reference
+// labels. The phases share the reference's grid, so the mask lies on every fixed grid.
+motion::Mask reference_lungs(const BuildArguments& args, const motion::Study& study,
+                             const volume::Labels& labels) {
+  motion::Mask lungs;
+  std::string source;
+  if (args.lung_mask.empty()) {
+    lungs = motion::label_mask(labels, motion::kLungLabels);
+    source = fmt::format("{} (labels 2 and 3)", study.reference_labels.string());
+  } else {
+    const volume::Labels mask = volume::read_labels(args.lung_mask);
+    if (!mask.geometry.same_grid(labels.geometry))
+      throw Failure(
+          fmt::format("{} lies on {}, but the study's phases on {}; give the lung mask "
+                      "on the reference phase's grid",
+                      args.lung_mask, grid_text(mask.geometry), grid_text(labels.geometry)));
+    lungs = motion::Mask(mask.geometry);
+    for (std::size_t n = 0; n < mask.voxels.size(); ++n) lungs.voxels[n] = mask.voxels[n] != 0;
+    source = args.lung_mask;
+  }
+  if (std::find(lungs.voxels.begin(), lungs.voxels.end(), 1) == lungs.voxels.end())
+    throw Failure(
+        fmt::format("the lung mask from {} is empty; the sliding regulariser needs the "
+                    "lungs: give --lung-mask MASK, or --regularizer diffusive",
+                    source));
+  return lungs;
+}
 
 double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -89,6 +118,10 @@ void build(const BuildArguments& args) {
                       study.reference_labels.string(), grid_text(patient.labels.geometry),
                       grid_text(phases.front().geometry), reference_path.string()));
 
+    const bool sliding = options.regularizer == registration::Regularizer::sliding;
+    const motion::Mask lungs =
+        sliding ? reference_lungs(args, study, patient.labels) : motion::Mask{};
+
     // Fixed = the phase, moving = the reference: the field lies on the phase's grid and points
     // from where tissue is seen in the phase into the reference, as the model expects.
     std::vector<DisplacementField> fields;
@@ -111,7 +144,21 @@ void build(const BuildArguments& args) {
       const auto phase_start = std::chrono::steady_clock::now();
       registration::Result result;
       try {
-        result = registration::register_images(phases[j], reference_ct, options);
+        registration::Options phase_options = options;
+        if (sliding) phase_options.sliding_mask = lungs;
+        if (sliding && args.warp_lung_mask) {
+          // The lungs as the phase sees them: the reference's carried by a diffusive estimate.
+          registration::Options first = options;
+          first.regularizer = registration::Regularizer::diffusive;
+          const DisplacementField estimate =
+              registration::register_images(phases[j], reference_ct, first).field;
+          volume::Labels reference_lungs(lungs.geometry);
+          std::copy(lungs.voxels.begin(), lungs.voxels.end(), reference_lungs.voxels.begin());
+          const volume::Labels seen = motion::warp_labels(reference_lungs, estimate);
+          for (std::size_t n = 0; n < seen.voxels.size(); ++n)
+            phase_options.sliding_mask.voxels[n] = seen.voxels[n] != 0;
+        }
+        result = registration::register_images(phases[j], reference_ct, phase_options);
       } catch (const registration::RegistrationError& error) {
         throw Failure(fmt::format("cannot register {} (reference) to {}: {}",
                                   reference_path.string(), study.phase_images[j].string(),
@@ -147,11 +194,12 @@ void build(const BuildArguments& args) {
     patient.ct = reference_ct;
     store_model(patient, model, reference, int(count));
     patient.meta.provenance = fmt::format(
-        "tidal model build: {} phases of {} registered to phase {} ({}, {}, alpha {:g}, {} "
+        "tidal model build: {} phases of {} registered to phase {} ({}, {}{}, alpha {:g}, {} "
         "levels); labels {}",
         count, study.folder.string(), reference, registration::name_of(options.metric),
-        registration::name_of(options.regularizer), options.alpha, options.levels,
-        study.reference_labels.string());
+        registration::name_of(options.regularizer),
+        sliding ? (args.warp_lung_mask ? " on warped lungs" : " on the reference lungs") : "",
+        options.alpha, options.levels, study.reference_labels.string());
     volume::write_patient(args.out, patient);
 
     const nlohmann::ordered_json report = {
@@ -161,6 +209,10 @@ void build(const BuildArguments& args) {
         {"registration",
          {{"metric", registration::name_of(options.metric)},
           {"regularizer", registration::name_of(options.regularizer)},
+          {"lung_mask", !sliding                 ? "none"
+                        : args.warp_lung_mask    ? "reference lungs warped to each phase"
+                        : args.lung_mask.empty() ? "reference labels 2 and 3"
+                                                 : args.lung_mask.c_str()},
           {"alpha", options.alpha},
           {"levels", options.levels}}},
         {"condition_number", fit.condition_number},
@@ -205,7 +257,14 @@ void add_model_build_command(CLI::App& model) {
                   "Reference phase (default: the one surrogate.csv flags)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--metric", args.metric, "ssd or nssd (default ssd)");
-  cmd->add_option("--regularizer", args.regularizer, "diffusive or gaussian (default diffusive)");
+  cmd->add_option("--regularizer", args.regularizer,
+                  "sliding (along the lungs' boundary), diffusive or gaussian (default sliding)");
+  cmd->add_option("--lung-mask", args.lung_mask,
+                  "For sliding: the lungs (voxels ≠ 0) on the reference's grid (default: labels 2 "
+                  "and 3 of the reference labels)");
+  cmd->add_flag("--warp-lung-mask", args.warp_lung_mask,
+                "For sliding: move the lung mask to each phase by a first diffusive registration "
+                "(twice the time)");
   cmd->add_option("--alpha", args.alpha,
                   "Smoothing per iteration, diffusion time in voxels² (default 1)")
       ->check(CLI::NonNegativeNumber);

@@ -105,6 +105,8 @@ void transfer(const TransferArguments& args) {
             {"max", jacobian.max},
             {"folded_voxels", jacobian.folded_voxels},
             {"folded_fraction", jacobian.folded_fraction}}}}},
+        {"psi_magnitude_mm",
+         error_json(motion::field_magnitude(psi.field, motion::Mask(psi.field.geometry, 1)))},
         {"inverse_consistency_mm",
          {{"mean", inverse.error.mean_mm},
           {"max", inverse.error.max_mm},
