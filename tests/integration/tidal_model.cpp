@@ -1,0 +1,228 @@
+// `tidal model build | transfer | eval` as a user runs them, on small phantoms (32³, 5 phases)
+// in a private folder: the package and report that come out, a patient transferred to itself,
+// the evaluation's JSON, and each kind of bad input with its message.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "support/child_process.hpp"
+#include "support/scratch_folder.hpp"
+#include "volume/io.hpp"
+#include "volume/patient.hpp"
+
+namespace tidal {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::contains;
+using testing::Result;
+using testing::tidal;
+
+nlohmann::json read_json(const fs::path& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+class TidalModelTool : public testing::ScratchFolder {
+ protected:
+  void SetUp() override {
+    ScratchFolder::SetUp();
+    const Result made = tidal({"phantom", "--out", path("ph"), "--size", "32", "--phases", "5"});
+    ASSERT_EQ(made.exit_code, 0) << made.output;
+  }
+  std::string study() const { return path("ph/patient-a"); }
+  std::string a(const std::string& name) const { return path("ph/patient-a/" + name); }
+
+  Result build(std::vector<std::string> extra = {}) const {
+    std::vector<std::string> args = {"model", "build", "--study",
+                                     study(), "--out", path("ref.vdb")};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return tidal(args, std::chrono::seconds(300));
+  }
+  // The build fails with exit code 1 and a message holding every one of `parts`.
+  void expect_build_fails(const std::vector<std::string>& parts) const {
+    const Result failed = build();
+    EXPECT_EQ(failed.exit_code, 1) << failed.output;
+    for (const std::string& part : parts)
+      EXPECT_TRUE(contains(failed.output, part)) << failed.output;
+    EXPECT_FALSE(fs::exists(path("ref.vdb")));
+  }
+};
+
+TEST_F(TidalModelTool, BuildWritesThePackageAndTheLeaveOneOutError) {
+  const Result built = build();
+  ASSERT_EQ(built.exit_code, 0) << built.output;
+  EXPECT_TRUE(contains(built.output, "phase 2 of 5 (phase-01.nii.gz)")) << built.output;
+  EXPECT_TRUE(contains(built.output, "leave-one-phase-out error")) << built.output;
+  const volume::PatientPackage package = volume::read_patient(path("ref.vdb"));
+  ASSERT_TRUE(package.a1 && package.a2 && package.a3);
+  EXPECT_EQ(package.meta.phase_count, 5);
+  EXPECT_EQ(package.meta.reference_phase, 0);
+  EXPECT_TRUE(package.ct.geometry.same_grid(volume::read_image(a("phase-00.nii.gz")).geometry));
+  EXPECT_TRUE(fs::exists(path("ref.png")));
+
+  const nlohmann::json report = read_json(path("ref.json"));
+  ASSERT_EQ(report["phases"].size(), 5u);
+  EXPECT_EQ(report["phases"][0]["reference"], true);
+  EXPECT_LT(report["phases"][2]["metric_after"].get<double>(),
+            report["phases"][2]["metric_before"].get<double>());
+  const nlohmann::json& loo = report["leave_one_phase_out"];
+  ASSERT_EQ(loo["phases"].size(), 5u);
+  for (const char* region : {"whole_body", "lungs", "liver"}) {
+    const double mean = loo["mean_mm"][region].get<double>();
+    EXPECT_TRUE(std::isfinite(mean) && mean > 0) << region << " " << mean;
+    EXPECT_LT(mean, 10.0) << region;
+  }
+}
+
+TEST_F(TidalModelTool, EvalAgainstTheTrueFieldsGivesSmallErrorsAgainstTheMotion) {
+  ASSERT_EQ(build().exit_code, 0);
+  const Result evaluated = tidal({"model", "eval", "--model", path("ref.vdb"), "--truth", study(),
+                                  "--truth-labels", a("labels-00.nii.gz"), "--json"});
+  ASSERT_EQ(evaluated.exit_code, 0) << evaluated.output;
+  const std::string json_line = evaluated.output.substr(evaluated.output.find('{'));
+  const nlohmann::json out = nlohmann::json::parse(json_line);
+  for (const char* label :
+       {"background", "body", "lung_left", "lung_right", "liver", "tumour", "ribs", "spine",
+        "heart", "kidney_left", "kidney_right", "spleen", "stomach", "aorta", "sternum", "lungs"}) {
+    ASSERT_TRUE(out["dice"].contains(label)) << label;
+    EXPECT_DOUBLE_EQ(out["dice"][label].get<double>(), 1.0) << label;  // its own labels
+    ASSERT_TRUE(out["field_error_mm"].contains(label)) << label;
+    for (const char* key : {"mean", "p95", "max"})
+      EXPECT_TRUE(out["field_error_mm"][label].contains(key)) << label << " " << key;
+  }
+  // The registered model against the law at 12 mm voxels: well below the motion itself.
+  for (const char* region : {"liver", "lungs"}) {
+    const double error = out["field_error_mm"][region]["mean"].get<double>();
+    const double motion = out["field_error_mm"][region]["true_motion_mean"].get<double>();
+    EXPECT_GT(motion, 3.0) << region;
+    EXPECT_LT(error, 0.6 * motion) << region;
+  }
+  EXPECT_EQ(out["phases"].size(), 5u);
+  EXPECT_TRUE(out.contains("leave_one_phase_out_mm"));
+  EXPECT_TRUE(out["jacobian"].contains("min"));
+  EXPECT_TRUE(fs::exists(path("ref-eval.png")));
+}
+
+TEST_F(TidalModelTool, TransferToItsOwnReferenceKeepsLabelsAndFindsNoMotion) {
+  ASSERT_EQ(build({"--regularizer", "diffusive"}).exit_code, 0);
+  const Result moved =
+      tidal({"model", "transfer", "--model", path("ref.vdb"), "--target", a("phase-00.nii.gz"),
+             "--target-labels", a("labels-00.nii.gz"), "--out", path("self.vdb")});
+  ASSERT_EQ(moved.exit_code, 0) << moved.output;
+  const nlohmann::json report = read_json(path("self.json"));
+  EXPECT_GT(report["dice"]["liver"].get<double>(), 0.99);
+  EXPECT_GT(report["dice"]["lungs"].get<double>(), 0.99);
+  EXPECT_LT(report["psi_magnitude_mm"]["max"].get<double>(), 0.5);
+  EXPECT_LT(report["inverse_consistency_mm"]["mean"].get<double>(), 0.05);
+
+  // The transferred model moves like the reference.
+  const volume::PatientPackage reference = volume::read_patient(path("ref.vdb"));
+  const volume::PatientPackage self = volume::read_patient(path("self.vdb"));
+  ASSERT_TRUE(self.a1);
+  EXPECT_EQ(self.meta.volume_max_ml, reference.meta.volume_max_ml);
+  const double range_ml = reference.meta.volume_max_ml - reference.meta.volume_min_ml;
+  double largest_difference_mm = 0, largest_motion_mm = 0;
+  for (std::size_t n = 0; n < self.a1->voxels.size(); ++n) {
+    largest_difference_mm =
+        std::max(largest_difference_mm,
+                 double(glm::length(self.a1->voxels[n] - reference.a1->voxels[n])) * range_ml);
+    largest_motion_mm =
+        std::max(largest_motion_mm, double(glm::length(reference.a1->voxels[n])) * range_ml);
+  }
+  EXPECT_LT(largest_difference_mm, 0.1 * largest_motion_mm);
+}
+
+TEST_F(TidalModelTool, RefusesAStudyWithoutAPhaseImage) {
+  fs::remove(a("phase-02.nii.gz"));
+  expect_build_fails({"no image of phase 2 (phase-02.nii.gz)", "surrogate.csv"});
+}
+
+TEST_F(TidalModelTool, RefusesAStudyWithoutReferenceLabels) {
+  fs::remove(a("labels-00.nii.gz"));
+  expect_build_fails({"no labels of the reference phase 0 (labels-00.nii.gz)"});
+}
+
+TEST_F(TidalModelTool, RefusesASurrogateWithMoreRowsThanImages) {
+  std::ofstream(a("surrogate.csv"), std::ios::app) << "5,20.0,400.0,10.0,0\n";
+  expect_build_fails({"no image of phase 5", "surrogate.csv"});
+}
+
+TEST_F(TidalModelTool, RefusesASurrogateWithFewerRowsThanImages) {
+  std::ifstream in(a("surrogate.csv"));
+  std::string text, line;
+  for (int n = 0; n < 5 && std::getline(in, line); ++n) text += line + "\n";  // header + 4 rows
+  in.close();
+  std::ofstream(a("surrogate.csv"), std::ios::trunc) << text;
+  expect_build_fails({"5 phase images but 4 rows", "phase-04.nii.gz have no row"});
+}
+
+TEST_F(TidalModelTool, RefusesPhasesOnDifferentGrids) {
+  volume::Image image = volume::read_image(a("phase-03.nii.gz"));
+  image.geometry.spacing_mm *= 1.5;
+  volume::write_image(a("phase-03.nii.gz"), image);
+  expect_build_fails({"phase-03.nii.gz lies on", "must lie on one grid"});
+}
+
+TEST_F(TidalModelTool, RefusesReferenceLabelsWithoutLungs) {
+  volume::Labels labels = volume::read_labels(a("labels-00.nii.gz"));
+  for (auto& id : labels.voxels)
+    if (id == 2 || id == 3) id = 1;
+  volume::write_labels(a("labels-00.nii.gz"), labels);
+  expect_build_fails(
+      {"lung mask from", "labels-00.nii.gz (labels 2 and 3) is empty", "--lung-mask"});
+}
+
+TEST_F(TidalModelTool, TransferNamesTheFilesWhenTheImagesCannotBeRegistered) {
+  ASSERT_EQ(build({"--regularizer", "diffusive"}).exit_code, 0);
+  volume::Image far = volume::read_image(path("ph/patient-b/ct.nii.gz"));
+  far.geometry.origin_mm.z += 1000;
+  volume::write_image(path("far.nii.gz"), far);
+  const Result apart = tidal({"model", "transfer", "--model", path("ref.vdb"), "--target",
+                              path("far.nii.gz"), "--out", path("new.vdb")});
+  EXPECT_EQ(apart.exit_code, 1) << apart.output;
+  EXPECT_TRUE(contains(apart.output, "far.nii.gz")) << apart.output;
+  EXPECT_TRUE(contains(apart.output, "ref.vdb")) << apart.output;
+  EXPECT_TRUE(contains(apart.output, "hardly overlap")) << apart.output;
+
+  volume::Image scaled = volume::read_image(path("ph/patient-b/ct.nii.gz"));
+  for (float& value : scaled.voxels) value = (value + 1000) / 1000;  // not HU
+  volume::write_image(path("scaled.nii.gz"), scaled);
+  const Result scales = tidal({"model", "transfer", "--model", path("ref.vdb"), "--target",
+                               path("scaled.nii.gz"), "--out", path("new.vdb")});
+  EXPECT_EQ(scales.exit_code, 1) << scales.output;
+  EXPECT_TRUE(contains(scales.output, "scaled.nii.gz")) << scales.output;
+  EXPECT_TRUE(contains(scales.output, "different scales")) << scales.output;
+  EXPECT_FALSE(fs::exists(path("new.vdb")));
+}
+
+TEST_F(TidalModelTool, EvalNamesAMissingTrueFieldAndBadLandmarks) {
+  ASSERT_EQ(build({"--regularizer", "diffusive"}).exit_code, 0);
+  fs::remove(a("true-field-03.nii.gz"));
+  const Result missing = tidal({"model", "eval", "--model", path("ref.vdb"), "--truth", study()});
+  EXPECT_EQ(missing.exit_code, 1) << missing.output;
+  EXPECT_TRUE(contains(missing.output, "true-field-03.nii.gz: missing")) << missing.output;
+
+  std::ofstream(path("seen.txt")) << "0 0 0\n10 0 -20\n";
+  std::ofstream(path("reference.txt")) << "0 0 1\n";
+  const Result uneven =
+      tidal({"model", "eval", "--model", path("ref.vdb"), "--landmarks", path("seen.txt"),
+             path("reference.txt"), "--landmark-volume", "300"});
+  EXPECT_EQ(uneven.exit_code, 1) << uneven.output;
+  EXPECT_TRUE(contains(uneven.output, "holds 2 points and")) << uneven.output;
+
+  std::ofstream(path("reference.txt"), std::ios::trunc) << "0 0 1\n10 0 -19\n";
+  const Result tre =
+      tidal({"model", "eval", "--model", path("ref.vdb"), "--landmarks", path("seen.txt"),
+             path("reference.txt"), "--landmark-volume", "300", "--json"});
+  ASSERT_EQ(tre.exit_code, 0) << tre.output;
+  const nlohmann::json out = nlohmann::json::parse(tre.output.substr(tre.output.find('{')));
+  EXPECT_EQ(out["landmarks"]["points"], 2);
+  EXPECT_NEAR(out["landmarks"]["before_mm"]["mean"].get<double>(), 1.0, 1e-6);
+}
+
+}  // namespace
+}  // namespace tidal
