@@ -48,3 +48,6 @@ tidal_integration_test(register_tool_tests tidal_register.cpp
 tidal_integration_test(spirometry_tests spirometry_chain.cpp
   LIBS tidal_spirometry_service tidal_volume
   RUNS TIDAL_SPIROMETRY_EXE=tidal-spirometry TIDAL_EMULATOR_EXE=tidal-device-emulator TIDAL_MODEL_EXE=tidal-model)
+# `tidal model build | transfer | eval` on small phantoms.
+tidal_integration_test(model_tool_tests tidal_model.cpp
+  LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
