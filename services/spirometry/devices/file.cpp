@@ -6,9 +6,9 @@
 #include <charconv>
 #include <cmath>
 #include <fstream>
-#include <thread>
 #include <string>
 #include <string_view>
+#include <thread>
 
 #include "services/spirometry/devices/paced.hpp"
 
