@@ -125,7 +125,7 @@ Processed SignalChain::add(double raw, std::uint64_t stamp_ns) {
   // A flow device measures v' itself: no derivative and no delay.
   const double flow_ml_s =
       quantity_ == Quantity::flow ? calibrated : derivative_.add(volume_ml, stamp_ns);
-  Processed out{volume_ml, flow_ml_s, 0};
+  Processed out{volume_ml, flow_ml_s, 0, quantity_ == Quantity::flow || derivative_.settled()};
   if (settings_.drift_correction) {
     const DriftCorrector::Result baseline = drift_.add(volume_ml, stamp_ns);
     out.volume_ml -= baseline.baseline_ml;

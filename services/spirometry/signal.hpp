@@ -45,6 +45,9 @@ class CausalDerivative {
   // The derivative after this sample [ml/s]; 0 until two samples have come.
   double add(double volume_ml, std::uint64_t stamp_ns);
   void restart() { count_ = 0; }
+  // Whether the window is full: until then the slope is over fewer samples, with less delay
+  // than documented (and none at all after one sample).
+  bool settled() const { return count_ == window_; }
   std::size_t window() const { return window_; }
   // The delay in samples of a steady stream: (window − 1) / 2.
   double delay_samples() const { return (double(window_) - 1) / 2; }
@@ -105,6 +108,7 @@ struct Processed {
   double volume_ml = 0;
   double flow_ml_s = 0;
   std::uint32_t quality = 0;  // OUT_OF_RANGE and DRIFT_CORRECTED as found here
+  bool settled = true;        // false while the derivative's window fills: v' not yet known
 };
 
 class SignalChain {
@@ -113,7 +117,8 @@ class SignalChain {
   // A calibrated, finite value; a non-finite one is flagged OUT_OF_RANGE and changes no state.
   Processed add(double raw, std::uint64_t stamp_ns);
   // After a gap in the readings (a device fault): the derivative and a flow's trapezoid start
-  // again; the integrated volume and the baseline are kept.
+  // again, so the next window − 1 values are not settled; the integrated volume and the
+  // baseline are kept.
   void restart();
 
  private:

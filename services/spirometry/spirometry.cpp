@@ -75,16 +75,30 @@ void SpirometryService::step() {
     publish_held(Sample::QUALITY_STALE);
     return;
   }
+  if (reading->quality & kRejected) {
+    // The device says the value is no good (a lost marker, a sensor fault): it goes nowhere
+    // near the filters, whose stamps bridge the gap.
+    ++counters_.out_of_range;
+    enter(State::out_of_range,
+          fmt::format("{}: the device flags its values (raw {}): samples hold the last good value",
+                      device_->describe(), reading->raw));
+    if (have_good_)
+      publish(last_volume_ml_, last_flow_ml_s_, reading->raw, reading->quality, reading->stamp_ns);
+    return;
+  }
   const Processed out = chain_.add(reading->raw, reading->stamp_ns);
   const std::uint32_t quality = reading->quality | out.quality;
   if (quality & kRejected) {
     ++counters_.out_of_range;
     enter(State::out_of_range,
-          fmt::format("{}: value {} ml (raw {}) rejected{}: samples hold the last good value",
-                      device_->describe(), out.volume_ml, reading->raw,
-                      reading->quality & kRejected ? " by the device" : ": outside range_ml"));
+          fmt::format("{}: value {} ml (raw {}) outside range_ml: samples hold the last good value",
+                      device_->describe(), out.volume_ml, reading->raw));
     if (have_good_)
       publish(last_volume_ml_, last_flow_ml_s_, reading->raw, quality, reading->stamp_ns);
+    return;
+  }
+  if (!out.settled) {  // v' not known yet (start, reconnect): not a good sample either
+    publish_held(Sample::QUALITY_STALE);
     return;
   }
   enter(State::good, device_->describe() + ": values coming");

@@ -6,8 +6,10 @@
 // What is published when there is no good value (docs/spirometry.md "Quality"): the last good
 // volume, flow and raw value again, flagged STALE (no value in time), DEVICE_ERROR | STALE
 // (the device failed, reconnecting) or OUT_OF_RANGE (the value failed the range check, or the
-// device flagged it itself; raw is then the rejected value). Downstream a held value keeps the
-// last field. Nothing is published before the first good value, and no value is ever NaN.
+// device flagged it itself; raw is then the rejected value). After a start or a reconnect the
+// derivative's window must fill before a value counts as good (STALE until then). Downstream a
+// held value keeps the last field. Nothing is published before the first good value, and no
+// value is ever NaN.
 //
 // A SpirometryService belongs to one thread. Construction throws (bus::Error); run does not.
 #pragma once

@@ -37,6 +37,10 @@ using namespace std::chrono_literals;
 using testing::ChildProcess;
 using Sample = msg::SurrogateSample;
 
+// Values a volume device gives before the derivative's window (9 by default) is full: they are
+// not published (nothing is before the first good value).
+constexpr int kUnsettled = 8;
+
 constexpr std::uint32_t kFault =
     Sample::QUALITY_STALE | Sample::QUALITY_DEVICE_ERROR | Sample::QUALITY_OUT_OF_RANGE;
 
@@ -499,6 +503,7 @@ TEST_F(SpirometryChain, SimBackendDrivesTheChainDeterministically) {
   settings.seed = 11;
   settings.noise_ml = 3;
   SimGenerator generator(settings);
+  for (int k = 0; k < kUnsettled; ++k) generator.next();
   std::size_t good = 0;
   for (const Sample& s : seen.samples) {
     EXPECT_EQ(s.source.view(), "sim");
@@ -518,7 +523,7 @@ TEST_F(SpirometryChain, FileBackendReplaysTheTraceRowByRow) {
   auto model = start_model();
   auto service = start_spirometry("file.toml");
   const Observed seen = observe(3s);
-  std::size_t row = 0, good = 0;
+  std::size_t row = kUnsettled, good = 0;
   for (const Sample& s : seen.samples) {
     EXPECT_EQ(s.source.view(), "file");
     if (s.quality & kFault) continue;
@@ -562,8 +567,8 @@ offset = -10.0
   for (const Sample& s : seen.samples) {
     EXPECT_EQ(s.source.view(), "hid");
     if (s.quality & kFault) continue;
-    ASSERT_LT(good, volumes.size());
-    EXPECT_EQ(s.volume_ml, volumes[good]) << "report " << good;
+    ASSERT_LT(kUnsettled + good, volumes.size());
+    EXPECT_EQ(s.volume_ml, volumes[kUnsettled + good]) << "report " << kUnsettled + good;
     ++good;
   }
   EXPECT_GT(good, 60u);

@@ -120,6 +120,20 @@ TEST(SignalChain, CalibratesIntegratesAFlowAndTakesItAsTheDerivative) {
   EXPECT_EQ(out.quality, 0u);
 }
 
+TEST(SignalChain, IsSettledOnlyOnceTheDerivativesWindowIsFull) {
+  SignalSettings settings;
+  settings.derivative_window = 9;
+  SignalChain volume(settings, Quantity::volume, {});
+  for (int k = 0; k < 8; ++k) EXPECT_FALSE(volume.add(k, stamp_of(k)).settled) << k;
+  EXPECT_TRUE(volume.add(8, stamp_of(8)).settled);
+  volume.restart();  // a reconnect: the window fills again
+  for (int k = 100; k < 108; ++k) EXPECT_FALSE(volume.add(k, stamp_of(k)).settled) << k;
+  EXPECT_TRUE(volume.add(108, stamp_of(108)).settled);
+  // A flow device measures v' itself: settled from the first value.
+  SignalChain flow(settings, Quantity::flow, {});
+  EXPECT_TRUE(flow.add(1, stamp_of(0)).settled);
+}
+
 TEST(SignalChain, FlagsValuesOutsideTheRangeAndNonFiniteOnes) {
   SignalSettings settings;
   settings.volume_min_ml = -100;
