@@ -27,10 +27,10 @@ SpirometryService::SpirometryService(const SpirometryConfig& config, std::unique
           20, std::chrono::milliseconds::rep(2000.0 / device_->rate_hz()))),
       backoff_ms_(config.reconnect.initial_ms) {}
 
-void SpirometryService::enter(State state, const std::string& why) {
-  if (state == state_) return;
+bool SpirometryService::enter(State state) {
+  if (state == state_) return false;
   state_ = state;
-  fmt::print(stderr, "tidal-spirometry: {}\n", why);
+  return true;
 }
 
 void SpirometryService::publish(double volume_ml, double flow_ml_s, double raw,
@@ -70,8 +70,9 @@ void SpirometryService::step() {
   std::optional<Reading> reading = device_->read(read_timeout_);
   if (!reading) {
     ++counters_.stale;
-    enter(State::stale, fmt::format("{}: no value for {} ms: samples flagged stale",
-                                    device_->describe(), read_timeout_.count()));
+    if (enter(State::stale))
+      fmt::print(stderr, "tidal-spirometry: {}: no value for {} ms: samples flagged stale\n",
+                 device_->describe(), read_timeout_.count());
     publish_held(Sample::QUALITY_STALE);
     return;
   }
@@ -79,9 +80,11 @@ void SpirometryService::step() {
     // The device says the value is no good (a lost marker, a sensor fault): it goes nowhere
     // near the filters, whose stamps bridge the gap.
     ++counters_.out_of_range;
-    enter(State::out_of_range,
-          fmt::format("{}: the device flags its values (raw {}): samples hold the last good value",
-                      device_->describe(), reading->raw));
+    if (enter(State::out_of_range))
+      fmt::print(stderr,
+                 "tidal-spirometry: {}: the device flags its values (raw {}): samples hold the "
+                 "last good value\n",
+                 device_->describe(), reading->raw);
     if (have_good_)
       publish(last_volume_ml_, last_flow_ml_s_, reading->raw, reading->quality, reading->stamp_ns);
     return;
@@ -90,9 +93,11 @@ void SpirometryService::step() {
   const std::uint32_t quality = reading->quality | out.quality;
   if (quality & kRejected) {
     ++counters_.out_of_range;
-    enter(State::out_of_range,
-          fmt::format("{}: value {} ml (raw {}) outside range_ml: samples hold the last good value",
-                      device_->describe(), out.volume_ml, reading->raw));
+    if (enter(State::out_of_range))
+      fmt::print(stderr,
+                 "tidal-spirometry: {}: value {} ml (raw {}) outside range_ml: samples hold the "
+                 "last good value\n",
+                 device_->describe(), out.volume_ml, reading->raw);
     if (have_good_)
       publish(last_volume_ml_, last_flow_ml_s_, reading->raw, quality, reading->stamp_ns);
     return;
@@ -101,7 +106,8 @@ void SpirometryService::step() {
     publish_held(Sample::QUALITY_STALE);
     return;
   }
-  enter(State::good, device_->describe() + ": values coming");
+  if (enter(State::good))
+    fmt::print(stderr, "tidal-spirometry: {}: values coming\n", device_->describe());
   have_good_ = true;
   last_volume_ml_ = out.volume_ml;
   last_flow_ml_s_ = out.flow_ml_s;
@@ -125,8 +131,9 @@ void SpirometryService::run(const std::atomic<bool>& stop) {
       ++counters_.device_errors;
       device_->close();
       open_ = false;
-      enter(State::failed,
-            fmt::format("{}; reconnecting with back-off from {} ms", error.what(), backoff_ms_));
+      if (enter(State::failed))
+        fmt::print(stderr, "tidal-spirometry: {}; reconnecting with back-off from {} ms\n",
+                   error.what(), backoff_ms_);
       reconnect_wait(stop);
     }
   }

@@ -54,7 +54,8 @@ class SpirometryService {
   void publish(double volume_ml, double flow_ml_s, double raw, std::uint32_t quality,
                std::uint64_t stamp_ns);
   void publish_held(std::uint32_t quality);
-  void enter(State state, const std::string& why);
+  // Whether this is a change of state: only changes are logged (one line each).
+  bool enter(State state);
 
   SpirometryConfig config_;
   std::unique_ptr<Device> device_;
