@@ -493,6 +493,38 @@ TEST_F(SpirometryChain, TcpEmulatorKilledAndRestartedIsReconnected) {
   expect_clean_stop(*model);
 }
 
+// The TCP device unplugged: the emulator closes the connection and nobody listens for 1.5 s.
+TEST_F(SpirometryChain, TcpDisconnectIsFlaggedAndReconnected) {
+  auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
+      TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "7", "--function", "3", "--type",
+      "float32", "--word-order", "little", "--scale", "0.1", "--trace", path("trace.csv"),
+      "--fault", "disconnect@1.5s+1.5s"});
+  const auto port = emulator->value_of("port", 20s);
+  ASSERT_TRUE(port);
+  ASSERT_TRUE(emulator->wait_for_line("ready"));
+  const std::uint64_t ready_ns = realtime_ns();
+  write("station.toml", tcp_config(std::stoi(*port)));
+  auto model = start_model();
+  auto service = start_spirometry("station.toml");
+  const Observed seen = observe(5s);
+  check_samples(seen, "modbus-tcp", [&](const Sample&) { return ready_ns; });
+  std::size_t flagged = 0, good_within = 0, good_after = 0;
+  for (const Sample& s : seen.samples) {
+    const double t_s = (double(s.header.stamp_ns) - double(ready_ns)) * 1e-9;
+    const bool good = !(s.quality & kFault);
+    if (t_s > 1.6 && t_s < 2.9) {
+      if (s.quality & Sample::QUALITY_DEVICE_ERROR) ++flagged;
+      if (good) ++good_within;
+    }
+    if (t_s > 3.8 && good) ++good_after;
+  }
+  EXPECT_GT(flagged, 20u);
+  EXPECT_EQ(good_within, 0u);
+  EXPECT_GT(good_after, 20u);
+  expect_clean_stop(*service);
+  expect_clean_stop(*model);
+}
+
 TEST_F(SpirometryChain, SimBackendDrivesTheChainDeterministically) {
   write("sim.toml", "[device]\nbackend = \"sim\"\nseed = 11\nrate_hz = 50\nnoise_ml = 3\n");
   auto model = start_model();

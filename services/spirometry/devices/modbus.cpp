@@ -121,10 +121,12 @@ void ModbusDevice::read_words(const RegisterSpec& reg, std::uint16_t* words) {
                         : modbus_read_input_registers(context_, reg.address, reg.words(), words);
   if (count != reg.words())
     throw DeviceError(fmt::format(
-        "{}: reading {} (function {}, register {}) failed: {}: check the wiring, the slave id "
-        "and the register map",
+        "{}: reading {} (function {}, register {}) failed: {}: check {}, the {} id and the "
+        "register map",
         describe(), reg.name, reg.function, reg.address,
-        count < 0 ? modbus_strerror(errno) : "short answer"));
+        count < 0 ? modbus_strerror(errno) : "short answer",
+        settings_.tcp ? "that the device is on the network" : "the wiring and the baud rate",
+        settings_.tcp ? "unit" : "slave"));
 }
 
 std::optional<Reading> ModbusDevice::read(std::chrono::milliseconds timeout) {
