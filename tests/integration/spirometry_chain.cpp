@@ -458,7 +458,7 @@ TEST_F(SpirometryChain, TcpEmulatorKilledAndRestartedIsReconnected) {
   auto model = start_model();
   auto service = start_spirometry("station.toml");
   std::unique_ptr<ChildProcess> restarted;
-  std::uint64_t killed_ns = 0;
+  std::uint64_t killed_ns = 0, restart_ns = UINT64_MAX;
   const Observed seen = observe(8s, [&](std::chrono::milliseconds t) {
     if (t > 2500ms && !killed_ns) {
       emulator->signal(SIGKILL);
@@ -466,6 +466,7 @@ TEST_F(SpirometryChain, TcpEmulatorKilledAndRestartedIsReconnected) {
       killed_ns = realtime_ns();
     }
     if (t > 4000ms && !restarted) {
+      restart_ns = realtime_ns();
       restarted = std::make_unique<ChildProcess>(
           std::vector<std::string>{TIDAL_EMULATOR_EXE, "modbus", "--tcp", *port, "--address", "7",
                                    "--function", "3", "--type", "float32", "--word-order", "little",
@@ -475,12 +476,57 @@ TEST_F(SpirometryChain, TcpEmulatorKilledAndRestartedIsReconnected) {
     }
   });
   check_samples(seen, "modbus-tcp", [&](const Sample& s) {
-    return s.header.stamp_ns >= second_ready_ns ? second_ready_ns : first_ready_ns;
+    return s.header.stamp_ns >= killed_ns ? second_ready_ns : first_ready_ns;
   });
   std::size_t flagged_while_gone = 0, good_after = 0, good_while_gone = 0;
   for (const Sample& s : seen.samples) {
     const bool good = !(s.quality & kFault);
-    if (s.header.stamp_ns > killed_ns && s.header.stamp_ns < second_ready_ns) {
+    if (s.header.stamp_ns > killed_ns && s.header.stamp_ns < restart_ns) {
+      if (s.quality & Sample::QUALITY_DEVICE_ERROR) ++flagged_while_gone;
+      if (good) ++good_while_gone;
+    }
+    if (s.header.stamp_ns > second_ready_ns && good) ++good_after;
+  }
+  EXPECT_GT(flagged_while_gone, 20u);
+  EXPECT_EQ(good_while_gone, 0u);
+  EXPECT_GT(good_after, 50u);
+  expect_clean_stop(*service);
+  expect_clean_stop(*model);
+}
+
+TEST_F(SpirometryChain, RtuEmulatorKilledAndRestartedIsReconnected) {
+  auto socat = start_pty_pair();
+  write("station.toml", rtu_config(path("b")));
+  const std::vector<std::string> emulator_args = {
+      TIDAL_EMULATOR_EXE,   "modbus",  "--rtu",          path("a"), "--map",
+      path("station.toml"), "--trace", path("trace.csv")};
+  auto emulator = start(emulator_args, "ready");
+  std::uint64_t first_ready_ns = realtime_ns(), second_ready_ns = UINT64_MAX, killed_ns = 0,
+                restart_ns = UINT64_MAX;
+  auto model = start_model();
+  auto service = start_spirometry("station.toml");
+  std::unique_ptr<ChildProcess> restarted;
+  const Observed seen = observe(7s, [&](std::chrono::milliseconds t) {
+    if (t > 2000ms && !killed_ns) {
+      emulator->signal(SIGKILL);
+      emulator->wait();
+      killed_ns = realtime_ns();
+    }
+    if (t > 3500ms && !restarted) {
+      restart_ns = realtime_ns();
+      restarted = start(emulator_args, "ready");
+      second_ready_ns = realtime_ns();
+    }
+  });
+  // After the kill only the second emulator can have answered; its clock started between
+  // restart_ns and second_ready_ns.
+  check_samples(seen, "modbus-rtu", [&](const Sample& s) {
+    return s.header.stamp_ns >= killed_ns ? second_ready_ns : first_ready_ns;
+  });
+  std::size_t flagged_while_gone = 0, good_while_gone = 0, good_after = 0;
+  for (const Sample& s : seen.samples) {
+    const bool good = !(s.quality & kFault);
+    if (s.header.stamp_ns > killed_ns && s.header.stamp_ns < restart_ns) {
       if (s.quality & Sample::QUALITY_DEVICE_ERROR) ++flagged_while_gone;
       if (good) ++good_while_gone;
     }

@@ -135,6 +135,10 @@ std::optional<Reading> ModbusDevice::read(std::chrono::milliseconds timeout) {
   // A fixed grid of polls; after a slow transaction the next poll is due at once, not in a burst.
   const auto now = std::chrono::steady_clock::now();
   next_poll_ = std::max(next_poll_ + period_of(settings_.poll_hz), now);
+  // RTU answers carry no transaction id: answers still in the line (to requests that timed
+  // out, or a backlog a returning device answers at once) would pair with this poll's requests,
+  // each a poll or more old. Dropping them before asking keeps every answer this poll's.
+  if (!settings_.tcp) modbus_flush(context_);
   Reading reading;
   reading.stamp_ns = realtime_ns();
   std::uint16_t words[2] = {};
