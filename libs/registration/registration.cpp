@@ -185,13 +185,45 @@ std::vector<Image> pyramid(const Image& image, int levels, unsigned threads) {
   return out;
 }
 
-DisplacementField resampled(const DisplacementField& u, const Geometry& grid, unsigned threads) {
+// Trilinear from the coarse voxels on the fine voxel's own side of the sliding boundary
+// alone (weights renormalised), so that going to the finer level keeps the jump in the
+// field instead of blurring it over a coarse voxel; plain trilinear where no corner is on
+// that side.
+glm::vec3 sample_on_side(const DisplacementField& u, const Mask& coarse_inside,
+                         const glm::dvec3& xyz, std::uint8_t side) {
+  const Geometry& g = u.geometry;
+  const glm::dvec3 p = glm::clamp(g.to_ijk(xyz), glm::dvec3(0.0), glm::dvec3(g.size - 1));
+  const glm::ivec3 base = glm::ivec3(glm::floor(p));
+  const glm::dvec3 f = p - glm::dvec3(base);
+  glm::vec3 sum(0.0f);
+  double total = 0;
+  for (int corner = 0; corner < 8; ++corner) {
+    const glm::ivec3 offset(corner & 1, (corner >> 1) & 1, corner >> 2);
+    const glm::ivec3 at = glm::min(base + offset, g.size - 1);
+    if (coarse_inside.at(at.x, at.y, at.z) != side) continue;
+    const glm::dvec3 w3 = glm::mix(1.0 - f, f, glm::dvec3(offset));
+    const double w = w3.x * w3.y * w3.z;
+    sum += float(w) * u.at(at.x, at.y, at.z);
+    total += w;
+  }
+  return total > 1e-6 ? sum / float(total) : volume::sample_linear_ijk(u, p);
+}
+
+// u on another grid (the next finer level); with the sliding masks of both grids, each side
+// of the boundary from its own side.
+DisplacementField resampled(const DisplacementField& u, const Geometry& grid, unsigned threads,
+                            const Mask* coarse_inside = nullptr,
+                            const Mask* fine_inside = nullptr) {
   DisplacementField out(grid);
   motion::parallel_for(std::size_t(grid.size.z), threads, [&](std::size_t begin, std::size_t end) {
     for (int k = int(begin); k < int(end); ++k)
       for (int j = 0; j < grid.size.y; ++j)
-        for (int i = 0; i < grid.size.x; ++i)
-          out.at(i, j, k) = volume::sample_linear(u, grid.to_xyz(glm::dvec3(i, j, k)));
+        for (int i = 0; i < grid.size.x; ++i) {
+          const glm::dvec3 xyz = grid.to_xyz(glm::dvec3(i, j, k));
+          out.at(i, j, k) = coarse_inside
+                                ? sample_on_side(u, *coarse_inside, xyz, fine_inside->at(i, j, k))
+                                : volume::sample_linear(u, xyz);
+        }
   });
   return out;
 }
@@ -238,11 +270,12 @@ struct Level {
   const Mask* metric_mask;  // where the force acts; null: everywhere
 };
 
-// The force of one iteration, in mm, with the step already applied: u + force lowers D.
-// For NSSD, `step_mm2` is the gradient step τ; it is set on the first call of a level
-// (step_mm2 ≤ 0) so that the 95th percentile of the force is half a voxel.
-void add_force(const Level& level, const Image& warped, Metric metric, double& step_mm2,
-               DisplacementField& u, unsigned threads) {
+// The update of one iteration, in mm: the force with its step applied (u∘(id + update)
+// lowers D), zero outside the metric mask, at most half a voxel long. For NSSD, `step_mm2` is the
+// gradient step τ; it is set on the first call of a level (step_mm2 ≤ 0) so that the 95th
+// percentile of the force is half a voxel.
+DisplacementField force_step(const Level& level, const Image& warped, Metric metric,
+                             double& step_mm2, unsigned threads) {
   const Geometry& g = level.fixed.geometry;
   const double h = mean_spacing(g);
   const float max_mm = float(0.5 * h);
@@ -277,13 +310,13 @@ void add_force(const Level& level, const Image& warped, Metric metric, double& s
     }
     for (glm::vec3& f : force.voxels) f *= float(step_mm2);
   }
-  for (std::size_t n = 0; n < u.voxels.size(); ++n) {
-    if (level.metric_mask && !level.metric_mask->voxels[n]) continue;
-    glm::vec3 f = force.voxels[n];
+  for (std::size_t n = 0; n < force.voxels.size(); ++n) {
+    glm::vec3& f = force.voxels[n];
+    if (level.metric_mask && !level.metric_mask->voxels[n]) f = glm::vec3(0.0f);
     const float length = glm::length(f);
     if (length > max_mm) f *= max_mm / length;  // no step further than half a voxel
-    u.voxels[n] += f;
   }
+  return force;
 }
 
 void regularize(DisplacementField& u, const Options& options, const SlidingBoundary* boundary) {
@@ -363,6 +396,19 @@ double metric_value(Metric metric, const Image& fixed, const Image& warped, cons
   return metric == Metric::ssd ? mean : mean / variance(fixed);
 }
 
+Mask closed_region(const Mask& region, double closing_mm) {
+  const std::size_t inside = std::size_t(std::count(region.voxels.begin(), region.voxels.end(), 1));
+  if (closing_mm <= 0 || inside == 0 || inside == region.voxels.size()) return region;
+  Mask out(region.geometry);
+  const Image outside_mm = motion::signed_distance_mm(region);
+  for (std::size_t n = 0; n < out.voxels.size(); ++n)
+    out.voxels[n] = outside_mm.voxels[n] <= closing_mm ? 1 : 0;
+  const Image dilated_mm = motion::signed_distance_mm(out);
+  for (std::size_t n = 0; n < out.voxels.size(); ++n)
+    out.voxels[n] = dilated_mm.voxels[n] < -closing_mm ? 1 : 0;
+  return out;
+}
+
 Result register_images(const Image& fixed, const Image& moving, const Options& options) {
   require_image(fixed, "fixed");
   require_image(moving, "moving");
@@ -414,8 +460,12 @@ Result register_images(const Image& fixed, const Image& moving, const Options& o
     }
     Options level_options = options;
     if (sliding && !boundary) level_options.regularizer = Regularizer::diffusive;
-    u = u.voxels.empty() ? DisplacementField(level.fixed.geometry)
-                         : resampled(u, level.fixed.geometry, threads);
+    if (u.voxels.empty())
+      u = DisplacementField(level.fixed.geometry);
+    else if (sliding)
+      u = resampled(u, level.fixed.geometry, threads, &sliding_levels[l + 1], &sliding_levels[l]);
+    else
+      u = resampled(u, level.fixed.geometry, threads);
     double step_mm2 = 0;
     std::vector<double> history;
     // Each iteration measures the field it starts from (the warp is needed for the force
@@ -434,7 +484,13 @@ Result register_images(const Image& fixed, const Image& moving, const Options& o
         const double earlier = history[history.size() - 1 - window];
         if (earlier - history.back() <= options.stop_relative * earlier) break;
       }
-      add_force(level, warped, options.metric, step_mm2, u, threads);
+      // Smoothing the update as well as the field (fluid- and diffusion-like, Vercauteren et
+      // al. 2009) lets a smaller α follow the motion with less bias and no folds, and
+      // composing the update, u ← u∘(id + δ) + δ, keeps the map invertible where adding it
+      // would not.
+      DisplacementField update = force_step(level, warped, options.metric, step_mm2, threads);
+      regularize(update, level_options, boundary ? &*boundary : nullptr);
+      u = motion::compose(u, update, threads);
       regularize(u, level_options, boundary ? &*boundary : nullptr);
       ++result.iterations;
     }

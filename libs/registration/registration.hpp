@@ -1,10 +1,10 @@
 // Dense variational registration (ARCHITECTURE §1, equations 1 and 3): for a fixed image F and
 // a moving image M, the displacement u on F's grid that minimises D[F, M∘(id + u)] + α·R(u),
 // in the manner of ITK's VariationalRegistration (Werner, Schmidt-Richberg, Ehrhardt): each
-// iteration takes a force step that lowers D and then a regularising step (regularizers.hpp),
-// coarse to fine over a pyramid. u maps x to x + u(x) (mm, LPS), as in libs/motion: warping M
-// by the result gives an image that looks like F.
-// Any thread may call; nothing is kept between calls. `threads` 0: one per core.
+// iteration takes a force step that lowers D, smooths it, composes it with the field and
+// smooths the field (regularizers.hpp), coarse to fine over a pyramid. u maps x to x + u(x) (mm,
+// LPS), as in libs/motion: warping M by the result gives an image that looks like F. Any thread may
+// call; nothing is kept between calls. `threads` 0: one per core.
 #pragma once
 
 #include <cstdint>
@@ -55,9 +55,10 @@ struct Progress {
 struct Options {
   Metric metric = Metric::ssd;
   Regularizer regularizer = Regularizer::diffusive;
-  // Regularisation weight: the diffusion time of each iteration's smoothing step in voxels²
-  // (regularizers.hpp); the same meaning for both regularisers and at every level.
-  double alpha = 1.0;
+  // Regularisation weight: the diffusion time in voxels² (regularizers.hpp) of each of the
+  // two smoothing steps of an iteration, one on the update and one on the field; the same
+  // meaning for every regulariser and at every level.
+  double alpha = 0.5;
   int levels = 5;               // pyramid levels, each half the resolution of the one below
   int max_iterations = 500;     // per level; the stopping rule usually ends a level sooner
   int stop_window = 10;         // stop when the metric fell by less than
@@ -83,6 +84,13 @@ struct Result {
 // sampled in mm, its border continuing past its edge). Throws RegistrationError.
 Result register_images(const volume::Image& fixed, const volume::Image& moving,
                        const Options& options = {});
+
+// A region closed by `closing_mm` (dilated, then eroded, by that distance): for a sliding
+// mask made of organ labels, the thin layers between the organs that move with them (the
+// diaphragm, the mediastinum, which a CT labels as soft tissue) become inside, so that only
+// the outer boundary, along the chest and abdominal wall, slides. 0 mm: `region` as it is.
+volume::Volume<std::uint8_t> closed_region(const volume::Volume<std::uint8_t>& region,
+                                           double closing_mm);
 
 // The distance term between F and an image W on F's grid; with `region` (on F's grid, not
 // empty) over its voxels alone.

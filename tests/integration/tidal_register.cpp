@@ -78,10 +78,11 @@ TEST_F(TidalRegisterTool, SlidesAlongTheBoundaryOfTheLabelsGiven) {
   write_blob("fixed.nii.gz", glm::dvec3(0.0));
   write_blob("moving.nii.gz", glm::dvec3(0.0, 1.5, 0.0));
   write_half("labels.nii.gz", 3);
-  const Result done = tidal({"register", "--fixed", path("fixed.nii.gz"), "--moving",
-                             path("moving.nii.gz"), "--out", path("field.nii.gz"), "--levels", "2",
-                             "--regularizer", "sliding", "--mask", path("labels.nii.gz"),
-                             "--mask-labels", "2,3", "--metric-mask", path("labels.nii.gz")});
+  const Result done =
+      tidal({"register", "--fixed", path("fixed.nii.gz"), "--moving", path("moving.nii.gz"),
+             "--out", path("field.nii.gz"), "--levels", "2", "--regularizer", "sliding", "--mask",
+             path("labels.nii.gz"), "--mask-labels", "2,3", "--mask-closing", "4", "--metric-mask",
+             path("labels.nii.gz")});
   ASSERT_EQ(done.exit_code, 0) << done.output;
   std::ifstream report_file(path("field.json"));
   ASSERT_TRUE(report_file.good());
@@ -89,6 +90,7 @@ TEST_F(TidalRegisterTool, SlidesAlongTheBoundaryOfTheLabelsGiven) {
   EXPECT_EQ(report["regularizer"], "sliding");
   EXPECT_EQ(report["mask"], path("labels.nii.gz"));
   EXPECT_EQ(report["mask_labels"], nlohmann::json::array({2, 3}));
+  EXPECT_EQ(report["mask_closing_mm"], 4.0);
   EXPECT_EQ(report["metric_mask"], path("labels.nii.gz"));
   EXPECT_LT(report["metric_after"].get<double>(), 0.2 * report["metric_before"].get<double>());
   EXPECT_EQ(report["jacobian"]["folded_voxels"], 0);

@@ -218,6 +218,26 @@ TEST(RegisterImages, RefusesMissingEmptyOrMisplacedMasks) {
             std::string::npos);
 }
 
+TEST(ClosedRegion, FillsAThinLayerBetweenOrgansAndKeepsTheOuterBoundary) {
+  // Two slabs of 6 voxels with a layer of 1 voxel between them, as lung and liver with the
+  // diaphragm between, inside a grid with room around.
+  const Geometry g = cube(20, 2.0);
+  motion::Mask slabs(g);
+  for (int k = 4; k < 17; ++k)
+    for (int j = 4; j < 16; ++j)
+      for (int i = 4; i < 16; ++i)
+        if (k != 10) slabs.at(i, j, k) = 1;
+  const motion::Mask closed = closed_region(slabs, 4.0);
+  EXPECT_EQ(closed.at(9, 9, 10), 1);  // the layer is inside now
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < g.size.x; ++i)
+        if (k != 10) {
+          EXPECT_EQ(closed.at(i, j, k), slabs.at(i, j, k)) << i << " " << j << " " << k;
+        }
+  EXPECT_EQ(closed_region(slabs, 0.0).voxels, slabs.voxels);
+}
+
 // Two textured halves of a box: the half below x = 0 slides 2 mm along z, the other stays, as
 // the lungs along the chest wall.
 TEST(RegisterImages, SlidingKeepsTheTangentialJumpThatDiffusionSmears) {
@@ -269,16 +289,12 @@ TEST(RegisterImages, RecoversPhantomBreathingInLungsAndLiver) {
       deepest = p;
   const motion::Phantom::Frame reference = phantom.frame(phantom.reference(), 2);
   const motion::Phantom::Frame exhale = phantom.frame(acquisition.phases[deepest].state, 2);
-  // The best settings on the 64³ pair in docs/registration.md.
-  Options options;
-  options.metric = Metric::nssd;
-  options.alpha = 0.5;
-  options.levels = 5;
-  const Result result = register_images(exhale.ct, reference.ct, options);
+  const Result result = register_images(exhale.ct, reference.ct);  // the defaults
   double error = 0, before = 0;
   int count = 0;
   for (std::size_t n = 0; n < grid.voxel_count(); ++n) {
-    const auto tissue = motion::Tissue(reference.labels.voxels[n]);
+    // The field lies on the fixed (exhaled) image's grid: its labels say where each organ is.
+    const auto tissue = motion::Tissue(exhale.labels.voxels[n]);
     if (tissue != motion::Tissue::lung_left && tissue != motion::Tissue::lung_right &&
         tissue != motion::Tissue::liver)
       continue;
@@ -289,7 +305,7 @@ TEST(RegisterImages, RecoversPhantomBreathingInLungsAndLiver) {
   ASSERT_GT(count, 0);
   fmt::print("phantom 48³: true-field error in lungs and liver {:.2f} mm (motion {:.2f} mm)\n",
              error / count, before / count);
-  EXPECT_LT(error / count, 4.5);  // measured 3.7 mm at 8 mm voxels, of 18 mm of motion
+  EXPECT_LT(error / count, 3.5);  // measured 2.8 mm at 8 mm voxels, of 18 mm of motion
   EXPECT_EQ(motion::jacobian_determinant(result.field, 2).folded_voxels, 0u);
 }
 

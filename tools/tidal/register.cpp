@@ -30,7 +30,8 @@ struct RegisterArguments {
   std::string regularizer = "diffusive";
   std::string mask, metric_mask;
   std::vector<std::int32_t> mask_labels;  // empty: every label > 0
-  double alpha = 1.0;
+  double mask_closing_mm = 0;
+  double alpha = registration::Options{}.alpha;
   int levels = 5;
   int iterations = 500;
 };
@@ -74,8 +75,8 @@ void register_files(const RegisterArguments& args) {
     throw BadUsage("--regularizer sliding needs --mask (the lungs, on the fixed image's grid)");
   if (options.regularizer != registration::Regularizer::sliding && !args.mask.empty())
     throw BadUsage("--mask is the sliding regulariser's: add --regularizer sliding");
-  if (!args.mask_labels.empty() && args.mask.empty())
-    throw BadUsage("--mask-labels picks labels of --mask: give --mask too");
+  if ((!args.mask_labels.empty() || args.mask_closing_mm > 0) && args.mask.empty())
+    throw BadUsage("--mask-labels and --mask-closing shape --mask: give --mask too");
   options.alpha = args.alpha;
   options.levels = args.levels;
   options.max_iterations = args.iterations;
@@ -92,7 +93,9 @@ void register_files(const RegisterArguments& args) {
   run_reporting_failures([&] {
     const Image fixed = volume::read_image(args.fixed);
     const Image moving = volume::read_image(args.moving);
-    if (!args.mask.empty()) options.sliding_mask = read_mask(args.mask, args.mask_labels, "--mask");
+    if (!args.mask.empty())
+      options.sliding_mask = registration::closed_region(
+          read_mask(args.mask, args.mask_labels, "--mask"), args.mask_closing_mm);
     if (!args.metric_mask.empty())
       options.metric_mask = read_mask(args.metric_mask, {}, "--metric-mask");
     const auto start = std::chrono::steady_clock::now();
@@ -118,6 +121,7 @@ void register_files(const RegisterArguments& args) {
                                         {"regularizer", registration::name_of(options.regularizer)},
                                         {"mask", args.mask},
                                         {"mask_labels", args.mask_labels},
+                                        {"mask_closing_mm", args.mask_closing_mm},
                                         {"metric_mask", args.metric_mask},
                                         {"alpha", options.alpha},
                                         {"levels", options.levels},
@@ -175,10 +179,15 @@ void add_register_command(CLI::App& app) {
   cmd->add_option("--mask-labels", args.mask_labels,
                   "Labels of --mask that are inside, e.g. 2,3 (default: every label > 0)")
       ->delimiter(',');
+  cmd->add_option("--mask-closing", args.mask_closing_mm,
+                  "Close the mask by this many mm first, so that layers between its organs "
+                  "(diaphragm, mediastinum) slide with them (default 0)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--metric-mask", args.metric_mask,
                   "Label image on the fixed grid; the metric counts where it is > 0 (the body)");
   cmd->add_option("--alpha", args.alpha,
-                  "Smoothing per iteration, diffusion time in voxels² (default 1)")
+                  "Smoothing of the update and of the field per iteration, each a diffusion "
+                  "time in voxels² (default 0.5)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--levels", args.levels, "Pyramid levels, at most (default 5)")
       ->check(CLI::Range(1, 8));
