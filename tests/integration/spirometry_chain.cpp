@@ -145,7 +145,7 @@ class SpirometryChain : public testing::PrivateDomain {
     return start({TIDAL_SPIROMETRY_EXE, "--config", path(config)}, "tidal-spirometry: ready");
   }
 
-  // A socat pty pair: the emulator opens a, the service b.
+  // A socat pty pair: the emulator opens a, the service b. Tests skip where socat is absent.
   std::unique_ptr<ChildProcess> start_pty_pair() {
     auto socat = std::make_unique<ChildProcess>(
         std::vector<std::string>{"/usr/bin/socat", "-d", "-d", "pty,raw,echo=0,link=" + path("a"),
@@ -306,6 +306,8 @@ max_ms = 500
 }
 
 TEST_F(SpirometryChain, ModbusRtuOnAPtyPairReachesTheModelsFields) {
+  if (!std::filesystem::exists("/usr/bin/socat"))
+    GTEST_SKIP() << "needs socat for a pty pair (scripts/install-deps.sh installs it)";
   auto socat = start_pty_pair();
   write("station.toml", rtu_config(path("b")));
   auto emulator = start({TIDAL_EMULATOR_EXE, "modbus", "--rtu", path("a"), "--baud", "115200",
@@ -412,6 +414,8 @@ scale = 0.01
 // back-off starts at 500 ms, above the delay: Modbus RTU has no transaction ids, so a late
 // answer must have come and gone before the next request (docs/spirometry.md).
 TEST_F(SpirometryChain, RtuFaultsAreFlaggedAndNoWrongValueIsPublished) {
+  if (!std::filesystem::exists("/usr/bin/socat"))
+    GTEST_SKIP() << "needs socat for a pty pair (scripts/install-deps.sh installs it)";
   auto socat = start_pty_pair();
   write("station.toml", rtu_config(path("b"), 100, 500));
   auto emulator =
@@ -495,6 +499,8 @@ TEST_F(SpirometryChain, TcpEmulatorKilledAndRestartedIsReconnected) {
 }
 
 TEST_F(SpirometryChain, RtuEmulatorKilledAndRestartedIsReconnected) {
+  if (!std::filesystem::exists("/usr/bin/socat"))
+    GTEST_SKIP() << "needs socat for a pty pair (scripts/install-deps.sh installs it)";
   auto socat = start_pty_pair();
   write("station.toml", rtu_config(path("b")));
   const std::vector<std::string> emulator_args = {
