@@ -200,16 +200,16 @@ void diffuse_sliding(volume::DisplacementField& u, double alpha, const SlidingBo
         const std::size_t start = lines.start(l);
         solve_line(input.data() + start, lines.stride, solved.data(), lines.length, uncut.data(),
                    scratch);
-        bool near_boundary = false;
+        // A line that does not cross the boundary solves the same system cut or not.
+        bool crosses = false;
         for (std::size_t i = 0; i < lines.length; ++i) {
           const std::size_t n = start + i * lines.stride;
-          near_boundary = near_boundary || boundary.weight.voxels[n] > 0;
-          cut[i] = i + 1 < lines.length &&
-                           boundary.inside.voxels[n] != boundary.inside.voxels[n + lines.stride]
-                       ? 0.0f
-                       : c;
+          const bool across = i + 1 < lines.length &&
+                              boundary.inside.voxels[n] != boundary.inside.voxels[n + lines.stride];
+          cut[i] = across ? 0.0f : c;
+          crosses = crosses || across;
         }
-        if (near_boundary) {
+        if (crosses) {
           solve_line(tangential.data() + start, lines.stride, tangential_cut.data(), lines.length,
                      cut.data(), scratch);
           solve_line(tangential.data() + start, lines.stride, tangential_uncut.data(), lines.length,
