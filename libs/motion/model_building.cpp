@@ -178,4 +178,21 @@ RegressionModel transfer_model(const RegressionModel& reference,
   return fit_regression_model(states, transferred, {.threads = threads, .progress = {}});
 }
 
+SurrogateCalibration calibrate_surrogate(std::span<const BreathingState> own,
+                                         const SurrogateRange& training) {
+  if (own.empty()) throw ModelError("surrogate calibration: no states");
+  const auto [low, high] = std::minmax_element(
+      own.begin(), own.end(),
+      [](const BreathingState& a, const BreathingState& b) { return a.volume_ml < b.volume_ml; });
+  const double own_range_ml = high->volume_ml - low->volume_ml;
+  if (!(own_range_ml > 0))
+    throw ModelError(
+        fmt::format("surrogate calibration: every state has the volume {:g} ml, so "
+                    "its range cannot be mapped onto the model's; give a whole "
+                    "breathing cycle",
+                    low->volume_ml));
+  return {(training.volume_max_ml - training.volume_min_ml) / own_range_ml, low->volume_ml,
+          training.volume_min_ml};
+}
+
 }  // namespace tidal::motion

@@ -98,4 +98,22 @@ RegressionModel transfer_model(const RegressionModel& reference,
                                const volume::DisplacementField& psi_inverse,
                                std::span<const BreathingState> states, unsigned threads = 0);
 
+// A new patient's surrogate in the reference's terms. v in ml is not the same breath for two
+// patients (another lung volume, another spirometer baseline), so the new patient's own range
+// of v over a breathing cycle is mapped linearly onto the model's training range, and v' by the
+// same factor (the same time axis): their deepest inhalations meet, and so do their exhalations.
+struct SurrogateCalibration {
+  double scale = 1;  // reference ml per own ml
+  double own_min_ml = 0;
+  double model_min_ml = 0;
+
+  BreathingState operator()(const BreathingState& own) const {
+    return {model_min_ml + (own.volume_ml - own_min_ml) * scale, own.flow_ml_s * scale};
+  }
+};
+
+// From the new patient's states over a cycle. Throws ModelError if they all have one volume.
+SurrogateCalibration calibrate_surrogate(std::span<const BreathingState> own,
+                                         const SurrogateRange& training);
+
 }  // namespace tidal::motion

@@ -205,5 +205,16 @@ TEST(TransferModel, AWholeVoxelShiftCarriesTheMotionOverByThatShift) {
     EXPECT_LT(glm::length(b.at(3, 3, k) - a.at(3, 3, k + 1)), 1e-3) << "k " << k;
 }
 
+TEST(SurrogateCalibration, MapsTheOwnVolumeRangeOntoTheTrainingRange) {
+  const std::vector<BreathingState> own = {{600, 10}, {300, -200}, {50, 0}, {350, 400}};
+  const SurrogateCalibration calibration = calibrate_surrogate(own, {10, 1110, -500, 800});
+  EXPECT_DOUBLE_EQ(calibration.scale, 2.0);
+  EXPECT_EQ(calibration(own[0]), (BreathingState{1110, 20}));
+  EXPECT_EQ(calibration(own[2]), (BreathingState{10, 0}));
+  EXPECT_EQ(calibration(own[3]), (BreathingState{610, 800}));
+  const std::vector<BreathingState> flat = {{300, 0}, {300, 10}};
+  EXPECT_THROW(calibrate_surrogate(flat, {10, 1110, -500, 800}), ModelError);
+}
+
 }  // namespace
 }  // namespace tidal::motion
