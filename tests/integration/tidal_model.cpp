@@ -103,6 +103,16 @@ TEST_F(TidalModelTool, EvalAgainstTheTrueFieldsGivesSmallErrorsAgainstTheMotion)
   }
   EXPECT_EQ(out["phases"].size(), 5u);
   EXPECT_TRUE(out.contains("leave_one_phase_out_mm"));
+
+  // Its own surrogate spans its training range: calibrating it changes nothing.
+  const Result calibrated = tidal({"model", "eval", "--model", path("ref.vdb"), "--truth", study(),
+                                   "--calibrate-surrogate", "--json"});
+  ASSERT_EQ(calibrated.exit_code, 0) << calibrated.output;
+  const nlohmann::json same =
+      nlohmann::json::parse(calibrated.output.substr(calibrated.output.find('{')));
+  EXPECT_NEAR(same["surrogate_calibration"]["scale"].get<double>(), 1.0, 1e-12);
+  EXPECT_NEAR(same["field_error_mm"]["liver"]["mean"].get<double>(),
+              out["field_error_mm"]["liver"]["mean"].get<double>(), 1e-9);
   EXPECT_TRUE(out["jacobian"].contains("min"));
   EXPECT_TRUE(fs::exists(path("ref-eval.png")));
 }

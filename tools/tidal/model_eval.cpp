@@ -30,6 +30,7 @@ struct EvalArguments {
   double landmark_volume_ml = NAN;
   double landmark_flow_ml_s = 0;
   bool json = false;
+  bool calibrate = false;
 };
 
 // One point per line, "x y z" in mm (LPS); blank lines and lines starting with # are skipped.
@@ -94,6 +95,10 @@ void evaluate(const EvalArguments& args) {
           motion::read_surrogate_table(fs::path(args.truth) / "surrogate.csv");
       std::vector<RegionScore> scores(regions.size());
       ordered_json phases = ordered_json::array();
+      // The default calibration is the identity.
+      const motion::SurrogateCalibration calibration =
+          args.calibrate ? motion::calibrate_surrogate(table.states(), model.training_range())
+                         : motion::SurrogateCalibration{};
       const double count = double(table.phases.size());
       for (const motion::SurrogatePhase& row : table.phases) {
         const fs::path path =
@@ -110,11 +115,12 @@ void evaluate(const EvalArguments& args) {
               "{} lies on {}, but the model of {} on {}; give the true "
               "fields of the patient the package is of",
               path.string(), grid_text(truth.geometry), args.model, grid_text(model.grid())));
-        DisplacementField prediction = model.evaluate(row.state);
+        const motion::BreathingState state = calibration(row.state);
+        DisplacementField prediction = model.evaluate(state);
         ordered_json phase = {{"phase", row.phase},
-                              {"volume_ml", row.state.volume_ml},
-                              {"flow_ml_s", row.state.flow_ml_s},
-                              {"extrapolated", model.extrapolates(row.state)}};
+                              {"volume_ml", state.volume_ml},
+                              {"flow_ml_s", state.flow_ml_s},
+                              {"extrapolated", model.extrapolates(state)}};
         for (std::size_t r = 0; r < regions.size(); ++r) {
           const motion::ErrorStats error = motion::field_error(prediction, truth, regions[r].mask);
           const motion::ErrorStats motion = motion::field_magnitude(truth, regions[r].mask);
@@ -139,6 +145,10 @@ void evaluate(const EvalArguments& args) {
       for (std::size_t r = 0; r < regions.size(); ++r)
         field_error[regions[r].name] = score_json(scores[r]);
       out["truth"] = args.truth;
+      if (args.calibrate)
+        out["surrogate_calibration"] = {{"scale", calibration.scale},
+                                        {"own_min_ml", calibration.own_min_ml},
+                                        {"model_min_ml", calibration.model_min_ml}};
       out["field_error_mm"] = field_error;
       out["phases"] = phases;
       lines.push_back(fmt::format(
@@ -231,7 +241,7 @@ void evaluate(const EvalArguments& args) {
     const fs::path build_report = report_beside(args.model);
     if (fs::exists(build_report)) {
       std::ifstream in(build_report);
-      const nlohmann::json report = nlohmann::json::parse(in, nullptr, false);
+      const ordered_json report = ordered_json::parse(in, nullptr, false);
       if (!report.is_discarded() && report.contains("leave_one_phase_out")) {
         out["leave_one_phase_out_mm"] = report["leave_one_phase_out"]["mean_mm"];
         std::string text;
@@ -288,6 +298,9 @@ void add_model_eval_command(CLI::App& model) {
   cmd->add_option("--truth", args.truth,
                   "Patient folder as `tidal phantom` writes it: surrogate.csv and "
                   "true-field-NN.nii.gz, compared with the model at each row's v and v'");
+  cmd->add_flag("--calibrate-surrogate", args.calibrate,
+                "With --truth: map the truth's own volume range onto the model's training range "
+                "(v' by the same factor) before evaluating, for a model of another patient");
   cmd->add_option("--truth-labels", args.truth_labels,
                   "Labels to compare with the package's by DICE");
   cmd->add_option("--landmarks", args.landmarks,
