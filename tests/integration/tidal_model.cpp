@@ -43,8 +43,9 @@ class TidalModelTool : public testing::ScratchFolder {
     return tidal(args, std::chrono::seconds(300));
   }
   // The build fails with exit code 1 and a message holding every one of `parts`.
-  void expect_build_fails(const std::vector<std::string>& parts) const {
-    const Result failed = build();
+  void expect_build_fails(const std::vector<std::string>& parts,
+                          std::vector<std::string> extra = {}) const {
+    const Result failed = build(extra);
     EXPECT_EQ(failed.exit_code, 1) << failed.output;
     for (const std::string& part : parts)
       EXPECT_TRUE(contains(failed.output, part)) << failed.output;
@@ -118,7 +119,7 @@ TEST_F(TidalModelTool, EvalAgainstTheTrueFieldsGivesSmallErrorsAgainstTheMotion)
 }
 
 TEST_F(TidalModelTool, TransferToItsOwnReferenceKeepsLabelsAndFindsNoMotion) {
-  ASSERT_EQ(build({"--regularizer", "diffusive"}).exit_code, 0);
+  ASSERT_EQ(build().exit_code, 0);
   const Result moved =
       tidal({"model", "transfer", "--model", path("ref.vdb"), "--target", a("phase-00.nii.gz"),
              "--target-labels", a("labels-00.nii.gz"), "--out", path("self.vdb")});
@@ -183,11 +184,12 @@ TEST_F(TidalModelTool, RefusesReferenceLabelsWithoutLungs) {
     if (id == 2 || id == 3) id = 1;
   volume::write_labels(a("labels-00.nii.gz"), labels);
   expect_build_fails(
-      {"lung mask from", "labels-00.nii.gz (labels 2 and 3) is empty", "--lung-mask"});
+      {"lung mask from", "labels-00.nii.gz (labels 2 and 3) is empty", "--lung-mask"},
+      {"--regularizer", "sliding"});
 }
 
 TEST_F(TidalModelTool, TransferNamesTheFilesWhenTheImagesCannotBeRegistered) {
-  ASSERT_EQ(build({"--regularizer", "diffusive"}).exit_code, 0);
+  ASSERT_EQ(build().exit_code, 0);
   volume::Image far = volume::read_image(path("ph/patient-b/ct.nii.gz"));
   far.geometry.origin_mm.z += 1000;
   volume::write_image(path("far.nii.gz"), far);
@@ -210,7 +212,7 @@ TEST_F(TidalModelTool, TransferNamesTheFilesWhenTheImagesCannotBeRegistered) {
 }
 
 TEST_F(TidalModelTool, EvalNamesAMissingTrueFieldAndBadLandmarks) {
-  ASSERT_EQ(build({"--regularizer", "diffusive"}).exit_code, 0);
+  ASSERT_EQ(build().exit_code, 0);
   fs::remove(a("true-field-03.nii.gz"));
   const Result missing = tidal({"model", "eval", "--model", path("ref.vdb"), "--truth", study()});
   EXPECT_EQ(missing.exit_code, 1) << missing.output;

@@ -25,7 +25,8 @@ struct BuildArguments {
   std::string study, out, lung_mask;
   int reference = -1;  // -1: the surrogate table's reference
   std::string metric = "ssd";
-  std::string regularizer = "sliding";
+  // Diffusive until sliding is as fast and folds as little (docs/motion-model.md, measurements).
+  std::string regularizer = "diffusive";
   double alpha = 1.0;
   int levels = 5;
   bool warp_lung_mask = false;
@@ -258,7 +259,7 @@ void add_model_build_command(CLI::App& model) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--metric", args.metric, "ssd or nssd (default ssd)");
   cmd->add_option("--regularizer", args.regularizer,
-                  "sliding (along the lungs' boundary), diffusive or gaussian (default sliding)");
+                  "diffusive, gaussian or sliding (along the lungs' boundary; default diffusive)");
   cmd->add_option("--lung-mask", args.lung_mask,
                   "For sliding: the lungs (voxels ≠ 0) on the reference's grid (default: labels 2 "
                   "and 3 of the reference labels)");
