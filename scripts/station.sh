@@ -1,16 +1,28 @@
 #!/usr/bin/env bash
 # The main job. Installs what is missing, builds Release into build/, and runs the most
 # complete pipeline that exists today:
-#   1. the built-in phantom patient (128³, 14 breathing phases, known true motion);
-#   2. registration of the deepest exhale to the reference phase (tidal register);
-#   3. the regression motion model, fitted on the phantom's true phase fields (the sliding
-#      registration that should estimate all 14 is not finished), and the patient warped to
-#      a breathing state by it;
-#   4. the station's first processes on shared memory: a breathing surrogate at 50 Hz on
-#      /breathing/surrogate, tidal-model turning each sample into a /model/field (64³), read
-#      back by the topic tools; then the bus latency benchmark.
+#   1. the built-in phantom patients (SIZE³, 14 breathing phases of patient A, a breath-hold CT
+#      of patient B, the true motion of both);
+#   2. the reference motion model from patient A's 4D CT (tidal model build: every phase
+#      registered to the reference, the model fitted, its leave-one-phase-out error);
+#   3. its transfer to patient B (tidal model transfer: B registered to A, ψ⁻¹∘φ∘ψ refitted),
+#      and both models scored against the true motion and labels (tidal model eval);
+#   4. patient B warped to a breathing state by the transferred model;
+#   5. the station's first processes on shared memory: a breathing surrogate at 50 Hz on
+#      /breathing/surrogate, tidal-model turning each sample into a /model/field (64³) of
+#      patient B, read back by the topic tools; then the bus latency benchmark.
 # Results go to out/; the summary at the end lists them.
+#
+#   bash scripts/station.sh [--size N]   phantom grid, default 96 (128 takes about 10 minutes
+#                                        to build the model on 2 cores; 64 about 1)
 set -euo pipefail
+size=96
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --size) size="$2"; shift 2 ;;
+    *) echo "usage: bash scripts/station.sh [--size N]" >&2; exit 2 ;;
+  esac
+done
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
@@ -22,22 +34,32 @@ mkdir -p "$out"
 export TIDAL_DOMAIN="station-$$"
 tidal=build/bin/tidal
 
-echo "== the phantom patient (128³, 14 phases)"
-"$tidal" phantom --out "$out/phantom" --size 128
+started=$SECONDS
+echo "== the phantom patients (${size}³, 14 phases)"
+"$tidal" phantom --out "$out/phantom" --size "$size"
 a="$out/phantom/patient-a"
-echo "== registration: deepest exhale (phase 08) to the reference (phase 00)"
-"$tidal" register --fixed "$a/phase-08.nii.gz" --moving "$a/phase-00.nii.gz" --out "$out/registered-08.nii.gz"
-echo "== the regression motion model a1·v + a2·v' + a3, fitted on the true phase fields"
-"$tidal" model fit --fields "$a"/true-field-*.nii.gz --surrogate "$a/surrogate.csv" \
-  --reference "$a/phase-00.nii.gz" --labels "$a/labels-00.nii.gz" --out "$out/patient-a.vdb" \
-  --residual | tee "$out/model-fit.txt"
+b="$out/phantom/patient-b"
+echo "== the reference model: patient A's 14 phases registered to phase 00, a1·v + a2·v' + a3 fitted"
+"$tidal" model build --study "$a" --out "$out/patient-a.vdb" | tee "$out/model-build.txt"
+build_seconds=$((SECONDS - started))
 "$tidal" model info "$out/patient-a.vdb" | tee "$out/model-info.txt"
 "$tidal" model info "$out/patient-a.vdb" --json >"$out/model-info.json"
-echo "== patient A at mid-exhale (v = 300 ml, v' = -200 ml/s), warped by the model"
-"$tidal" warp --model "$out/patient-a.vdb" --volume 300 --flow -200 --out "$out/patient-a-300ml.nii.gz"
+echo "== transfer to patient B: B's CT registered to A's reference, ψ⁻¹∘φ∘ψ refitted"
+"$tidal" model transfer --model "$out/patient-a.vdb" --target "$b/ct.nii.gz" \
+  --target-labels "$b/labels.nii.gz" --out "$out/patient-b.vdb" | tee "$out/model-transfer.txt"
+echo "== evaluation against the true motion and labels"
+"$tidal" model eval --model "$out/patient-a.vdb" --truth "$a" --truth-labels "$a/labels-00.nii.gz" \
+  | tee "$out/eval-a.txt"
+"$tidal" model eval --model "$out/patient-b.vdb" --truth "$b" --truth-labels "$b/labels.nii.gz" --calibrate-surrogate \
+  | tee "$out/eval-b.txt"
+"$tidal" model eval --model "$out/patient-b.vdb" --truth "$b" --truth-labels "$b/labels.nii.gz" --calibrate-surrogate \
+  --json --picture "$out/patient-b-eval.png" >"$out/eval-b.json"
+model_seconds=$((SECONDS - started))
+echo "== patient B at mid-exhale (v = 300 ml, v' = -200 ml/s), warped by the transferred model"
+"$tidal" warp --model "$out/patient-b.vdb" --volume 300 --flow -200 --out "$out/patient-b-300ml.nii.gz"
 
-echo "== the station: surrogate at 50 Hz -> tidal-model -> /model/field (64³)"
-build/bin/tidal-model --patient "$out/patient-a.vdb" --grid 64 2>"$out/tidal-model.log" &
+echo "== the station: surrogate at 50 Hz -> tidal-model (patient B) -> /model/field (64³)"
+build/bin/tidal-model --patient "$out/patient-b.vdb" --grid 64 2>"$out/tidal-model.log" &
 model=$!
 "$tidal" topic pub /breathing/surrogate SurrogateSample \
   '{"volume_ml": 250.0, "flow_ml_s": 120.0, "source": "sim"}' \
@@ -65,9 +87,15 @@ echo "== summary"
 echo "surrogate samples read back: $(wc -l <"$out/surrogate.jsonl") (first: $(head -n 1 "$out/surrogate.jsonl" | cut -c 1-160))"
 echo "surrogate rate: $(tail -n 1 "$out/surrogate-rate.jsonl")"
 echo "field rate:     $(tail -n 1 "$out/field-rate.jsonl")"
-echo "registration:   $(head -c 300 "$out/registered-08.json")"
+echo "phantom grid:   ${size}³ (bash scripts/station.sh --size 128 for the full 128³ phantom)"
+echo "time:           phantom and model build ${build_seconds} s; with transfer and evaluation ${model_seconds} s"
+echo "build:          $(grep -m1 'leave-one-phase-out' "$out/model-build.txt" || true)"
+echo "transfer:       $(grep -m1 'inverse consistency' "$out/model-transfer.txt" || true)"
+echo "                $(grep -m1 'DICE' "$out/model-transfer.txt" || true)"
+echo "patient B, transferred model against B's true motion at B's surrogate, calibrated to A's range (mm):"
+sed -n '2p' "$out/eval-b.txt"
+grep -E '^(body|lungs|liver|tumour) ' "$out/eval-b.txt"
 echo "shared memory afterwards: $(cat "$out/doctor.txt")"
-echo "model: $(grep -m1 'mean residual' "$out/model-fit.txt" || true)"
 echo "pictures: $(cd "$out" && find . -name '*.png' | sort | tr '\n' ' ')"
 echo "files:"
 find "$out" -maxdepth 1 -type f | sort | while read -r f; do printf '  %s (%s bytes)\n' "$f" "$(stat -c %s "$f")"; done
