@@ -241,7 +241,7 @@ TEST(ClosedRegion, FillsAThinLayerBetweenOrgansAndKeepsTheOuterBoundary) {
 // Two textured halves of a box: the half below x = 0 slides 2 mm along z, the other stays, as
 // the lungs along the chest wall.
 TEST(RegisterImages, SlidingKeepsTheTangentialJumpThatDiffusionSmears) {
-  const Geometry g = cube(32, 2.0);
+  const Geometry g = cube(24, 2.0);
   const Image moving = textured(g);
   DisplacementField truth(g);
   motion::Mask inside(g);
