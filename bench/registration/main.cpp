@@ -83,7 +83,16 @@ Pair make_pair(int n) {
 
 struct Regions {
   Mask lungs, liver, lungs_liver, body, pleura;
+  Mask sliding;  // the sliding regulariser's mask
 };
+
+// The sliding mask of docs/registration.md, its best on this pair: the organs of the pleural
+// and abdominal cavity, closed by 20 mm so that the layers between them slide with them and
+// only the boundary along the body wall slides.
+constexpr Tissue kCavityOrgans[] = {Tissue::lung_left, Tissue::lung_right, Tissue::liver,
+                                    Tissue::tumour,    Tissue::heart,      Tissue::spleen,
+                                    Tissue::stomach,   Tissue::aorta};
+constexpr double kSlidingClosingMm = 20;
 
 Regions regions_of(const tidal::volume::Labels& labels) {
   const std::int32_t lungs[] = {std::int32_t(Tissue::lung_left), std::int32_t(Tissue::lung_right)};
@@ -96,7 +105,12 @@ Regions regions_of(const tidal::volume::Labels& labels) {
                   tidal::motion::label_mask(labels, liver),
                   tidal::motion::label_mask(labels, lungs_liver),
                   tidal::motion::label_mask(labels, body),
+                  {},
                   {}};
+  std::vector<std::int32_t> cavity;
+  for (const Tissue tissue : kCavityOrgans) cavity.push_back(std::int32_t(tissue));
+  regions.sliding = tidal::registration::closed_region(tidal::motion::label_mask(labels, cavity),
+                                                       kSlidingClosingMm);
   regions.pleura = tidal::motion::intersection(
       tidal::motion::boundary_band(regions.lungs, kPleuraBandMm), regions.body);
   return regions;
@@ -151,12 +165,12 @@ Row score(std::string tool, double seconds, const Pair& pair, const Regions& reg
   return row;
 }
 
-// Registration defaults; sliding along the boundary of the fixed image's lungs when asked.
+// Registration defaults; with the sliding regulariser on the fixed image's cavity when asked.
 Row run_tidal(const Pair& pair, const Regions& regions, bool sliding) {
   tidal::registration::Options options;
   if (sliding) {
     options.regularizer = tidal::registration::Regularizer::sliding;
-    options.sliding_mask = regions.lungs;
+    options.sliding_mask = regions.sliding;
   }
   const auto start = Clock::now();
   const tidal::registration::Result result =
