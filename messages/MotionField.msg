@@ -8,6 +8,8 @@ float64 flow_ml_s            # v' used for the evaluation
 uint32 flags                 # bit set of FLAG_*
 
 uint32 FLAG_EXTRAPOLATED=1   # (v, v') outside the model's training range
+uint32 FLAG_SURROGATE_HELD=2 # the surrogate sample was not good (stale, device error, out of
+                             # range): v, v' are the last good ones the spirometry service held
 
 uint32[3] size               # voxels along i, j, k
 float64[3] spacing_mm

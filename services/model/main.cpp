@@ -64,10 +64,11 @@ int main(int argc, char** argv) {
     service.run(stop_requested);
     const auto& counters = service.counters();
     fmt::print(stderr,
-               "tidal-model: stopped after {} fields ({} extrapolated); skipped {} non-finite "
+               "tidal-model: stopped after {} fields ({} extrapolated, {} on held surrogate "
+               "values); skipped {} non-finite "
                "samples and {} for want of a free slot; {} samples missed\n",
-               counters.fields_published, counters.extrapolated, counters.skipped_not_finite,
-               counters.skipped_no_slot, counters.missed);
+               counters.fields_published, counters.extrapolated, counters.surrogate_held,
+               counters.skipped_not_finite, counters.skipped_no_slot, counters.missed);
     return 0;
   } catch (const std::exception& error) {  // ModelServiceError, bus::Error: they say what to do
     fmt::print(stderr, "tidal-model: {}\n", error.what());

@@ -208,6 +208,11 @@ void ModelService::evaluate(const msg::SurrogateSample& sample, std::uint64_t su
     field->flags |= msg::MotionField::FLAG_EXTRAPOLATED;
     ++counters_.extrapolated;
   }
+  // Drift correction is a good sample's normal business; anything else means held values.
+  if ((sample.quality & ~msg::SurrogateSample::QUALITY_DRIFT_CORRECTED) != 0) {
+    field->flags |= msg::MotionField::FLAG_SURROGATE_HELD;
+    ++counters_.surrogate_held;
+  }
   field->size = geometry_.size;
   field->spacing_mm = geometry_.spacing_mm;
   field->origin_mm = geometry_.origin_mm;

@@ -75,6 +75,7 @@ MessageGeometry message_geometry(const volume::Geometry& grid);
 struct ServiceCounters {
   std::uint64_t fields_published = 0;
   std::uint64_t extrapolated = 0;        // published with FLAG_EXTRAPOLATED
+  std::uint64_t surrogate_held = 0;      // published with FLAG_SURROGATE_HELD
   std::uint64_t skipped_not_finite = 0;  // v or v' NaN or infinite: nothing published
   std::uint64_t skipped_no_slot = 0;     // readers held every slot of /model/field
   std::uint64_t missed = 0;              // surrogate samples the bus overwrote before we read them

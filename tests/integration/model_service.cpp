@@ -113,8 +113,9 @@ std::unique_ptr<ChildProcess> start_service(std::vector<std::string> args) {
 }
 
 std::uint64_t publish(bus::Publisher<msg::SurrogateSample>& surrogate, std::uint64_t seq,
-                      double volume_ml, double flow_ml_s) {
+                      double volume_ml, double flow_ml_s, std::uint32_t quality = 0) {
   msg::SurrogateSample sample;
+  sample.quality = quality;
   sample.header.seq = seq;
   sample.header.stamp_ns = 1'700'000'000'000'000'000ull + seq * 1000;
   sample.volume_ml = volume_ml;
@@ -173,14 +174,26 @@ TEST_F(ModelServiceProcess, PublishesTheModelsFieldForEverySurrogateSample) {
   EXPECT_EQ(info->phase_count, 14u);
 
   bus::Publisher<msg::SurrogateSample> surrogate{"/breathing/surrogate"};
+  using Sample = msg::SurrogateSample;
   struct Case {
     double v, dv;
     bool extrapolated;
+    std::uint32_t quality = 0;
+    bool held = false;  // FLAG_SURROGATE_HELD expected
   };
-  const Case cases[] = {{0, 0, false},     {400.25, -120.5, false}, {800, 900, false},
-                        {812.5, 10, true}, {300, -650, true},       {-1, 0, true}};
+  const Case cases[] = {
+      {0, 0, false},
+      {400.25, -120.5, false},
+      {800, 900, false},
+      {812.5, 10, true},
+      {300, -650, true},
+      {-1, 0, true},
+      {400.25, -120.5, false, Sample::QUALITY_STALE, true},
+      {400.25, -120.5, false, Sample::QUALITY_DEVICE_ERROR | Sample::QUALITY_STALE, true},
+      {500, 0, false, Sample::QUALITY_OUT_OF_RANGE, true},
+      {500, 0, false, Sample::QUALITY_DRIFT_CORRECTED, false}};
   for (std::size_t n = 0; n < std::size(cases); ++n)
-    publish(surrogate, 100 + n, cases[n].v, cases[n].dv);
+    publish(surrogate, 100 + n, cases[n].v, cases[n].dv, cases[n].quality);
 
   for (std::size_t n = 0; n < std::size(cases); ++n) {
     const auto field = next_field(fields);
@@ -193,6 +206,8 @@ TEST_F(ModelServiceProcess, PublishesTheModelsFieldForEverySurrogateSample) {
     EXPECT_EQ(field->flow_ml_s, cases[n].dv);
     EXPECT_EQ((field->flags & msg::MotionField::FLAG_EXTRAPOLATED) != 0, cases[n].extrapolated)
         << "v = " << cases[n].v << ", v' = " << cases[n].dv;
+    EXPECT_EQ((field->flags & msg::MotionField::FLAG_SURROGATE_HELD) != 0, cases[n].held)
+        << "quality " << cases[n].quality;
     EXPECT_EQ(field->size, info->size);
     EXPECT_EQ(field->spacing_mm, info->spacing_mm);
     EXPECT_EQ(field->origin_mm, info->origin_mm);
