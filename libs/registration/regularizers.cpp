@@ -180,10 +180,12 @@ void diffuse_sliding(volume::DisplacementField& u, double alpha, const SlidingBo
   const Geometry& g = u.geometry;
   const std::vector<glm::vec3> input = u.voxels;
   std::vector<glm::vec3> tangential(input.size());
-  for (std::size_t n = 0; n < input.size(); ++n) {
-    const glm::vec3 normal = boundary.normal.voxels[n];
-    tangential[n] = input[n] - glm::dot(input[n], normal) * normal;
-  }
+  motion::parallel_for(input.size(), threads, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t n = begin; n < end; ++n) {
+      const glm::vec3 normal = boundary.normal.voxels[n];
+      tangential[n] = input[n] - glm::dot(input[n], normal) * normal;
+    }
+  });
   // u_new = D(u) + w·(D_cut(u_t) − D(u_t)): the normal part (u − u_t) diffuses across the
   // boundary, the tangential part only within each side where w = 1, plain diffusion where
   // w = 0. D is linear, so D(u_n) + D(u_t) = D(u) saves a solve.
