@@ -27,20 +27,31 @@ struct BuildArguments {
   std::string metric = "ssd";
   // Diffusive until sliding is as fast and folds as little (docs/motion-model.md, measurements).
   std::string regularizer = "diffusive";
-  double alpha = 1.0;
-  int levels = 5;
+  double alpha = registration::Options{}.alpha;
+  int levels = registration::Options{}.levels;
   bool warp_lung_mask = false;
 };
 
-// The lungs of the reference: --lung-mask (every voxel ≠ 0) or labels 2 and 3 of the reference
-// labels. The phases share the reference's grid, so the mask lies on every fixed grid.
+// The region whose boundary slides: --lung-mask (every voxel ≠ 0), or the organs of the
+// reference's pleural and abdominal cavity closed by 20 mm, which docs/registration.md
+// measured best on the phantom (the lungs alone also slide along the diaphragm and the
+// mediastinum, which move with them). The phases share the reference's grid, so the mask lies
+// on every fixed grid.
 motion::Mask reference_lungs(const BuildArguments& args, const motion::Study& study,
                              const volume::Labels& labels) {
   motion::Mask lungs;
   std::string source;
   if (args.lung_mask.empty()) {
-    lungs = motion::label_mask(labels, motion::kLungLabels);
-    source = fmt::format("{} (labels 2 and 3)", study.reference_labels.string());
+    const std::int32_t cavity[] = {2, 3, 4, 5, 8, 11, 12, 13};
+    if (std::ranges::none_of(labels.voxels, [](std::int32_t id) { return id == 2 || id == 3; }))
+      throw Failure(
+          fmt::format("the lung mask from {} (labels 2 and 3) is empty; the sliding "
+                      "regulariser needs the lungs: give --lung-mask MASK, or "
+                      "--regularizer diffusive",
+                      study.reference_labels.string()));
+    lungs = registration::closed_region(motion::label_mask(labels, cavity), 20.0);
+    source = fmt::format("{} (labels 2, 3, 4, 5, 8, 11, 12, 13 closed by 20 mm)",
+                         study.reference_labels.string());
   } else {
     const volume::Labels mask = volume::read_labels(args.lung_mask);
     if (!mask.geometry.same_grid(labels.geometry))
@@ -212,7 +223,7 @@ void build(const BuildArguments& args) {
           {"regularizer", registration::name_of(options.regularizer)},
           {"lung_mask", !sliding                 ? "none"
                         : args.warp_lung_mask    ? "reference lungs warped to each phase"
-                        : args.lung_mask.empty() ? "reference labels 2 and 3"
+                        : args.lung_mask.empty() ? "reference cavity organs closed by 20 mm"
                                                  : args.lung_mask.c_str()},
           {"alpha", options.alpha},
           {"levels", options.levels}}},
@@ -261,13 +272,13 @@ void add_model_build_command(CLI::App& model) {
   cmd->add_option("--regularizer", args.regularizer,
                   "diffusive, gaussian or sliding (along the lungs' boundary; default diffusive)");
   cmd->add_option("--lung-mask", args.lung_mask,
-                  "For sliding: the lungs (voxels ≠ 0) on the reference's grid (default: labels 2 "
-                  "and 3 of the reference labels)");
+                  "For sliding: the region that slides (voxels ≠ 0) on the reference's grid "
+                  "(default: the reference's cavity organs, closed by 20 mm)");
   cmd->add_flag("--warp-lung-mask", args.warp_lung_mask,
                 "For sliding: move the lung mask to each phase by a first diffusive registration "
                 "(twice the time)");
   cmd->add_option("--alpha", args.alpha,
-                  "Smoothing per iteration, diffusion time in voxels² (default 1)")
+                  "Smoothing per iteration, diffusion time in voxels² (default: tidal register's)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--levels", args.levels, "Pyramid levels, at most (default 5)")
       ->check(CLI::Range(1, 8));
