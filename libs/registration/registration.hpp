@@ -2,9 +2,9 @@
 // a moving image M, the displacement u on F's grid that minimises D[F, M∘(id + u)] + α·R(u),
 // in the manner of ITK's VariationalRegistration (Werner, Schmidt-Richberg, Ehrhardt): each
 // iteration takes a force step that lowers D, smooths it, composes it with the field and
-// smooths the field (regularizers.hpp), coarse to fine over a pyramid. u maps x to x + u(x) (mm,
-// LPS), as in libs/motion: warping M by the result gives an image that looks like F. Any thread may
-// call; nothing is kept between calls. `threads` 0: one per core.
+// smooths the field (regularizers.hpp), coarse to fine over a pyramid. u maps x to x + u(x)
+// (mm, LPS), as in libs/motion: warping M by the result gives an image that looks like F.
+// Any thread may call; nothing is kept between calls. `threads` 0: one per core.
 #pragma once
 
 #include <cstdint>
@@ -63,8 +63,9 @@ struct Options {
   int max_iterations = 500;     // per level; the stopping rule usually ends a level sooner
   int stop_window = 10;         // stop when the metric fell by less than
   double stop_relative = 1e-3;  // this fraction over the last stop_window iterations
-  // For Regularizer::sliding: 1 inside the region whose boundary slides (both lungs), on the
-  // fixed image's grid. Required for sliding, else RegistrationError.
+  // For Regularizer::sliding: 1 inside the region whose boundary slides, on the fixed image's
+  // grid: the lungs, or better the organs of the pleural and abdominal cavity together, closed
+  // by closed_region() (docs/registration.md). Required for sliding, else RegistrationError.
   volume::Volume<std::uint8_t> sliding_mask;  // == motion::Mask
   // Where the distance term counts (1), e.g. the body, on the fixed image's grid; empty:
   // everywhere.
