@@ -118,6 +118,17 @@ TEST_F(TidalRegisterTool, RefusesSlidingWithoutAMaskAndAMaskWithoutTheLabels) {
   EXPECT_EQ(absent_label.exit_code, 1) << absent_label.output;
   EXPECT_TRUE(contains(absent_label.output, "no voxel carries label 2")) << absent_label.output;
   EXPECT_TRUE(contains(absent_label.output, "labels.nii.gz")) << absent_label.output;
+  volume::Geometry other;
+  other.size = glm::ivec3(10);
+  other.spacing_mm = glm::dvec3(4.0);
+  volume::Labels coarse(other, 3);
+  coarse.at(0, 0, 0) = 0;
+  volume::write_labels(path("coarse.nii.gz"), coarse);
+  const Result misplaced = with({"--regularizer", "sliding", "--mask", path("coarse.nii.gz")});
+  EXPECT_EQ(misplaced.exit_code, 1) << misplaced.output;
+  EXPECT_TRUE(contains(misplaced.output, "sliding mask " + path("coarse.nii.gz")))
+      << misplaced.output;
+  EXPECT_TRUE(contains(misplaced.output, "fixed image's grid")) << misplaced.output;
 }
 
 TEST_F(TidalRegisterTool, RefusesImagesOnDifferentScales) {

@@ -103,10 +103,12 @@ void register_files(const RegisterArguments& args) {
     try {
       result = registration::register_images(fixed, moving, options);
     } catch (const registration::RegistrationError& error) {
-      throw Failure(
-          fmt::format("cannot register {} to {}: {}; give two CT images of the same "
-                      "patient",
-                      args.moving, args.fixed, error.what()));
+      // The library's message says what to give instead; the files say which input it means.
+      std::string masks;
+      if (!args.mask.empty()) masks += fmt::format(", sliding mask {}", args.mask);
+      if (!args.metric_mask.empty()) masks += fmt::format(", metric mask {}", args.metric_mask);
+      throw Failure(fmt::format("cannot register {} to {}{}: {}", args.moving, args.fixed, masks,
+                                error.what()));
     }
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
