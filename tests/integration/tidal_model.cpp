@@ -1,6 +1,7 @@
 // `tidal model build | transfer | eval` as a user runs them, on small phantoms (32³, 5 phases)
 // in a private folder: the package and report that come out, a patient transferred to itself,
 // the evaluation's JSON, and each kind of bad input with its message.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -169,6 +170,16 @@ TEST_F(TidalModelTool, RefusesASurrogateWithFewerRowsThanImages) {
   in.close();
   std::ofstream(a("surrogate.csv"), std::ios::trunc) << text;
   expect_build_fails({"5 phase images but 4 rows", "phase-04.nii.gz have no row"});
+}
+
+TEST_F(TidalModelTool, RefusesASurrogateWithAPhaseNumberMissing) {
+  std::ifstream in(a("surrogate.csv"));
+  std::string text, line;
+  for (int n = 0; std::getline(in, line); ++n)
+    text += (n == 4 ? fmt::format("9{}", line.substr(line.find(','))) : line) + "\n";  // 3 → 9
+  in.close();
+  std::ofstream(a("surrogate.csv"), std::ios::trunc) << text;
+  expect_build_fails({"surrogate.csv:6: phase 4 where phase 3 was expected", "none missing"});
 }
 
 TEST_F(TidalModelTool, RefusesPhasesOnDifferentGrids) {
