@@ -99,6 +99,7 @@ TEST(RegisterImages, RecoversAKnownSmoothDisplacement) {
     options.metric = metric;
     options.levels = 2;
     options.alpha = 1.0;
+    options.max_iterations = 120;  // per level: within 0.01 mm of converged, and a fast test
     const Result result = register_images(fixed, moving, options);
     EXPECT_LT(result.metric_after, 0.2 * result.metric_before) << name_of(metric);
     // The error in the interior, where the texture is strong enough to say where things went.
@@ -113,7 +114,7 @@ TEST(RegisterImages, RecoversAKnownSmoothDisplacement) {
         }
     fmt::print("{}: mean error {:.3f} mm of {:.3f} mm\n", name_of(metric), error / count,
                initial / count);
-    // Measured: SSD 0.43 mm, NSSD 0.81 mm (its gradient force converges more slowly).
+    // Measured: SSD 0.39 mm, NSSD 0.70 mm (its gradient force converges more slowly).
     EXPECT_LT(error / count, metric == Metric::ssd ? 0.6 : 1.0) << name_of(metric);
     EXPECT_EQ(motion::jacobian_determinant(result.field, 2).folded_voxels, 0u) << name_of(metric);
   }
