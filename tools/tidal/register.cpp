@@ -177,7 +177,8 @@ void add_register_command(CLI::App& app) {
   cmd->add_option("--regularizer", args.regularizer,
                   "diffusive, gaussian or sliding (default diffusive)");
   cmd->add_option("--mask", args.mask,
-                  "For sliding: label image on the fixed grid; the lungs' boundary slides");
+                  "For sliding: label image on the fixed grid; the boundary of its region "
+                  "slides (lungs, or the cavity's organs: docs/registration.md)");
   cmd->add_option("--mask-labels", args.mask_labels,
                   "Labels of --mask that are inside, e.g. 2,3 (default: every label > 0)")
       ->delimiter(',');
