@@ -80,6 +80,15 @@ TEST_F(TidalModelTool, BuildWritesThePackageAndTheLeaveOneOutError) {
   }
 }
 
+TEST_F(TidalModelTool, BuildsWithTheSlidingRegularizer) {
+  const Result built = build({"--regularizer", "sliding", "--warp-lung-mask"});
+  ASSERT_EQ(built.exit_code, 0) << built.output;
+  const nlohmann::json report = read_json(path("ref.json"));
+  EXPECT_EQ(report["registration"]["regularizer"], "sliding");
+  EXPECT_EQ(report["registration"]["lung_mask"], "reference mask warped to each phase");
+  EXPECT_TRUE(std::isfinite(report["leave_one_phase_out"]["mean_mm"]["liver"].get<double>()));
+}
+
 TEST_F(TidalModelTool, EvalAgainstTheTrueFieldsGivesSmallErrorsAgainstTheMotion) {
   ASSERT_EQ(build().exit_code, 0);
   const Result evaluated = tidal({"model", "eval", "--model", path("ref.vdb"), "--truth", study(),

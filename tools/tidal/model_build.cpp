@@ -37,8 +37,8 @@ struct BuildArguments {
 // measured best on the phantom (the lungs alone also slide along the diaphragm and the
 // mediastinum, which move with them). The phases share the reference's grid, so the mask lies
 // on every fixed grid.
-motion::Mask reference_lungs(const BuildArguments& args, const motion::Study& study,
-                             const volume::Labels& labels) {
+motion::Mask sliding_region(const BuildArguments& args, const motion::Study& study,
+                            const volume::Labels& labels) {
   motion::Mask lungs;
   std::string source;
   if (args.lung_mask.empty()) {
@@ -132,7 +132,7 @@ void build(const BuildArguments& args) {
 
     const bool sliding = options.regularizer == registration::Regularizer::sliding;
     const motion::Mask lungs =
-        sliding ? reference_lungs(args, study, patient.labels) : motion::Mask{};
+        sliding ? sliding_region(args, study, patient.labels) : motion::Mask{};
 
     // Fixed = the phase, moving = the reference: the field lies on the phase's grid and points
     // from where tissue is seen in the phase into the reference, as the model expects.
@@ -222,7 +222,7 @@ void build(const BuildArguments& args) {
          {{"metric", registration::name_of(options.metric)},
           {"regularizer", registration::name_of(options.regularizer)},
           {"lung_mask", !sliding                 ? "none"
-                        : args.warp_lung_mask    ? "reference lungs warped to each phase"
+                        : args.warp_lung_mask    ? "reference mask warped to each phase"
                         : args.lung_mask.empty() ? "reference cavity organs closed by 20 mm"
                                                  : args.lung_mask.c_str()},
           {"alpha", options.alpha},
