@@ -27,6 +27,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <tuple>
 #include <vector>
 
 #include "motion/evaluation.hpp"
@@ -229,9 +230,7 @@ void run_program(const std::vector<std::string>& argv, const fs::path& log) {
 
 std::string read_text(const fs::path& path) {
   std::ifstream in(path);
-  if (!in)
-    throw std::runtime_error(
-        fmt::format("cannot read {}; run the benchmark from its build folder", path.string()));
+  if (!in) throw std::runtime_error(fmt::format("cannot read {}", path.string()));
   std::ostringstream text;
   text << in.rdbuf();
   return text.str();
@@ -425,6 +424,14 @@ int main(int argc, char** argv) {
     std::fprintf(stderr,
                  "registration_bench: plastimatch is not on PATH: no plastimatch rows (apt "
                  "install plastimatch, see scripts/install-deps.sh)\n");
+  for (const auto& [used, file, flag] :
+       {std::tuple{elastix, elastix_parameters, "--elastix-parameters"},
+        std::tuple{plastimatch, plastimatch_stages, "--plastimatch-stages"}})
+    if (used && !std::ifstream(file)) {
+      std::fprintf(stderr, "registration_bench: %s %s: cannot read it; give a parameter file\n",
+                   flag, file.c_str());
+      return 2;
+    }
   // Peers get two threads, as many as Tidal's default on the reference machine.
   ::setenv("OMP_NUM_THREADS", "2", 1);
 
