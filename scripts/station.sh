@@ -8,9 +8,11 @@
 #   3. its transfer to patient B (tidal model transfer: B registered to A, ψ⁻¹∘φ∘ψ refitted),
 #      and both models scored against the true motion and labels (tidal model eval);
 #   4. patient B warped to a breathing state by the transferred model;
-#   5. the station's first processes on shared memory: a breathing surrogate at 50 Hz on
-#      /breathing/surrogate, tidal-model turning each sample into a /model/field (64³) of
-#      patient B, read back by the topic tools; then the bus latency benchmark.
+#   5. the station's first processes on shared memory: patient B's spirometer, simulated by
+#      tidal-device-emulator as a Modbus TCP device playing B's breathing trace, read by
+#      tidal-spirometry into /breathing/surrogate at 50 Hz; tidal-model turning each sample into
+#      a /model/field (64³) of patient B; both read back by the topic tools; then the bus
+#      latency benchmark.
 # Results go to out/; the summary at the end lists them.
 #
 #   bash scripts/station.sh [--size N]   phantom grid, default 96 (128 takes about 10 minutes
@@ -58,24 +60,66 @@ model_seconds=$((SECONDS - started))
 echo "== patient B at mid-exhale (v = 300 ml, v' = -200 ml/s), warped by the transferred model"
 "$tidal" warp --model "$out/patient-b.vdb" --volume 300 --flow -200 --out "$out/patient-b-300ml.nii.gz"
 
-echo "== the station: surrogate at 50 Hz -> tidal-model (patient B) -> /model/field (64³)"
+echo "== the station: patient B's spirometer (a Modbus TCP device emulator playing B's trace)"
+echo "   -> tidal-spirometry -> /breathing/surrogate -> tidal-model (patient B) -> /model/field (64³)"
+# B's spirometer calibrated to the model's millilitres from one breathing cycle (the phases of
+# B's surrogate.csv): B's range of v mapped linearly onto the training range, as
+# `tidal model eval --calibrate-surrogate` does, so that B's breath-hold CT is the reference.
+"$tidal" model info "$out/patient-b.vdb" --json >"$out/patient-b-info.json"
+json_number() { sed -n "s/.*\"$1\":\([-0-9.e+]*\).*/\1/p" "$out/patient-b-info.json"; }
+read -r own_min own_max < <(awk -F, 'NR > 1 { if (NR == 2 || $3 < lo) lo = $3; if (NR == 2 || $3 > hi) hi = $3 }
+                                     END { print lo, hi }' "$b/surrogate.csv")
+read -r register_scale register_offset < <(awk -v a="$own_min" -v b="$own_max" \
+  -v c="$(json_number volume_min_ml)" -v d="$(json_number volume_max_ml)" \
+  'BEGIN { s = (d - c) / (b - a); printf "%.9g %.9g\n", 0.1 * s, c - a * s }')
+# The device: a volume in 0.1 ml steps of B's own spirometer, an int16 input register.
+spirometer_config() {  # scale offset port
+  cat <<EOF
+[device]
+backend = "modbus-tcp"
+host = "127.0.0.1"
+port = $3
+poll_hz = 50
+timeout_ms = 200
+
+[device.registers.volume]
+address = 0
+function = 4
+type = "int16"
+scale = $1
+offset = $2
+EOF
+}
+spirometer_config 0.1 0 502 >"$out/spirometer-device.toml"
+build/bin/tidal-device-emulator modbus --tcp 0 --trace "$b/spirometry.csv" --map "$out/spirometer-device.toml" \
+  >"$out/emulator.log" 2>&1 &
+emulator=$!
+spirometry="" model=""
+trap 'kill $emulator $spirometry $model 2>/dev/null || true; "$tidal" doctor --clean >/dev/null 2>&1 || true' EXIT
+for _ in $(seq 100); do grep -q '^ready' "$out/emulator.log" && break; sleep 0.1; done
+port=$(sed -n 's/^port=//p' "$out/emulator.log")
+# The station's configuration: the same device, its register read in the model's ml.
+{
+  echo "# Patient B's spirometer, calibrated to the reference model (B's $own_min … $own_max ml"
+  echo "# onto the training range): tidal-spirometry --config spirometer.toml"
+  spirometer_config "$register_scale" "$register_offset" "$port"
+} >"$out/spirometer.toml"
 build/bin/tidal-model --patient "$out/patient-b.vdb" --grid 64 2>"$out/tidal-model.log" &
 model=$!
-"$tidal" topic pub /breathing/surrogate SurrogateSample \
-  '{"volume_ml": 250.0, "flow_ml_s": 120.0, "source": "sim"}' \
-  --rate 50 -n 250 &
-publisher=$!
-trap 'kill $publisher $model 2>/dev/null || true; "$tidal" doctor --clean >/dev/null 2>&1 || true' EXIT
+build/bin/tidal-spirometry --config "$out/spirometer.toml" 2>"$out/tidal-spirometry.log" &
+spirometry=$!
 "$tidal" topic echo /model/info -n 1 --json --wait 20 >"$out/model-topic-info.json"
 "$tidal" topic hz /model/field --duration 2.5 --wait 20 --json >"$out/field-rate.jsonl"
-
 "$tidal" topic echo /breathing/surrogate -n 3 --json --wait 5 >"$out/surrogate.jsonl"
 "$tidal" topic list --json >"$out/topics.json"
 "$tidal" topic info /breathing/surrogate >"$out/topic-info.txt"
 "$tidal" topic hz /breathing/surrogate --duration 2.5 --json >"$out/surrogate-rate.jsonl"
-wait $publisher
+kill -INT $spirometry
+wait $spirometry
 kill -INT $model
 wait $model
+kill -INT $emulator
+wait $emulator || true
 
 echo "== bus latency benchmark (quick)"
 build/bin/bus_latency --quick | tee "$out/bus_latency.txt"
@@ -84,6 +128,8 @@ build/bin/bus_latency --quick | tee "$out/bus_latency.txt"
 
 echo
 echo "== summary"
+echo "spirometer:     $(tail -n 1 "$out/tidal-spirometry.log")"
+echo "model service:  $(tail -n 1 "$out/tidal-model.log")"
 echo "surrogate samples read back: $(wc -l <"$out/surrogate.jsonl") (first: $(head -n 1 "$out/surrogate.jsonl" | cut -c 1-160))"
 echo "surrogate rate: $(tail -n 1 "$out/surrogate-rate.jsonl")"
 echo "field rate:     $(tail -n 1 "$out/field-rate.jsonl")"
