@@ -319,16 +319,17 @@ DisplacementField force_step(const Level& level, const Image& warped, Metric met
   return force;
 }
 
-void regularize(DisplacementField& u, const Options& options, const SlidingBoundary* boundary) {
-  switch (options.regularizer) {
+void regularize(DisplacementField& u, Regularizer regularizer, double alpha,
+                const SlidingBoundary* boundary, unsigned threads) {
+  switch (regularizer) {
     case Regularizer::diffusive:
-      diffuse_semi_implicit(u, options.alpha, options.threads);
+      diffuse_semi_implicit(u, alpha, threads);
       break;
     case Regularizer::gaussian:
-      smooth_gaussian(u, options.alpha, options.threads);
+      smooth_gaussian(u, alpha, threads);
       break;
     case Regularizer::sliding:
-      diffuse_sliding(u, options.alpha, *boundary, options.threads);
+      diffuse_sliding(u, alpha, *boundary, threads);
       break;
   }
 }
@@ -412,11 +413,13 @@ Mask closed_region(const Mask& region, double closing_mm) {
 Result register_images(const Image& fixed, const Image& moving, const Options& options) {
   require_image(fixed, "fixed");
   require_image(moving, "moving");
-  if (!(options.alpha >= 0) || options.levels < 1 || options.max_iterations < 0 ||
-      options.stop_window < 1)
-    throw RegistrationError(fmt::format(
-        "unusable options: alpha {} (≥ 0), levels {} (≥ 1), iterations {} (≥ 0), window {} (≥ 1)",
-        options.alpha, options.levels, options.max_iterations, options.stop_window));
+  if (!(options.alpha >= 0) || !(options.update_alpha >= 0) || options.levels < 1 ||
+      options.max_iterations < 0 || options.stop_window < 1)
+    throw RegistrationError(
+        fmt::format("unusable options: alpha {} (≥ 0), update alpha {} (≥ 0), levels {} (≥ 1), "
+                    "iterations {} (≥ 0), window {} (≥ 1)",
+                    options.alpha, options.update_alpha, options.levels, options.max_iterations,
+                    options.stop_window));
   require_same_scale(fixed, moving);
   require_overlap(fixed, moving);
   const bool sliding = options.regularizer == Regularizer::sliding;
@@ -458,8 +461,8 @@ Result register_images(const Image& fixed, const Image& moving, const Options& o
       if (inside > 0 && std::size_t(inside) < mask.voxels.size())
         boundary = sliding_boundary(motion::signed_distance_mm(mask), threads);
     }
-    Options level_options = options;
-    if (sliding && !boundary) level_options.regularizer = Regularizer::diffusive;
+    const Regularizer regularizer =
+        sliding && !boundary ? Regularizer::diffusive : options.regularizer;
     if (u.voxels.empty())
       u = DisplacementField(level.fixed.geometry);
     else if (sliding)
@@ -488,10 +491,13 @@ Result register_images(const Image& fixed, const Image& moving, const Options& o
       // al. 2009) lets a smaller α follow the motion with less bias and no folds, and
       // composing the update, u ← u∘(id + δ) + δ, keeps the map invertible where adding it
       // would not.
+      // The update's smoothing does not bias where the field settles (only the field's does),
+      // so it may be stronger: smoother steps, less of the force's noise in the field.
       DisplacementField update = force_step(level, warped, options.metric, step_mm2, threads);
-      regularize(update, level_options, boundary ? &*boundary : nullptr);
+      regularize(update, regularizer, options.update_alpha, boundary ? &*boundary : nullptr,
+                 threads);
       u = motion::compose(u, update, threads);
-      regularize(u, level_options, boundary ? &*boundary : nullptr);
+      regularize(u, regularizer, options.alpha, boundary ? &*boundary : nullptr, threads);
       ++result.iterations;
     }
   }

@@ -55,10 +55,13 @@ struct Progress {
 struct Options {
   Metric metric = Metric::ssd;
   Regularizer regularizer = Regularizer::diffusive;
-  // Regularisation weight: the diffusion time in voxels² (regularizers.hpp) of each of the
-  // two smoothing steps of an iteration, one on the update and one on the field; the same
-  // meaning for every regulariser and at every level.
+  // Regularisation weight: the diffusion time in voxels² (regularizers.hpp) of the field's
+  // smoothing at every iteration; the same meaning for every regulariser and at every level.
   double alpha = 0.5;
+  // The same for the update's smoothing before it is composed (fluid-like). It does not bias
+  // where the field settles, so it is stronger than α: on the 128³ phantom 2 gave 0.48 mm
+  // against 0.53 mm at 0.5 (docs/registration.md).
+  double update_alpha = 2.0;
   int levels = 5;               // pyramid levels, each half the resolution of the one below
   int max_iterations = 500;     // per level; the stopping rule usually ends a level sooner
   int stop_window = 10;         // stop when the metric fell by less than

@@ -114,7 +114,7 @@ TEST(RegisterImages, RecoversAKnownSmoothDisplacement) {
         }
     fmt::print("{}: mean error {:.3f} mm of {:.3f} mm\n", name_of(metric), error / count,
                initial / count);
-    // Measured: SSD 0.39 mm, NSSD 0.70 mm (its gradient force converges more slowly).
+    // Measured: SSD 0.37 mm, NSSD 0.65 mm (its gradient force converges more slowly).
     EXPECT_LT(error / count, metric == Metric::ssd ? 0.6 : 1.0) << name_of(metric);
     EXPECT_EQ(motion::jacobian_determinant(result.field, 2).folded_voxels, 0u) << name_of(metric);
   }
@@ -141,6 +141,9 @@ TEST(RegisterImages, RefusesAConstantImageAndUnusableOptions) {
   EXPECT_THROW(register_images(Image(g, 5.0f), textured(g)), RegistrationError);
   Options options;
   options.alpha = -1;
+  EXPECT_THROW(register_images(textured(g), textured(g), options), RegistrationError);
+  options.alpha = 0.5;
+  options.update_alpha = -1;
   EXPECT_THROW(register_images(textured(g), textured(g), options), RegistrationError);
   EXPECT_THROW(parse_metric("mi"), std::invalid_argument);
 }
@@ -306,7 +309,7 @@ TEST(RegisterImages, RecoversPhantomBreathingInLungsAndLiver) {
   ASSERT_GT(count, 0);
   fmt::print("phantom 48³: true-field error in lungs and liver {:.2f} mm (motion {:.2f} mm)\n",
              error / count, before / count);
-  EXPECT_LT(error / count, 3.5);  // measured 2.8 mm at 8 mm voxels, of 18 mm of motion
+  EXPECT_LT(error / count, 3.5);  // measured 2.7 mm at 8 mm voxels, of 18 mm of motion
   EXPECT_EQ(motion::jacobian_determinant(result.field, 2).folded_voxels, 0u);
 }
 
