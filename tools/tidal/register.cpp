@@ -126,6 +126,7 @@ void register_files(const RegisterArguments& args) {
                                         {"mask_closing_mm", args.mask_closing_mm},
                                         {"metric_mask", args.metric_mask},
                                         {"alpha", options.alpha},
+                                        {"update_alpha", options.update_alpha},
                                         {"levels", options.levels},
                                         {"iterations", result.iterations},
                                         {"metric_before", result.metric_before},
@@ -189,8 +190,8 @@ void add_register_command(CLI::App& app) {
   cmd->add_option("--metric-mask", args.metric_mask,
                   "Label image on the fixed grid; the metric counts where it is > 0 (the body)");
   cmd->add_option("--alpha", args.alpha,
-                  "Smoothing of the update and of the field per iteration, each a diffusion "
-                  "time in voxels² (default 0.5)")
+                  "Smoothing of the field per iteration, a diffusion time in voxels² (default "
+                  "0.5; the update's own smoothing stays at its default, 2)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--levels", args.levels, "Pyramid levels, at most (default 5)")
       ->check(CLI::Range(1, 8));
