@@ -166,12 +166,14 @@ Row score(std::string tool, double seconds, const Pair& pair, const Regions& reg
   return row;
 }
 
-// Registration defaults; with the sliding regulariser on the fixed image's cavity when asked.
+// Registration defaults; when asked, the sliding regulariser on the fixed image's cavity with
+// the metric in the body, as measured in docs/registration.md.
 Row run_tidal(const Pair& pair, const Regions& regions, bool sliding) {
   tidal::registration::Options options;
   if (sliding) {
     options.regularizer = tidal::registration::Regularizer::sliding;
     options.sliding_mask = regions.sliding;
+    options.metric_mask = regions.body;
   }
   const auto start = Clock::now();
   const tidal::registration::Result result =
