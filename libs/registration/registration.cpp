@@ -247,22 +247,6 @@ std::vector<Mask> mask_pyramid(const Mask& mask, const std::vector<Image>& level
   return out;
 }
 
-// ∂image/∂xyz at a voxel by central differences (one-sided at the border), in mm⁻¹ · value.
-glm::vec3 gradient(const Image& image, int i, int j, int k) {
-  const Geometry& g = image.geometry;
-  const int at[3] = {i, j, k};
-  glm::dvec3 d_ijk(0.0);
-  for (int axis = 0; axis < 3; ++axis) {
-    int lo[3] = {i, j, k}, hi[3] = {i, j, k};
-    lo[axis] = std::max(at[axis] - 1, 0);
-    hi[axis] = std::min(at[axis] + 1, g.size[axis] - 1);
-    if (hi[axis] == lo[axis]) continue;
-    d_ijk[axis] = (image.at(hi[0], hi[1], hi[2]) - image.at(lo[0], lo[1], lo[2])) /
-                  double(hi[axis] - lo[axis]);
-  }
-  return glm::vec3(g.direction * (d_ijk / g.spacing_mm));
-}
-
 struct Level {
   const Image& fixed;
   const Image& moving;
@@ -287,8 +271,8 @@ DisplacementField force_step(const Level& level, const Image& warped, Metric met
       for (int j = 0; j < g.size.y; ++j)
         for (int i = 0; i < g.size.x; ++i) {
           const float difference = level.fixed.at(i, j, k) - warped.at(i, j, k);
-          const glm::vec3 grad =
-              0.5f * (gradient(level.fixed, i, j, k) + gradient(warped, i, j, k));
+          const glm::vec3 grad = 0.5f * (volume::gradient_xyz(level.fixed, i, j, k) +
+                                         volume::gradient_xyz(warped, i, j, k));
           glm::vec3 f(0.0f);
           if (metric == Metric::ssd) {
             const float denominator = glm::dot(grad, grad) + difference * difference / float(h * h);

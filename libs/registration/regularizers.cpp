@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "motion/parallel.hpp"
+#include "volume/sampling.hpp"
 
 namespace tidal::registration {
 namespace {
@@ -147,20 +148,9 @@ SlidingBoundary sliding_boundary(const volume::Image& signed_distance_mm, unsign
     for (int k = int(begin); k < int(end); ++k)
       for (int j = 0; j < g.size.y; ++j)
         for (int i = 0; i < g.size.x; ++i) {
-          const int at[3] = {i, j, k};
-          glm::dvec3 d_ijk(0.0);
-          for (int axis = 0; axis < 3; ++axis) {
-            int lo[3] = {i, j, k}, hi[3] = {i, j, k};
-            lo[axis] = std::max(at[axis] - 1, 0);
-            hi[axis] = std::min(at[axis] + 1, g.size[axis] - 1);
-            if (hi[axis] == lo[axis]) continue;
-            d_ijk[axis] = (signed_distance_mm.at(hi[0], hi[1], hi[2]) -
-                           signed_distance_mm.at(lo[0], lo[1], lo[2])) /
-                          double(hi[axis] - lo[axis]);
-          }
           const std::size_t n = g.index(i, j, k);
           const float distance_mm = signed_distance_mm.voxels[n];
-          boundary.normal.voxels[n] = glm::vec3(g.direction * (d_ijk / g.spacing_mm));
+          boundary.normal.voxels[n] = volume::gradient_xyz(signed_distance_mm, i, j, k);
           boundary.inside.voxels[n] = distance_mm < 0 ? 1 : 0;
           boundary.weight.voxels[n] = float(
               std::clamp((blend_mm - std::abs(distance_mm)) / (blend_mm - full_mm), 0.0, 1.0));

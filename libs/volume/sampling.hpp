@@ -2,6 +2,7 @@
 // clamped to the border (fields) or `outside` (images), as plastimatch and ITK do by default.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <glm/glm.hpp>
 
@@ -55,6 +56,23 @@ T sample_nearest(const Volume<T>& volume, const glm::dvec3& xyz, const T& outsid
   const glm::ivec3 ijk = glm::ivec3(glm::round(volume.geometry.to_ijk(xyz)));
   if (!volume.geometry.contains(ijk.x, ijk.y, ijk.z)) return outside;
   return volume.at(ijk.x, ijk.y, ijk.z);
+}
+
+// ∂image/∂xyz at voxel (i, j, k) by central differences (one-sided at the border), in value
+// per mm, LPS: the spacing and direction of the grid are applied.
+inline glm::vec3 gradient_xyz(const Image& image, int i, int j, int k) {
+  const Geometry& g = image.geometry;
+  const int at[3] = {i, j, k};
+  glm::dvec3 d_ijk(0.0);
+  for (int axis = 0; axis < 3; ++axis) {
+    int lo[3] = {i, j, k}, hi[3] = {i, j, k};
+    lo[axis] = std::max(at[axis] - 1, 0);
+    hi[axis] = std::min(at[axis] + 1, g.size[axis] - 1);
+    if (hi[axis] == lo[axis]) continue;
+    d_ijk[axis] = (image.at(hi[0], hi[1], hi[2]) - image.at(lo[0], lo[1], lo[2])) /
+                  double(hi[axis] - lo[axis]);
+  }
+  return glm::vec3(g.direction * (d_ijk / g.spacing_mm));
 }
 
 }  // namespace tidal::volume
