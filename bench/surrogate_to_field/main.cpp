@@ -37,6 +37,7 @@
 
 #include "bus/publisher.hpp"
 #include "bus/subscriber.hpp"
+#include "motion/regression_model.hpp"
 #include "motion/thread_team.hpp"
 #include "msg/motion_field.hpp"
 #include "msg/surrogate_sample.hpp"
@@ -67,7 +68,7 @@ struct Shared {
 };
 
 // A patient package of n³ voxels with smooth coefficients, as `tidal model fit` writes one.
-void write_package(const fs::path& path, int n) {
+tidal::volume::PatientPackage make_package(int n) {
   tidal::volume::Geometry grid;
   grid.size = {n, n, n};
   grid.spacing_mm = glm::dvec3(256.0 / n);
@@ -90,7 +91,7 @@ void write_package(const fs::path& path, int n) {
   patient.meta.flow_max_ml_s = 900;
   patient.meta.phase_count = 14;
   patient.meta.provenance = "bench/surrogate_to_field";
-  tidal::volume::write_patient(path, patient);
+  return patient;
 }
 
 // As a station would set them: the spirometry service that stamps and publishes the sample
@@ -144,12 +145,13 @@ double percentile(std::vector<double> values, double p) {
 struct Row {
   int grid;
   bool realtime;
+  bool alone = false;  // the floor: the evaluation alone in this process, no bus
   double publish_p50, publish_p99, reader_p50, reader_p99, reader_max;
 };
 
 Row measure(int n, bool realtime, int samples, const fs::path& model_exe, const fs::path& folder) {
   const fs::path patient = folder / fmt::format("patient-{}.vdb", n);
-  if (!fs::exists(patient)) write_package(patient, n);
+  if (!fs::exists(patient)) tidal::volume::write_patient(patient, make_package(n));
 
   auto* shared = static_cast<Shared*>(
       ::mmap(nullptr, sizeof(Shared), PROT_READ | PROT_WRITE, MAP_SHARED | MAP_ANONYMOUS, -1, 0));
@@ -223,11 +225,45 @@ Row measure(int n, bool realtime, int samples, const fs::path& model_exe, const 
   ::munmap(shared, sizeof(Shared));
   return {n,
           realtime,
+          false,
           percentile(publish, 0.5),
           percentile(publish, 0.99),
           percentile(held, 0.5),
           percentile(held, 0.99),
           *std::max_element(held.begin(), held.end())};
+}
+
+// The floor under the station's numbers, from the same run: the same evaluation on the same
+// team of threads and scheduling, after the same 20 ms pause, in this process with no bus and
+// no other process. On a virtual machine whose cores sleep between samples, this alone shows
+// the tail that the host adds to any work done after a pause.
+Row measure_alone(int n, bool realtime, int samples) {
+  const tidal::volume::PatientPackage package = make_package(n);
+  const auto model = tidal::motion::RegressionModel::from_fields(
+      *package.a1, *package.a2, *package.a3,
+      {package.meta.volume_min_ml, package.meta.volume_max_ml, package.meta.flow_min_ml_s,
+       package.meta.flow_max_ml_s});
+  std::vector<double> evaluate_ms;
+  std::thread run([&] {
+    if (realtime) tidal::motion::set_realtime_priority(kServicePriority);
+    tidal::motion::ThreadTeam team({2, realtime ? kServicePriority : 0});
+    std::vector<float> out(3 * model.voxel_count(), 0.0f);  // touched, as the service's slots
+    for (int s = 0; s < samples + kWarmUp; ++s) {
+      std::this_thread::sleep_for(20ms);
+      const auto start = std::chrono::steady_clock::now();
+      if (model.evaluate_into({400 + 300 * std::sin(0.3 * s), 470 * std::cos(0.3 * s)}, out,
+                              team) != tidal::motion::EvaluateStatus::ok)
+        std::abort();  // sized right: anything else is a bug here
+      if (s >= kWarmUp)
+        evaluate_ms.push_back(
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                .count());
+    }
+  });
+  run.join();
+  const double p50 = percentile(evaluate_ms, 0.5), p99 = percentile(evaluate_ms, 0.99);
+  return {n,   realtime, true, p50,
+          p99, p50,      p99,  *std::max_element(evaluate_ms.begin(), evaluate_ms.end())};
 }
 
 }  // namespace
@@ -283,31 +319,41 @@ int main(int argc, char** argv) {
   const fs::path model_exe = fs::read_symlink("/proc/self/exe").parent_path() / "tidal-model";
 
   if (!json)
-    fmt::print("{:>6} {:>10} {:>9} {:>16} {:>16} {:>15} {:>15} {:>13}\n", "grid", "scheduling",
-               "field MiB", "→ publish p50 ms", "→ publish p99 ms", "→ reader p50 ms",
-               "→ reader p99 ms", "reader max ms");
+    fmt::print("{:>6} {:>10} {:>17} {:>9} {:>16} {:>16} {:>15} {:>15} {:>13}\n", "grid",
+               "scheduling", "path", "field MiB", "→ publish p50 ms", "→ publish p99 ms",
+               "→ reader p50 ms", "→ reader p99 ms", "reader max ms");
   int failures = 0;
   for (int n : grids)
-    for (bool realtime : schedulings) {
-      try {
-        const Row r = measure(n, realtime, samples, model_exe, folder);
-        const char* scheduling = r.realtime ? "fifo" : "normal";
-        if (json)
-          fmt::print(
-              "{{\"grid\":{},\"p50_ms\":{:.3f},\"p99_ms\":{:.3f},\"scheduling\":\"{}\","
-              "\"publish_p50_ms\":{:.3f},\"publish_p99_ms\":{:.3f},\"max_ms\":{:.3f}}}\n",
-              r.grid, r.reader_p50, r.reader_p99, scheduling, r.publish_p50, r.publish_p99,
-              r.reader_max);
-        else
-          fmt::print("{:>6} {:>10} {:>9.1f} {:>16.3f} {:>16.3f} {:>15.3f} {:>15.3f} {:>13.3f}\n",
-                     r.grid, scheduling, 12.0 * n * n * n / (1 << 20), r.publish_p50, r.publish_p99,
-                     r.reader_p50, r.reader_p99, r.reader_max);
-        std::fflush(stdout);
-      } catch (const std::exception& error) {
-        std::fprintf(stderr, "surrogate_to_field: %s\n", error.what());
-        ++failures;
+    for (bool realtime : schedulings)
+      for (bool alone : {false, true}) {
+        try {
+          const Row r = alone ? measure_alone(n, realtime, samples)
+                              : measure(n, realtime, samples, model_exe, folder);
+          const char* scheduling = r.realtime ? "fifo" : "normal";
+          const char* path = r.alone ? "evaluation alone" : "station";
+          if (json)
+            fmt::print(
+                "{{\"grid\":{},\"p50_ms\":{:.3f},\"p99_ms\":{:.3f},\"scheduling\":\"{}\","
+                "\"path\":\"{}\",\"publish_p50_ms\":{:.3f},\"publish_p99_ms\":{:.3f},"
+                "\"max_ms\":{:.3f}}}\n",
+                r.grid, r.reader_p50, r.reader_p99, scheduling,
+                r.alone ? "evaluation_alone" : "station", r.publish_p50, r.publish_p99,
+                r.reader_max);
+          else if (r.alone)
+            fmt::print("{:>6} {:>10} {:>17} {:>9.1f} {:>16} {:>16} {:>15.3f} {:>15.3f} {:>13.3f}\n",
+                       r.grid, scheduling, path, 12.0 * n * n * n / (1 << 20), "", "", r.reader_p50,
+                       r.reader_p99, r.reader_max);
+          else
+            fmt::print(
+                "{:>6} {:>10} {:>17} {:>9.1f} {:>16.3f} {:>16.3f} {:>15.3f} {:>15.3f} {:>13.3f}\n",
+                r.grid, scheduling, path, 12.0 * n * n * n / (1 << 20), r.publish_p50,
+                r.publish_p99, r.reader_p50, r.reader_p99, r.reader_max);
+          std::fflush(stdout);
+        } catch (const std::exception& error) {
+          std::fprintf(stderr, "surrogate_to_field: %s\n", error.what());
+          ++failures;
+        }
       }
-    }
   fs::remove_all(folder);
   return failures == 0 ? 0 : 1;
 }
