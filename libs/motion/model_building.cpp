@@ -4,7 +4,8 @@
 
 #include <algorithm>
 #include <map>
-#include <regex>
+#include <optional>
+#include <string_view>
 
 #include "motion/field_algebra.hpp"
 #include "motion/phantom.hpp"
@@ -14,8 +15,21 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// The image formats a phase may come in, as libs/volume reads them.
-const std::regex kPhaseName(R"(phase-(\d+)\.(nii\.gz|nii|mha|mhd))");
+// The phase number of a file named phase-NN.EXT in one of the image formats libs/volume reads,
+// or nullopt. (By hand: GCC 12's std::regex trips -Wmaybe-uninitialized in sanitizer builds.)
+std::optional<int> phase_of(const std::string& name) {
+  constexpr std::string_view prefix = "phase-";
+  if (!name.starts_with(prefix)) return std::nullopt;
+  const std::size_t digits_end = name.find_first_not_of("0123456789", prefix.size());
+  if (digits_end == prefix.size() || digits_end == std::string::npos ||
+      digits_end - prefix.size() > 6)
+    return std::nullopt;
+  const std::string_view extension = std::string_view(name).substr(digits_end);
+  for (std::string_view known : {".nii.gz", ".nii", ".mha", ".mhd"})
+    if (extension == known)
+      return std::stoi(name.substr(prefix.size(), digits_end - prefix.size()));
+  return std::nullopt;
+}
 
 std::string phase_list(const std::map<int, fs::path>& files) {
   std::string names;
@@ -45,10 +59,10 @@ Study find_study(const fs::path& folder, std::optional<int> reference_phase) {
 
   std::map<int, fs::path> files;
   for (const auto& entry : fs::directory_iterator(folder)) {
-    std::smatch match;
     const std::string name = entry.path().filename().string();
-    if (!std::regex_match(name, match, kPhaseName)) continue;
-    const int phase = std::stoi(match[1]);
+    const std::optional<int> found = phase_of(name);
+    if (!found) continue;
+    const int phase = *found;
     if (files.contains(phase))
       throw StudyError(fmt::format("{}: phase {} is in two files, {} and {}; keep one",
                                    folder.string(), phase, files[phase].filename().string(), name));
