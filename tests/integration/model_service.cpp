@@ -22,6 +22,7 @@
 #include "services/model/model_service.hpp"
 #include "support/child_process.hpp"
 #include "support/domain.hpp"
+#include "support/known_model.hpp"
 #include "volume/patient.hpp"
 
 namespace tidal::services::model {
@@ -43,36 +44,15 @@ volume::Geometry test_grid() {
   return g;
 }
 
-// Known coefficients that differ in every voxel and component.
-glm::vec3 a1_at(int i, int j, int k) {
-  return {0.01f * i, -0.02f * j, 0.005f * (k + 1)};
-}
-glm::vec3 a2_at(int i, int j, int k) {
-  return {0.001f * (j + k), 0.002f * i, -0.003f * k};
-}
-glm::vec3 a3_at(int i, int j, int k) {
-  return {0.5f * k - 1.0f, 0.25f * i, 0.125f * (i + j)};
-}
+using testing::a1_at;
+using testing::a2_at;
+using testing::a3_at;
 
 constexpr double kVolumeMin = 0, kVolumeMax = 800, kFlowMin = -600, kFlowMax = 900;
 
 volume::PatientPackage package_on(const volume::Geometry& g, bool with_model) {
-  volume::PatientPackage patient;
-  patient.ct = volume::Image(g, -1000.0f);
-  patient.labels = volume::Labels(g);
-  if (with_model) {
-    patient.a1.emplace(g);
-    patient.a2.emplace(g);
-    patient.a3.emplace(g);
-    for (int k = 0; k < g.size.z; ++k)
-      for (int j = 0; j < g.size.y; ++j)
-        for (int i = 0; i < g.size.x; ++i) {
-          patient.a1->at(i, j, k) = a1_at(i, j, k);
-          patient.a2->at(i, j, k) = a2_at(i, j, k);
-          patient.a3->at(i, j, k) = a3_at(i, j, k);
-        }
-    patient.meta.phase_count = 14;
-  }
+  volume::PatientPackage patient = testing::known_model_package(g, with_model);
+  if (with_model) patient.meta.phase_count = 14;
   patient.meta.volume_min_ml = kVolumeMin;
   patient.meta.volume_max_ml = kVolumeMax;
   patient.meta.flow_min_ml_s = kFlowMin;

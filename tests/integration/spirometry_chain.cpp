@@ -28,6 +28,7 @@
 #include "services/spirometry/devices/sim.hpp"
 #include "support/child_process.hpp"
 #include "support/domain.hpp"
+#include "support/known_model.hpp"
 #include "volume/patient.hpp"
 
 namespace tidal::services::spirometry {
@@ -58,31 +59,12 @@ volume::Geometry small_grid() {
   g.origin_mm = {-10.0, 4.0, 1.0};
   return g;
 }
-glm::vec3 a1_at(int i, int j, int k) {
-  return {0.01f * i, -0.02f * j, 0.005f * (k + 1)};
-}
-glm::vec3 a2_at(int i, int j, int k) {
-  return {0.001f * (j + k), 0.002f * i, -0.003f * k};
-}
-glm::vec3 a3_at(int i, int j, int k) {
-  return {0.5f * k - 1.0f, 0.25f * i, 0.125f * (i + j)};
-}
+using testing::a1_at;
+using testing::a2_at;
+using testing::a3_at;
 
 volume::PatientPackage small_patient() {
-  const volume::Geometry g = small_grid();
-  volume::PatientPackage patient;
-  patient.ct = volume::Image(g, -1000.0f);
-  patient.labels = volume::Labels(g);
-  patient.a1.emplace(g);
-  patient.a2.emplace(g);
-  patient.a3.emplace(g);
-  for (int k = 0; k < g.size.z; ++k)
-    for (int j = 0; j < g.size.y; ++j)
-      for (int i = 0; i < g.size.x; ++i) {
-        patient.a1->at(i, j, k) = a1_at(i, j, k);
-        patient.a2->at(i, j, k) = a2_at(i, j, k);
-        patient.a3->at(i, j, k) = a3_at(i, j, k);
-      }
+  volume::PatientPackage patient = testing::known_model_package(small_grid());
   patient.meta.phase_count = 10;
   patient.meta.volume_min_ml = 0;
   patient.meta.volume_max_ml = 800;
