@@ -12,7 +12,7 @@ TopicInfo inspect_segment(const std::string& path) {
   TopicInfo info;
   info.path = path;
   std::string problem;
-  auto segment = Segment::open(path, problem);
+  auto segment = Segment::open(path, Access::Read, problem);
   if (!segment) {
     info.problem = problem.empty() ? "removed while being read" : problem;
     return info;
@@ -21,16 +21,14 @@ TopicInfo inspect_segment(const std::string& path) {
   info.topic = h.topic;
   info.type_name = h.type_name;
   info.schema_hash = h.schema_hash;
-  const Owner publisher = h.publisher.load();
-  info.publisher_pid = publisher == kReclaiming ? 0 : pid_of(publisher);
-  info.publisher_alive = publisher != kReclaiming && is_alive(publisher);
+  const ProcessId publisher = h.publisher.load();
+  info.publisher_pid = static_cast<pid_t>(publisher.pid);
+  info.publisher = describe(publisher);
+  info.publisher_alive = segment->publisher_alive();
+  info.retired = h.retired.load() != 0;
   info.published = seq_of(h.latest.load());
-  for (const auto& entry : h.readers) {
-    const Owner owner = entry.owner.load();
-    if (owner == kNoOwner || owner == kReclaiming) continue;
-    ++info.readers;
-    if (!is_alive(owner)) ++info.dead_readers;
-  }
+  info.readers = segment->reader_count();
+  info.dead_readers = segment->dead_reader_count();
   info.slots = h.slot_count;
   info.payload_bytes = h.slot_stride - sizeof(SlotHeader);
   info.segment_bytes = h.segment_bytes;

@@ -1,23 +1,23 @@
-// Which process owns a publisher or a reader entry, robust against pid reuse.
+// Who a process is, as far as people need to know: its pid as its own PID namespace numbers it,
+// and which namespace that is. Whether a process is alive is never decided from this: it is the
+// kernel's lock on the segment (segment.hpp), which works across PID namespaces.
 #pragma once
 
-#include <sys/types.h>
 #include <cstdint>
+#include <string>
 
 namespace tidal::bus {
 
-// A process identity packed in one word so that it can be claimed with one CAS:
-// low 32 bits the pid, high 32 bits the low bits of its start time (clock ticks since
-// boot, /proc/<pid>/stat field 22). A reused pid has another start time.
-using Owner = std::uint64_t;
-inline constexpr Owner kNoOwner = 0;
+struct ProcessId {
+  std::uint32_t pid = 0;
+  std::uint64_t pid_namespace = 0;  // inode of /proc/self/ns/pid; 0 where it cannot be read
+};
 
-Owner self_owner();
-inline pid_t pid_of(Owner owner) {
-  return static_cast<pid_t>(owner & 0xffffffffu);
-}
+// This process, looked up again after a fork.
+ProcessId self_process();
 
-// True while the process that `owner` names runs (not a zombie, not a reused pid).
-bool is_alive(Owner owner);
+// "process 1234", or "process 1 of another PID namespace (pid:[4026532311])" when `id` was
+// recorded in a namespace other than ours, where its pid means nothing here.
+std::string describe(const ProcessId& id);
 
 }  // namespace tidal::bus

@@ -48,7 +48,8 @@ RawPublisher::RawPublisher(std::string topic, const msg::Descriptor& type, Publi
 }
 
 // Creates the segment, or takes over the one a dead publisher of the same layout left (its
-// readers stay attached and the sequence goes on); a segment of another layout is replaced.
+// readers stay attached and the sequence goes on); a segment of another layout, or one left
+// retired, is replaced.
 void RawPublisher::attach_or_create() {
   const std::string path = segment_path(topic_);
   for (int attempt = 0; attempt < 100; ++attempt) {
@@ -57,33 +58,33 @@ void RawPublisher::attach_or_create() {
       return;
     }
     std::string problem;
-    auto existing = Segment::open(path, problem);
+    auto existing = Segment::open(path, Access::Write, problem);
     if (!existing) {
       if (!problem.empty()) throw Error(fmt::format("cannot publish on {}: {}", topic_, problem));
       continue;  // removed meanwhile: create it again
     }
     SegmentHeader& h = existing->header();
-    Owner owner = h.publisher.load();
-    if (owner == kReclaiming || h.retired.load() != 0) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(1));  // `tidal doctor` removing it
-      continue;
-    }
-    if (is_alive(owner))
+    // The lock is the claim: the kernel gives it to one process, and takes it back at death.
+    if (!existing->try_lock_publisher()) {
+      if (h.retired.load() != 0) {  // its publisher is leaving: its file goes in a moment
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        continue;
+      }
       throw Error(
-          fmt::format("cannot publish on {}: process {} already publishes it (one "
-                      "publisher per topic); stop it, or use another TIDAL_DOMAIN",
-                      topic_, pid_of(owner)));
+          fmt::format("cannot publish on {}: {} already publishes it (one publisher per "
+                      "topic); stop it, or use another TIDAL_DOMAIN",
+                      topic_, describe(h.publisher.load())));
+    }
     const bool same_layout = h.schema_hash == spec_.schema_hash &&
                              h.message_bytes == spec_.message_bytes &&
                              h.trailing_capacity == spec_.trailing_capacity &&
                              h.trailing_element_bytes == spec_.trailing_element_bytes &&
                              h.slot_count == spec_.slot_count;
-    if (!h.publisher.compare_exchange_strong(owner, same_layout ? self_owner() : kReclaiming))
-      continue;  // another restarted publisher was quicker; look again
-    if (!same_layout) {
-      existing->retire();
+    if (!same_layout || h.retired.load() != 0) {
+      existing->retire();  // removes the name if it still is this file's; then create anew
       continue;
     }
+    h.publisher.store(self_process());
     // Slots the dead publisher had loaned hold nothing anyone can read.
     for (std::uint32_t s = 0; s < h.slot_count; ++s) {
       std::uint64_t writing = kWriting;
@@ -105,19 +106,23 @@ RawPublisher::~RawPublisher() {
 }
 
 bool RawPublisher::borrowed_by_any_reader(std::uint32_t slot) const {
-  const SegmentHeader& h = segment_->header();
+  const ReaderTable& table = segment_->readers();
   const std::uint64_t bit = std::uint64_t{1} << (slot % 64);
-  std::uint64_t active = h.active_readers.load();
+  std::uint64_t active = table.active.load();
   while (active != 0) {
     int r = __builtin_ctzll(active);
     active &= active - 1;
-    if (h.readers[r].borrowed[slot / 64].load() & bit) return true;
+    if (table.readers[r].borrowed[slot / 64].load() & bit) return true;
   }
   return false;
 }
 
+// No system call on this path: a borrowed slot in the way only raises a flag for the readers,
+// who look for dead ones when they next wait. Only when every slot is held does the publisher
+// look itself, at most every 100 ms.
 RawLoan RawPublisher::loan() {
   SegmentHeader& h = segment_->header();
+  ReaderTable& table = segment_->readers();
   for (int round = 0; round < 2; ++round) {
     const std::uint64_t latest = h.latest.load(std::memory_order_relaxed);
     for (std::uint32_t tried = 0; tried < spec_.slot_count; ++tried) {
@@ -125,7 +130,8 @@ RawLoan RawPublisher::loan() {
       next_slot_ = next_slot_ + 1 == spec_.slot_count ? 0 : next_slot_ + 1;
       if (loaned_[s] || (latest != 0 && slot_of(latest) == s)) continue;
       if (borrowed_by_any_reader(s)) {
-        reclaim_dead_readers_now_and_then();
+        if (table.reclaim_wanted.load(std::memory_order_relaxed) == 0)
+          table.reclaim_wanted.store(1, std::memory_order_relaxed);
         continue;
       }
       // Mark, then look for borrows once more: a reader that borrowed meanwhile either sees
@@ -151,19 +157,13 @@ RawLoan RawPublisher::loan() {
       }
       return RawLoan(this, s, data);
     }
-    // Every slot is held. Readers that died keep theirs until someone notices: look now.
+    // Every slot is held. Readers that died keep theirs until someone looks: look now.
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_reclaim_ < std::chrono::milliseconds(100)) break;
+    last_reclaim_ = now;
     if (segment_->reclaim_dead_readers() == 0) break;
   }
   return {};
-}
-
-// A reader that died holding a borrow keeps its slot until someone notices; look at most once
-// a second, only when a borrowed slot was in the way.
-void RawPublisher::reclaim_dead_readers_now_and_then() {
-  const auto now = std::chrono::steady_clock::now();
-  if (now - last_reclaim_ < std::chrono::seconds(1)) return;
-  last_reclaim_ = now;
-  segment_->reclaim_dead_readers();
 }
 
 void RawPublisher::give_back(std::uint32_t slot) {
@@ -197,7 +197,7 @@ std::uint64_t RawPublisher::publish(RawLoan&& loan) {
   segment_->history(seq).store(pack_position(seq, s), std::memory_order_release);
   h.latest.store(pack_position(seq, s));
   h.wake_word.fetch_add(1);
-  if (h.sleeping_readers.load() != 0) futex_wake_all(h.wake_word);
+  if (segment_->readers().sleeping.load() != 0) futex_wake_all(h.wake_word);
   return seq;
 }
 

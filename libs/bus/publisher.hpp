@@ -86,7 +86,6 @@ class RawPublisher {
   void give_back(std::uint32_t slot);
   bool borrowed_by_any_reader(std::uint32_t slot) const;
   void attach_or_create();
-  void reclaim_dead_readers_now_and_then();
 
   std::string topic_;
   const msg::Descriptor& type_;
@@ -95,7 +94,8 @@ class RawPublisher {
   std::vector<std::uint8_t> loaned_;  // per slot: 1 while loaned by us
   std::uint32_t next_slot_ = 0;
   std::uint64_t last_seq_ = 0;
-  std::chrono::steady_clock::time_point last_reclaim_{};
+  std::chrono::steady_clock::time_point
+      last_reclaim_{};  // when loan() last looked for dead readers
 };
 
 // A slot of a typed topic, loaned for writing.

@@ -3,7 +3,9 @@
 #include <fmt/format.h>
 #include <immintrin.h>
 #include <poll.h>
+#include <pthread.h>
 #include <sys/inotify.h>
+#include <sys/random.h>
 #include <unistd.h>
 #include <cerrno>
 #include <cstring>
@@ -16,32 +18,64 @@
 
 namespace tidal::bus {
 
+namespace {
+
+// A token per attachment, unique across processes and namespaces in practice (random per
+// process, counted within it), so that an entry is only ever released by the one holding it.
+std::uint64_t new_attachment_token() {
+  static std::atomic<std::uint64_t> counter{0};
+  static const std::uint64_t process_bits = [] {
+    std::uint64_t bits = 0;
+    if (::getrandom(&bits, sizeof bits, 0) != sizeof bits) bits = realtime_ns() ^ ::getpid();
+    return bits;
+  }();
+  const std::uint64_t token = process_bits ^ (++counter * 0x9e3779b97f4a7c15ull);
+  return token != 0 ? token : 1;
+}
+
+// Bumped in every forked child: attachments made before the fork are the parent's, whose
+// entries and borrows a child's copies must not touch (no getpid() on the sample path).
+std::atomic<std::uint32_t> fork_generation{0};
+
+std::uint32_t current_fork_generation() {
+  static const bool registered = [] {
+    ::pthread_atfork(nullptr, nullptr, [] { fork_generation.fetch_add(1); });
+    return true;
+  }();
+  (void)registered;
+  return fork_generation.load(std::memory_order_relaxed);
+}
+
+}  // namespace
+
 // A subscriber's hold on one segment: its reader entry and which slots it borrows. Shared
 // with the samples it handed out, so that a sample outlives a subscriber safely.
 class Attachment {
  public:
-  Attachment(std::shared_ptr<Segment> segment, std::uint32_t reader)
-      : segment(std::move(segment)), reader(reader), local(this->segment->header().slot_count, 0) {}
+  Attachment(std::shared_ptr<Segment> segment, std::uint32_t reader, std::uint64_t token)
+      : segment(std::move(segment)),
+        reader(reader),
+        token(token),
+        generation(current_fork_generation()),
+        local(this->segment->header().slot_count, 0) {}
   ~Attachment() {
-    SegmentHeader& h = segment->header();
-    ReaderEntry& e = entry();
-    for (auto& word : e.borrowed) word.store(0);
-    h.sleeping_readers.fetch_and(~bit());
-    h.active_readers.fetch_and(~bit());
-    e.owner.store(kNoOwner);
+    if (ours()) segment->release_reader_entry(reader, token);
   }
-  ReaderEntry& entry() { return segment->header().readers[reader]; }
+  bool ours() const { return generation == fork_generation.load(std::memory_order_relaxed); }
+  ReaderEntry& entry() { return segment->readers().readers[reader]; }
   std::uint64_t bit() const { return std::uint64_t{1} << reader; }
   void hold(std::uint32_t slot) {
     if (local[slot]++ == 0) entry().borrowed[slot / 64].fetch_or(std::uint64_t{1} << (slot % 64));
   }
   void release(std::uint32_t slot) {
-    if (--local[slot] == 0)
+    if (--local[slot] == 0 && ours())
       entry().borrowed[slot / 64].fetch_and(~(std::uint64_t{1} << (slot % 64)));
   }
 
   std::shared_ptr<Segment> segment;
   std::uint32_t reader;
+  std::uint64_t token;
+  std::uint32_t generation;
   std::vector<std::uint32_t> local;  // borrows per slot by this subscriber's samples
 };
 
@@ -92,6 +126,7 @@ void RawSubscriber::disconnect() {
 }
 
 bool RawSubscriber::connect() {
+  if (attachment_ && !attachment_->ours()) attachment_.reset();  // a forked child's copy
   if (attachment_) {
     if (attachment_->segment->header().retired.load(std::memory_order_relaxed) == 0) return true;
     disconnect();
@@ -101,7 +136,7 @@ bool RawSubscriber::connect() {
   rejected_.reset();
 
   std::string problem;
-  auto segment = Segment::open(path_, problem);
+  auto segment = Segment::open(path_, Access::Read, problem);
   if (!segment) {
     status_ = problem.empty() ? SubscriberStatus::NoPublisher : SubscriberStatus::Broken;
     error_ = problem;
@@ -121,35 +156,31 @@ bool RawSubscriber::connect() {
     rejected_ = std::move(segment);
     return false;
   }
-  for (int round = 0; round < 2; ++round) {
-    for (std::uint32_t r = 0; r < kMaxReaders; ++r) {
-      Owner free = kNoOwner;
-      if (!h.readers[r].owner.compare_exchange_strong(free, self_owner())) continue;
-      for (auto& word : h.readers[r].borrowed) word.store(0);
-      h.active_readers.fetch_or(std::uint64_t{1} << r);
-      attachment_ = std::make_shared<Attachment>(std::move(segment), r);
-      status_ = SubscriberStatus::Connected;
-      error_.clear();
-      if (inotify_fd_ >= 0) {  // not needed while connected; events would only pile up
-        ::close(inotify_fd_);
-        inotify_fd_ = -1;
-      }
-      // A subscriber older than the segment reads it from its first sample; a newer one
-      // starts at the newest (latched).
-      const std::uint64_t newest = seq_of(attachment_->segment->header().latest.load());
-      last_seq_ = (constructed_ns_ < h.created_ns || newest == 0) ? 0 : newest - 1;
-      pending_missed_ = 0;
-      return true;
-    }
-    if (segment->reclaim_dead_readers() == 0) break;
+  const std::uint64_t token = new_attachment_token();
+  const int r = segment->claim_reader_entry(token);  // takes a dead reader's entry if need be
+  if (r < 0) {
+    status_ = SubscriberStatus::Broken;
+    error_ = fmt::format(
+        "topic {} has {} live readers, the most a topic takes; `tidal topic info {}` "
+        "lists them",
+        topic_, kMaxReaders, topic_);
+    rejected_ = std::move(segment);
+    return false;
   }
-  status_ = SubscriberStatus::Broken;
-  error_ = fmt::format(
-      "topic {} has {} readers, the most a topic takes; `tidal topic info {}` "
-      "lists them",
-      topic_, kMaxReaders, topic_);
-  rejected_ = std::move(segment);
-  return false;
+  attachment_ =
+      std::make_shared<Attachment>(std::move(segment), static_cast<std::uint32_t>(r), token);
+  status_ = SubscriberStatus::Connected;
+  error_.clear();
+  if (inotify_fd_ >= 0) {  // not needed while connected; events would only pile up
+    ::close(inotify_fd_);
+    inotify_fd_ = -1;
+  }
+  // A subscriber older than the segment reads it from its first sample; a newer one starts at
+  // the newest (latched).
+  const std::uint64_t newest = seq_of(h.latest.load());
+  last_seq_ = (constructed_ns_ < h.created_ns || newest == 0) ? 0 : newest - 1;
+  pending_missed_ = 0;
+  return true;
 }
 
 bool RawSubscriber::borrow(std::uint32_t slot, std::uint64_t seq, bool patient) {
@@ -236,29 +267,47 @@ RawSample RawSubscriber::next_in_segment() {
   return {};
 }
 
+// Readers that died keep their borrows until someone looks. The publisher only raises a flag
+// when one is in its way; a waiting reader, whose path has system calls anyway, looks.
+void RawSubscriber::reclaim_if_wanted() {
+  Segment& segment = *attachment_->segment;
+  if (segment.readers().reclaim_wanted.load(std::memory_order_relaxed) == 0) return;
+  const auto now = std::chrono::steady_clock::now();
+  if (now - last_reclaim_ < std::chrono::seconds(1)) return;
+  last_reclaim_ = now;
+  segment.readers().reclaim_wanted.store(0, std::memory_order_relaxed);
+  segment.reclaim_dead_readers();
+}
+
 WaitResult RawSubscriber::wait(std::chrono::nanoseconds timeout) {
   using Clock = std::chrono::steady_clock;
   const auto deadline = Clock::now() + timeout;
   while (true) {
+    // What a publisher published before it left is still to be read (next() returns it).
+    if (attachment_ && attachment_->segment->header().retired.load() != 0 &&
+        seq_of(attachment_->segment->header().latest.load()) > last_seq_)
+      return WaitResult::Ready;
     if (!connect()) {
       if (status_ == SubscriberStatus::SchemaMismatch || status_ == SubscriberStatus::Broken)
         return WaitResult::Error;
       if (!wait_for_topic(deadline)) return WaitResult::Timeout;
       continue;
     }
+    reclaim_if_wanted();
     SegmentHeader& h = attachment_->segment->header();
+    ReaderTable& table = attachment_->segment->readers();
     const std::uint32_t word = h.wake_word.load();
     if (seq_of(h.latest.load()) > last_seq_) return WaitResult::Ready;
     if (h.retired.load() != 0) continue;
     // Announce the sleep, then look once more: a publish in between either is seen here or
     // sees our bit and wakes us.
     const std::uint64_t bit = attachment_->bit();
-    h.sleeping_readers.fetch_or(bit);
+    table.sleeping.fetch_or(bit);
     if (seq_of(h.latest.load()) <= last_seq_ && h.retired.load() == 0) {
       const auto left = deadline - Clock::now();
       if (left > Clock::duration::zero()) futex_wait(h.wake_word, word, left);
     }
-    h.sleeping_readers.fetch_and(~bit);
+    table.sleeping.fetch_and(~bit);
     if (seq_of(h.latest.load()) > last_seq_) return WaitResult::Ready;
     if (Clock::now() >= deadline) return WaitResult::Timeout;
   }

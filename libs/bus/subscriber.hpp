@@ -99,6 +99,7 @@ class RawSubscriber {
   bool borrow(std::uint32_t slot, std::uint64_t seq, bool patient);
   RawSample make_sample(std::uint32_t slot, std::uint64_t seq, std::uint64_t missed);
   bool wait_for_topic(std::chrono::steady_clock::time_point deadline);
+  void reclaim_if_wanted();
 
   std::string topic_;
   std::string path_;
@@ -112,6 +113,8 @@ class RawSubscriber {
   std::uint64_t missed_ = 0;
   std::uint64_t constructed_ns_;
   int inotify_fd_ = -1;
+  std::chrono::steady_clock::time_point
+      last_reclaim_{};  // when wait() last looked for dead readers
 };
 
 template <typename T>

@@ -3,7 +3,11 @@
 //                                                topic, stay at most WINDOW ahead of the reader
 //   bus_peer subscribe TOPIC N [ACK_TOPIC]       read in order until seq N; print a summary
 //   bus_peer publish-forever TOPIC SLOTS         publish at ~1 kHz until killed
-//   bus_peer hold TOPIC                          borrow the newest sample and sleep
+//   bus_peer hold TOPIC                          borrow the newest sample and sleep; at the
+//                                                end say whether it stayed what it was
+//   bus_peer stress-publish TOPIC small|large SLOTS   publish unpaced, never waiting, every
+//                                                sample filled with a pattern of its sequence
+//   bus_peer stress-read TOPIC small|large latest|next  verify every whole sample it gets
 // Prints "ready" once set up, and results as key=value lines.
 #include <unistd.h>
 #include <chrono>
@@ -18,12 +22,14 @@
 #include "bus/publisher.hpp"
 #include "bus/subscriber.hpp"
 #include "msg/clock.hpp"
+#include "msg/motion_field.hpp"
 
 using namespace std::chrono_literals;
 using tidal::bus::Publisher;
 using tidal::bus::Subscriber;
 using tidal::bus::WaitResult;
 using tidal::msg::Clock;
+using tidal::msg::MotionField;
 
 namespace {
 
@@ -118,8 +124,126 @@ int hold(const std::string& topic) {
   if (!held) return 1;
   std::printf("ready\nheld=%llu\n", static_cast<unsigned long long>(held.seq()));
   std::fflush(stdout);
-  while (!stop) std::this_thread::sleep_for(10ms);
+  // publish-forever writes its sequence into time_ns: a borrow that was overwritten shows.
+  bool intact = true;
+  while (!stop) {
+    intact = intact && held->time_ns == held.seq();
+    std::this_thread::sleep_for(10ms);
+  }
+  std::printf("intact=%d\n", intact ? 1 : 0);
+  return intact ? 0 : 1;
+}
+
+// The stress topics: every word of a sample is a function of its sequence number, so a sample
+// overwritten while borrowed (a torn read) shows in any word.
+constexpr std::size_t kLargeWords = 64 * 1024;  // 256 KiB of displacement
+
+std::uint32_t pattern(std::uint64_t seq, std::size_t word) {
+  return static_cast<std::uint32_t>((seq * 0x9e3779b97f4a7c15ull) >> 32) ^
+         static_cast<std::uint32_t>(word * 2654435761u);
+}
+
+double small_pattern(std::uint64_t seq) {
+  return static_cast<double>(pattern(seq, 7));
+}
+
+int stress_publish(const std::string& topic, bool large, std::uint32_t slots) {
+  std::uint64_t no_slot = 0;
+  auto report = [&](std::uint64_t published) {
+    std::printf("published=%llu\nno_slot=%llu\n", static_cast<unsigned long long>(published),
+                static_cast<unsigned long long>(no_slot));
+  };
+  if (large) {
+    Publisher<MotionField> publisher{topic, {.slots = slots, .trailing_capacity = kLargeWords}};
+    std::printf("ready\n");
+    std::fflush(stdout);
+    while (!stop) {
+      auto field = publisher.loan();
+      if (!field) {  // every slot borrowed: the publisher never waits, it tries again
+        ++no_slot;
+        continue;
+      }
+      const std::uint64_t seq = publisher.published() + 1;
+      field->surrogate_seq = seq;
+      field->displacement_mm.resize(kLargeWords);
+      auto* words = reinterpret_cast<std::uint32_t*>(field->displacement_mm.data());
+      for (std::size_t i = 0; i < kLargeWords; ++i) words[i] = pattern(seq, i);
+      publisher.publish(std::move(field));
+    }
+    report(publisher.published());
+  } else {
+    Publisher<Clock> publisher{topic, {.slots = slots}};
+    std::printf("ready\n");
+    std::fflush(stdout);
+    while (!stop) {
+      auto tick = publisher.loan();
+      if (!tick) {
+        ++no_slot;
+        continue;
+      }
+      const std::uint64_t seq = publisher.published() + 1;
+      tick->time_ns = seq;
+      tick->rate = small_pattern(seq);
+      publisher.publish(std::move(tick));
+    }
+    report(publisher.published());
+  }
   return 0;
+}
+
+// True when the whole sample is the one its sequence number says, read twice: once through,
+// and again after the time the publisher needs to write a slot.
+bool whole(const Clock& tick, std::uint64_t seq) {
+  const bool first = tick.time_ns == seq && tick.rate == small_pattern(seq);
+  for (int i = 0; i < 200; ++i) __builtin_ia32_pause();
+  return first && tick.time_ns == seq && tick.rate == small_pattern(seq);
+}
+
+bool whole(const MotionField& field, std::uint64_t seq) {
+  if (field.surrogate_seq != seq || field.displacement_mm.size() != kLargeWords) return false;
+  const auto* words = reinterpret_cast<const std::uint32_t*>(field.displacement_mm.data());
+  for (std::size_t i = 0; i < kLargeWords; ++i)
+    if (words[i] != pattern(seq, i)) return false;
+  return field.surrogate_seq == seq && words[0] == pattern(seq, 0);
+}
+
+template <typename T>
+int stress_read(const std::string& topic, bool in_order) {
+  Subscriber<T> reader{topic};
+  std::printf("ready\n");
+  std::fflush(stdout);
+  std::uint64_t verified = 0, torn = 0, gap_errors = 0, missed = 0, last = 0;
+  auto report = [&] {
+    std::printf("progress verified=%llu torn=%llu gap_errors=%llu missed=%llu\n",
+                static_cast<unsigned long long>(verified), static_cast<unsigned long long>(torn),
+                static_cast<unsigned long long>(gap_errors),
+                static_cast<unsigned long long>(missed));
+    std::fflush(stdout);
+  };
+  auto reported = std::chrono::steady_clock::now();
+  while (!stop) {
+    if (reader.wait(100ms) != WaitResult::Ready) continue;
+    while (auto s = in_order ? reader.next() : reader.latest()) {
+      if (!whole(*s, s.seq())) {
+        ++torn;
+        std::printf("torn seq=%llu\n", static_cast<unsigned long long>(s.seq()));
+        std::fflush(stdout);
+      }
+      // In order, every gap is what missed_before says (a new publisher starts again at 1).
+      if (in_order && last != 0 && s.seq() > last && s.seq() != last + 1 + s.missed_before())
+        ++gap_errors;
+      missed += s.missed_before();
+      last = s.seq();
+      ++verified;
+      if (!in_order) break;
+    }
+    if (std::chrono::steady_clock::now() - reported > 100ms) {
+      report();
+      reported = std::chrono::steady_clock::now();
+    }
+  }
+  report();
+  return torn == 0 && gap_errors == 0 ? 0 : 1;
 }
 
 }  // namespace
@@ -141,6 +265,14 @@ int main(int argc, char** argv) {
     if (mode == "publish-forever" && argc >= 4)
       return publish_forever(topic, static_cast<std::uint32_t>(std::stoul(argv[3])));
     if (mode == "hold") return hold(topic);
+    if (mode == "stress-publish" && argc >= 5)
+      return stress_publish(topic, std::string(argv[3]) == "large",
+                            static_cast<std::uint32_t>(std::stoul(argv[4])));
+    if (mode == "stress-read" && argc >= 5) {
+      const bool in_order = std::string(argv[4]) == "next";
+      return std::string(argv[3]) == "large" ? stress_read<MotionField>(topic, in_order)
+                                             : stress_read<Clock>(topic, in_order);
+    }
   } catch (const tidal::bus::Error& e) {
     std::fprintf(stderr, "%s\n", e.what());
     return 1;

@@ -134,7 +134,8 @@ TEST_F(TidalTool, AForeignOrTruncatedFileNamedLikeASegmentIsReportedAndCleaned) 
 
   Result pub = tidal({"topic", "pub", "/station/clock", "Clock", "{}", "-n", "1"});
   EXPECT_EQ(pub.exit_code, 1);
-  EXPECT_TRUE(contains(pub.output, "tidal doctor --clean")) << pub.output;
+  EXPECT_TRUE(contains(pub.output, "it is not Tidal's: remove it if nothing else uses it"))
+      << pub.output;
 
   Result found = tidal({"doctor", "--json"});
   EXPECT_EQ(found.exit_code, 1);
@@ -147,9 +148,42 @@ TEST_F(TidalTool, AForeignOrTruncatedFileNamedLikeASegmentIsReportedAndCleaned) 
     if (f["path"] == foreign || f["path"] == bus::segment_path("/cut")) ++ours;
   EXPECT_EQ(ours, 2) << found.output;
 
+  // Tidal's own damaged file goes; a file that is not Tidal's is only reported, and does not
+  // make the doctor fail.
   Result cleaned = tidal({"doctor", "--clean"});
-  EXPECT_FALSE(std::filesystem::exists(foreign)) << cleaned.output;
+  EXPECT_EQ(cleaned.exit_code, 0) << cleaned.output;
+  EXPECT_TRUE(contains(cleaned.output, "removed " + bus::segment_path("/cut"))) << cleaned.output;
+  EXPECT_TRUE(contains(cleaned.output, "foreign " + foreign)) << cleaned.output;
+  EXPECT_TRUE(std::filesystem::exists(foreign)) << cleaned.output;
   EXPECT_FALSE(std::filesystem::exists(bus::segment_path("/cut"))) << cleaned.output;
+  std::filesystem::remove(foreign);
+}
+
+TEST_F(TidalTool, DoctorLeavesFoldersAndOtherDomainsAlone) {
+  const std::string folder = bus::segment_path("/some/folder");
+  std::filesystem::create_directory(folder);
+  ChildProcess other_domain({"/usr/bin/env", "TIDAL_DOMAIN=" + domain_ + "-other", kTidal, "topic",
+                             "pub", "/elsewhere", "Clock", "{}", "--rate", "100"});
+  ::setenv("TIDAL_DOMAIN", (domain_ + "-other").c_str(), 1);
+  bus::Subscriber<msg::Clock> reader{"/elsewhere"};
+  ASSERT_EQ(reader.wait(20s), bus::WaitResult::Ready);
+  ::setenv("TIDAL_DOMAIN", domain_.c_str(), 1);
+  other_domain.signal(SIGKILL);
+  other_domain.wait();
+
+  Result first = tidal({"doctor", "--clean"});
+  Result second = tidal({"doctor", "--clean"});
+  EXPECT_EQ(second.exit_code, 0) << second.output;
+  EXPECT_TRUE(std::filesystem::is_directory(folder)) << first.output;
+  EXPECT_TRUE(contains(second.output, "foreign " + folder)) << second.output;
+  // Another domain's dead publisher is not this domain's business.
+  const std::string elsewhere = bus::segment_path("/elsewhere", domain_ + "-other");
+  EXPECT_TRUE(std::filesystem::exists(elsewhere)) << first.output;
+  ::setenv("TIDAL_DOMAIN", (domain_ + "-other").c_str(), 1);
+  Result there = tidal({"doctor", "--clean"});
+  ::setenv("TIDAL_DOMAIN", domain_.c_str(), 1);
+  EXPECT_FALSE(std::filesystem::exists(elsewhere)) << there.output;
+  std::filesystem::remove(folder);
 }
 
 TEST_F(TidalTool, DoctorRemovesTheSegmentOfAKilledPublisherButNotALiveOne) {

@@ -2,42 +2,46 @@
 
 #include <gtest/gtest.h>
 
+#include <fmt/format.h>
+
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 namespace tidal::bus {
 namespace {
 
-TEST(Owner, NamesThisProcessAndItIsAlive) {
-  Owner me = self_owner();
-  EXPECT_EQ(pid_of(me), ::getpid());
-  EXPECT_TRUE(is_alive(me));
-  EXPECT_FALSE(is_alive(kNoOwner));
+TEST(ProcessId, NamesThisProcessAndItsPidNamespace) {
+  const ProcessId me = self_process();
+  EXPECT_EQ(me.pid, static_cast<std::uint32_t>(::getpid()));
+  struct stat st {};
+  ASSERT_EQ(::stat("/proc/self/ns/pid", &st), 0);
+  EXPECT_EQ(me.pid_namespace, st.st_ino);
+  EXPECT_EQ(describe(me), fmt::format("process {}", ::getpid()));
 }
 
-TEST(Owner, ADeadChildIsNotAlive) {
+TEST(ProcessId, IsLookedUpAgainInAForkedChild) {
   int pipe_fds[2];
   ASSERT_EQ(::pipe(pipe_fds), 0);
-  pid_t child = ::fork();
+  (void)self_process();  // cached in the parent first
+  const pid_t child = ::fork();
   if (child == 0) {
-    Owner owner = self_owner();
-    (void)!::write(pipe_fds[1], &owner, sizeof owner);
+    const std::uint32_t pid = self_process().pid;
+    (void)!::write(pipe_fds[1], &pid, sizeof pid);
     ::_exit(0);
   }
-  Owner owner = 0;
-  ASSERT_EQ(::read(pipe_fds[0], &owner, sizeof owner), static_cast<ssize_t>(sizeof owner));
-  EXPECT_EQ(pid_of(owner), child);
-  int status = 0;
-  ::waitpid(child, &status, 0);
-  EXPECT_FALSE(is_alive(owner));
+  std::uint32_t seen = 0;
+  ASSERT_EQ(::read(pipe_fds[0], &seen, sizeof seen), static_cast<ssize_t>(sizeof seen));
+  EXPECT_EQ(seen, static_cast<std::uint32_t>(child));
+  ::waitpid(child, nullptr, 0);
   ::close(pipe_fds[0]);
   ::close(pipe_fds[1]);
 }
 
-TEST(Owner, AReusedPidWithAnotherStartTimeIsNotTheSameProcess) {
-  Owner me = self_owner();
-  Owner same_pid_other_start = me ^ (Owner{1} << 40);
-  EXPECT_FALSE(is_alive(same_pid_other_start));
+TEST(ProcessId, OfAnotherPidNamespaceSaysSo) {
+  ProcessId other{1, self_process().pid_namespace + 1};
+  EXPECT_EQ(describe(other),
+            fmt::format("process 1 of another PID namespace (pid:[{}])", other.pid_namespace));
 }
 
 }  // namespace

@@ -2,8 +2,16 @@
 
 #include <gtest/gtest.h>
 
+#include <seccomp.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
+#include <sys/syscall.h>
+#include <sys/wait.h>
+#include <unistd.h>
+#include <atomic>
+#include <csignal>
 #include <filesystem>
+#include <functional>
 
 #include "bus/error.hpp"
 #include "bus/names.hpp"
@@ -121,6 +129,98 @@ TEST_F(PublisherTest, TrailingArrayHasTheCapacityAskedForAndTravelsInPlace) {
   ASSERT_TRUE(got);
   ASSERT_EQ(got->displacement_mm.size(), kValues);
   EXPECT_EQ(got->displacement_mm[kValues - 1], 0.5f * (kValues - 1));
+}
+
+using Loop = std::function<void()>;
+
+// The first system call that the loop made by `make_loop` makes, run in a forked child under a
+// seccomp filter that lets only `allowed` (and the child's exit) through: 0 when it made none,
+// -1 when no filter could be set. The loop runs once before the filter: first-use work done.
+long first_system_call(const std::vector<int>& allowed, const std::function<Loop()>& make_loop) {
+  auto* seen = static_cast<std::atomic<long>*>(
+      ::mmap(nullptr, 4096, PROT_READ | PROT_WRITE, MAP_SHARED | MAP_ANONYMOUS, -1, 0));
+  new (seen) std::atomic<long>(0);
+  const pid_t child = ::fork();
+  if (child == 0) {
+    static std::atomic<long>* report = seen;
+    Loop loop = make_loop();
+    loop();
+    struct sigaction on_sigsys {};
+    on_sigsys.sa_flags = SA_SIGINFO;
+    on_sigsys.sa_sigaction = [](int, siginfo_t* info, void*) {
+      report->store(info->si_syscall);
+      ::syscall(SYS_exit_group, 0);
+    };
+    ::sigaction(SIGSYS, &on_sigsys, nullptr);
+    scmp_filter_ctx filter = ::seccomp_init(SCMP_ACT_TRAP);
+    for (int call : {SCMP_SYS(exit_group), SCMP_SYS(exit), SCMP_SYS(rt_sigreturn)})
+      ::seccomp_rule_add(filter, SCMP_ACT_ALLOW, call, 0);
+    for (int call : allowed) ::seccomp_rule_add(filter, SCMP_ACT_ALLOW, call, 0);
+    if (filter == nullptr || ::seccomp_load(filter) != 0) {
+      report->store(-1);
+      ::syscall(SYS_exit_group, 0);
+    }
+    loop();
+    ::syscall(SYS_exit_group, 0);  // the publishers' segments stay, as a killed process's do
+  }
+  ::waitpid(child, nullptr, 0);
+  const long first = seen->load();
+  ::munmap(seen, 4096);
+  return first;
+}
+
+TEST_F(PublisherTest, LoanAndPublishMakeNoSystemCallButAFutexWakeWhenSomeoneWaits) {
+  constexpr std::size_t kValues = 3 * 32 * 32 * 32;
+  const auto publish_both = [] {
+    auto clock = std::make_shared<Publisher<Clock>>("/station/clock", PublisherOptions{.slots = 8});
+    auto fields = std::make_shared<Publisher<MotionField>>(
+        "/model/field", PublisherOptions{.slots = 4, .trailing_capacity = kValues});
+    return Loop([clock, fields] {
+      for (int i = 0; i < 1000; ++i) {
+        auto tick = clock->loan();
+        tick->time_ns = static_cast<std::uint64_t>(i);
+        clock->publish(std::move(tick));
+        auto field = fields->loan();
+        field->displacement_mm.resize(kValues);
+        field->displacement_mm[0] = static_cast<float>(i);
+        fields->publish(std::move(field));
+      }
+    });
+  };
+  const long first = first_system_call({}, publish_both);
+  if (first == -1) GTEST_SKIP() << "seccomp filters cannot be set here";
+  if (first == SYS_clock_gettime)
+    GTEST_SKIP() << "clock_gettime is a system call on this machine (its clock source has no "
+                    "vDSO), so publish stamps cost one";
+  EXPECT_EQ(first, 0) << "system call " << first << " on the publish path with nobody waiting";
+
+  // A reader asleep in wait(), in another process: the first publish wakes it (a futex call),
+  // and nothing else is called.
+  const pid_t reader = ::fork();
+  if (reader == 0) {
+    Subscriber<Clock> waiting{"/station/clock"};
+    while (true) {
+      waiting.wait(std::chrono::seconds(10));
+      while (waiting.next()) {
+      }
+    }
+  }
+  std::string problem;
+  auto segment = Segment::open(segment_path("/station/clock"), Access::Read, problem);
+  ASSERT_TRUE(segment) << problem;
+  const auto wait_until_asleep = [&] {
+    for (int i = 0; i < 10000 && segment->readers().sleeping.load() == 0; ++i) ::usleep(1000);
+    return segment->readers().sleeping.load() != 0;
+  };
+  ASSERT_TRUE(wait_until_asleep()) << "the reader never went to sleep";
+  EXPECT_EQ(first_system_call({}, publish_both), SYS_futex) << "the sleeping reader was not woken";
+  ASSERT_TRUE(wait_until_asleep());
+  EXPECT_EQ(first_system_call({SCMP_SYS(futex)}, publish_both), 0);
+  ::kill(reader, SIGKILL);
+  ::waitpid(reader, nullptr, 0);
+  // The children's topics, taken over and removed.
+  Publisher<Clock> clock{"/station/clock", {.slots = 8}};
+  Publisher<MotionField> fields{"/model/field", {.slots = 4, .trailing_capacity = kValues}};
 }
 
 TEST_F(PublisherTest, DomainsAreIsolated) {

@@ -139,6 +139,36 @@ TEST_F(SubscriberTest, FollowsANewPublisherAfterTheOldOneLeft) {
   EXPECT_EQ(s->time_ns, 5u);
 }
 
+TEST_F(SubscriberTest, WaitHandsOverWhatALeavingPublisherLeftUnreadBeforeTheNextOne) {
+  Subscriber<Clock> reader{"/station/clock"};
+  {
+    Publisher<Clock> first{"/station/clock", {.slots = 8}};
+    for (std::uint64_t t = 1; t <= 5; ++t) first.publish(at(t));
+    ASSERT_EQ(reader.wait(1s), WaitResult::Ready);
+    auto one = reader.next();
+    ASSERT_TRUE(one);
+    EXPECT_EQ(one->time_ns, 1u);
+  }
+  // The publisher left with 2..5 unread: wait() says so, next() returns them in order.
+  std::uint64_t expected = 2;
+  while (expected <= 5) {
+    ASSERT_EQ(reader.wait(1s), WaitResult::Ready) << "sample " << expected << " was dropped";
+    while (auto s = reader.next()) {
+      EXPECT_EQ(s->time_ns, expected);
+      EXPECT_EQ(s.missed_before(), 0u);
+      ++expected;
+    }
+  }
+  EXPECT_EQ(reader.missed(), 0u);
+  EXPECT_EQ(reader.wait(10ms), WaitResult::Timeout);
+  Publisher<Clock> second{"/station/clock"};
+  second.publish(at(9));
+  ASSERT_EQ(reader.wait(1s), WaitResult::Ready);
+  auto fresh = reader.next();
+  ASSERT_TRUE(fresh);
+  EXPECT_EQ(fresh->time_ns, 9u);
+}
+
 TEST_F(SubscriberTest, ASampleStaysReadableAfterItsPublisherLeft) {
   Subscriber<Clock> reader{"/station/clock"};
   Sample<Clock> held;
