@@ -122,7 +122,10 @@ void publish_all(Transport& transport, const Run& run, Control& control) {
                      "the reader's progress")) {
         return;
       }
+      const std::uint64_t before = monotonic_ns();
       if (!sender->send(i, i < run.warmup, control)) return;
+      if (run.measure == Measure::Latency && i >= run.warmup)
+        control.send_ns(run.count)[i - run.warmup] = monotonic_ns() - before;
     }
     if (!sleep_until_reaches(control, control.acks, static_cast<std::uint32_t>(run.batch_end(turn)),
                              "the turn's last acknowledgement", kPatience))
@@ -310,6 +313,11 @@ Outcome evaluate(Pair& pair) {
     outcome.p99_us = percentile_us(sorted, 0.99);
     outcome.max_us = static_cast<double>(sorted.back()) / 1000.0;
     outcome.cross_cpu_share = static_cast<double>(cross_cpu) / static_cast<double>(run.count);
+    std::vector<std::uint64_t> sends(control.send_ns(run.count),
+                                     control.send_ns(run.count) + run.count);
+    std::sort(sends.begin(), sends.end());
+    outcome.send_p50_ns = 1000 * percentile_us(sends, 0.50);
+    outcome.send_p99_ns = 1000 * percentile_us(sends, 0.99);
     outcome.ok = true;
   } else {
     outcome.msgs_per_s =
@@ -327,6 +335,16 @@ std::uint64_t Run::batch_end(std::uint32_t j) const {
 
 std::string_view name_of(Mode mode) {
   return mode == Mode::Event ? "event" : "poll";
+}
+
+std::pair<double, double> timer_cost_ns(std::uint64_t count) {
+  std::vector<std::uint64_t> costs(count);
+  for (auto& cost : costs) {
+    const std::uint64_t before = monotonic_ns();
+    cost = monotonic_ns() - before;
+  }
+  std::sort(costs.begin(), costs.end());
+  return {1000 * percentile_us(costs, 0.50), 1000 * percentile_us(costs, 0.99)};
 }
 
 std::uint64_t monotonic_ns() {
@@ -407,7 +425,7 @@ std::vector<Outcome> perform(const std::vector<Entry>& entries) {
     pair.transport = entries[k].transport;
     pair.run = &entries[k].run;
     const Run& run = *pair.run;
-    const std::size_t latency_bytes = run.measure == Measure::Latency ? run.count * 8 : 0;
+    const std::size_t latency_bytes = run.measure == Measure::Latency ? 2 * run.count * 8 : 0;
     pair.bytes = sizeof(Control) + latency_bytes;
     void* memory =
         ::mmap(nullptr, pair.bytes, PROT_READ | PROT_WRITE, MAP_SHARED | MAP_ANONYMOUS, -1, 0);

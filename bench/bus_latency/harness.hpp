@@ -73,6 +73,9 @@ struct Control {
   // Latency: `count` one-way latencies in ns follow this struct (the top bit set: the reader
   // read it on another CPU than the publisher's).
   std::uint64_t* latencies_ns() { return reinterpret_cast<std::uint64_t*>(this + 1); }
+  // Latency: then `count` costs in ns of the publisher's send() (loan, head and tail written,
+  // publish), timed in the publisher around each call.
+  std::uint64_t* send_ns(std::uint64_t count) { return latencies_ns() + count; }
 
   // Records the first failure of either process (later ones are dropped).
   void fail(std::string_view what);
@@ -157,6 +160,7 @@ struct Result {
   std::size_t payload_bytes = 0;
   Mode mode = Mode::Event;
   double p50_us = 0, p99_us = 0, max_us = 0;
+  double send_p50_ns = 0, send_p99_ns = 0;  // the publisher's loan + publish
   std::uint64_t samples = 0;
   double cross_cpu_share = 0;  // of messages read on another CPU than the publisher's
   std::optional<double> msgs_per_s;
@@ -167,6 +171,7 @@ struct Outcome {
   bool interrupted = false;  // SIGINT or SIGTERM arrived while it ran
   std::string error;
   double p50_us = 0, p99_us = 0, max_us = 0;  // latency runs
+  double send_p50_ns = 0, send_p99_ns = 0;    // latency runs: the publisher's send()
   double cross_cpu_share = 0;                 // latency runs
   double msgs_per_s = 0;                      // throughput runs
   std::vector<std::uint64_t> latencies_ns;    // latency runs: every one, in order
@@ -180,6 +185,10 @@ void block_signals();
 void restore_signals();
 // True once SIGINT or SIGTERM arrived (also when it arrived between runs).
 bool interrupted();
+
+// What timing a region costs by itself (two monotonic_ns calls), p50 and p99 in ns over `count`
+// tries: the floor under the send() costs.
+std::pair<double, double> timer_cost_ns(std::uint64_t count);
 
 // One row: a transport and its run.
 struct Entry {

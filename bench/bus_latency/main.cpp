@@ -90,8 +90,8 @@ void note(const Options& options, const std::string& text) {
 
 void print_header(const Options& options) {
   if (options.json) return;
-  std::printf("%-8s %-8s %-5s %9s %9s %9s %12s %7s %6s\n", "transport", "payload", "mode", "p50_us",
-              "p99_us", "max_us", "msgs/s", "samples", "xcpu");
+  std::printf("%-8s %-8s %-5s %9s %9s %9s %12s %7s %6s %9s %9s\n", "transport", "payload", "mode",
+              "p50_us", "p99_us", "max_us", "msgs/s", "samples", "xcpu", "send_p50", "send_p99");
 }
 
 void print_row(const Options& options, const Result& row) {
@@ -100,14 +100,16 @@ void print_row(const Options& options, const Result& row) {
   if (options.json) {
     std::printf(
         "{\"transport\":\"%s\",\"payload_bytes\":%zu,\"mode\":\"%s\",\"p50_us\":%.3f,"
-        "\"p99_us\":%.3f,\"max_us\":%.3f,\"msgs_per_s\":%s}\n",
+        "\"p99_us\":%.3f,\"max_us\":%.3f,\"msgs_per_s\":%s,\"send_p50_ns\":%.0f,"
+        "\"send_p99_ns\":%.0f}\n",
         row.transport.c_str(), row.payload_bytes, std::string(name_of(row.mode)).c_str(),
-        row.p50_us, row.p99_us, row.max_us, rate.c_str());
+        row.p50_us, row.p99_us, row.max_us, rate.c_str(), row.send_p50_ns, row.send_p99_ns);
   } else {
-    std::printf("%-9s %-8s %-5s %9.2f %9.2f %9.2f %12s %7llu %5.0f%%\n", row.transport.c_str(),
-                payload_text(row.payload_bytes).c_str(), std::string(name_of(row.mode)).c_str(),
-                row.p50_us, row.p99_us, row.max_us, rate.c_str(),
-                static_cast<unsigned long long>(row.samples), 100 * row.cross_cpu_share);
+    std::printf("%-9s %-8s %-5s %9.2f %9.2f %9.2f %12s %7llu %5.0f%% %9.0f %9.0f\n",
+                row.transport.c_str(), payload_text(row.payload_bytes).c_str(),
+                std::string(name_of(row.mode)).c_str(), row.p50_us, row.p99_us, row.max_us,
+                rate.c_str(), static_cast<unsigned long long>(row.samples),
+                100 * row.cross_cpu_share, row.send_p50_ns, row.send_p99_ns);
   }
   std::fflush(stdout);
 }
@@ -191,6 +193,12 @@ int run_benchmark(const Options& options) {
   if (wanted(options, "uds")) transports.push_back(make_uds_transport());
 
   describe_method(options, domain);
+  const auto [timer_p50, timer_p99] = timer_cost_ns(100000);
+  note(options, fmt::format("send_p50/p99: ns the publisher's send() takes (loan or buffer, 16 B "
+                            "of head and tail written, publish; the futex wake of a sleeping "
+                            "reader in event mode), timed around each call; timing an empty "
+                            "region costs p50 {:.0f} / p99 {:.0f} ns",
+                            timer_p50, timer_p99));
   print_header(options);
 
   int failures = 0;
@@ -249,6 +257,8 @@ int run_benchmark(const Options& options) {
         row.p50_us = latency.p50_us;
         row.p99_us = latency.p99_us;
         row.max_us = latency.max_us;
+        row.send_p50_ns = latency.send_p50_ns;
+        row.send_p99_ns = latency.send_p99_ns;
         row.samples = run.count;
         row.cross_cpu_share = latency.cross_cpu_share;
         if (!throughput_runs.empty()) row.msgs_per_s = throughputs[k].msgs_per_s;
