@@ -1,11 +1,15 @@
 // `tidal topic` and `tidal doctor` as a user runs them: real processes, exit codes, output.
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
+#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "bus/discovery.hpp"
 #include "bus/names.hpp"
 #include "bus/publisher.hpp"
 #include "bus/segment.hpp"
@@ -157,6 +161,31 @@ TEST_F(TidalTool, AForeignOrTruncatedFileNamedLikeASegmentIsReportedAndCleaned) 
   EXPECT_TRUE(std::filesystem::exists(foreign)) << cleaned.output;
   EXPECT_FALSE(std::filesystem::exists(bus::segment_path("/cut"))) << cleaned.output;
   std::filesystem::remove(foreign);
+}
+
+TEST_F(TidalTool, DoctorFreesADeadReadersBorrowsInALiveTopicAndSaysSo) {
+  bus::Publisher<msg::Clock> alive{"/alive", {.slots = 3}};
+  alive.publish(msg::Clock{});
+  const pid_t reader = ::fork();
+  if (reader == 0) {
+    static bus::Subscriber<msg::Clock> subscriber{"/alive"};
+    static auto held = subscriber.latest();
+    ::raise(SIGSTOP);
+    ::_exit(0);
+  }
+  ::waitpid(reader, nullptr, WUNTRACED);
+  ::kill(reader, SIGKILL);
+  ::waitpid(reader, nullptr, 0);
+
+  Result found = tidal({"doctor"});
+  EXPECT_EQ(found.exit_code, 1) << found.output;
+  EXPECT_TRUE(contains(found.output, "1 reader(s) gone")) << found.output;
+  Result cleaned = tidal({"doctor", "--clean"});
+  EXPECT_EQ(cleaned.exit_code, 0) << cleaned.output;
+  EXPECT_TRUE(contains(cleaned.output, "cleared " + bus::segment_path("/alive"))) << cleaned.output;
+  EXPECT_FALSE(contains(cleaned.output, "removed")) << cleaned.output;
+  EXPECT_TRUE(std::filesystem::exists(bus::segment_path("/alive")));
+  EXPECT_EQ(bus::inspect_segment(bus::segment_path("/alive")).readers, 0u);
 }
 
 TEST_F(TidalTool, DoctorLeavesFoldersAndOtherDomainsAlone) {
