@@ -10,6 +10,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev libfmt-dev
   libglm-dev zlib1g-dev libpng-dev
+  libfreetype-dev libfontconfig-dev fonts-dejavu-core   # text on pictures
   libnifti2-dev libgdcm-dev libopenvdb-dev   # NIfTI, DICOM, the patient package
   libboost-iostreams-dev   # OpenVDB's headers and find module need Boost; Debian forgot the dependency
   iceoryx libiceoryx-posh-dev   # peer in bench/bus_latency

@@ -2,6 +2,7 @@
 add_library(tidal_volume STATIC
   geometry.cpp
   picture.cpp
+  picture_text.cpp
   io.cpp
   nifti.cpp
   metaimage.cpp
@@ -10,6 +11,9 @@ add_library(tidal_volume STATIC
 )
 target_include_directories(tidal_volume PUBLIC ${PROJECT_SOURCE_DIR}/libs)
 find_package(PNG REQUIRED)
+# Text on pictures: fontconfig finds the font, FreeType draws it.
+find_package(Freetype REQUIRED)
+find_package(Fontconfig REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(GDCM REQUIRED)
 # Debian's NIFTIConfig.cmake names files that the package does not ship: find the library.
@@ -24,4 +28,4 @@ target_include_directories(tidal_volume PRIVATE ${NIFTI_INCLUDE_DIR})
 target_link_libraries(tidal_volume
   PUBLIC fmt::fmt
   PRIVATE PNG::PNG ZLIB::ZLIB gdcmMSFF ${NIFTI2_LIBRARY} ${ZNZ_LIBRARY} OpenVDB::openvdb
-          ${IMATH_LIBRARY})
+          ${IMATH_LIBRARY} Freetype::Freetype Fontconfig::Fontconfig)

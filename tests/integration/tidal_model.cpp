@@ -10,9 +10,11 @@
 #include <nlohmann/json.hpp>
 
 #include "support/child_process.hpp"
+#include "support/pictures.hpp"
 #include "support/scratch_folder.hpp"
 #include "volume/io.hpp"
 #include "volume/patient.hpp"
+#include "volume/picture.hpp"
 
 namespace tidal {
 namespace {
@@ -64,7 +66,12 @@ TEST_F(TidalModelTool, BuildWritesThePackageAndTheLeaveOneOutError) {
   EXPECT_EQ(package.meta.phase_count, 5);
   EXPECT_EQ(package.meta.reference_phase, 0);
   EXPECT_TRUE(package.ct.geometry.same_grid(volume::read_image(a("phase-00.nii.gz")).geometry));
-  EXPECT_TRUE(fs::exists(path("ref.png")));
+  const volume::Picture picture = volume::read_png(path("ref.png"));
+  volume::Picture labelled = volume::coronal(package.ct);
+  volume::overlay_labels(labelled, package.labels);
+  const auto panel = testing::find_panel(picture, labelled);
+  ASSERT_TRUE(panel) << "the reference CT with its labels is not in ref.png unchanged";
+  testing::expect_explained(picture, *panel);
 
   const nlohmann::json report = read_json(path("ref.json"));
   ASSERT_EQ(report["phases"].size(), 5u);
@@ -125,7 +132,18 @@ TEST_F(TidalModelTool, EvalAgainstTheTrueFieldsGivesSmallErrorsAgainstTheMotion)
   EXPECT_NEAR(same["field_error_mm"]["liver"]["mean"].get<double>(),
               out["field_error_mm"]["liver"]["mean"].get<double>(), 1e-9);
   EXPECT_TRUE(out["jacobian"].contains("min"));
-  EXPECT_TRUE(fs::exists(path("ref-eval.png")));
+
+  // The picture: the package's CT and labels unchanged, then |φ|, |u_true| and the error, each
+  // with its grey bar; a title, panel labels and the files it came from.
+  const volume::Picture picture = volume::read_png(path("ref-eval.png"));
+  const volume::PatientPackage package = volume::read_patient(path("ref.vdb"));
+  volume::Picture labelled = volume::coronal(package.ct);
+  volume::overlay_labels(labelled, package.labels);
+  const auto panel = testing::find_panel(picture, labelled);
+  ASSERT_TRUE(panel) << "the CT with its labels is not in the picture unchanged";
+  testing::expect_explained(picture, *panel);
+  EXPECT_EQ(testing::grey_bars(picture, panel->y + panel->height).size(), 4u)
+      << "HU, |φ|, |u_true| and the error each need a colour bar";
 }
 
 TEST_F(TidalModelTool, TransferToItsOwnReferenceKeepsLabelsAndFindsNoMotion) {

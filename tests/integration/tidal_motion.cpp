@@ -12,8 +12,11 @@
 #include <tuple>
 
 #include "support/child_process.hpp"
+#include "support/pictures.hpp"
 #include "support/scratch_folder.hpp"
 #include "volume/io.hpp"
+#include "volume/patient.hpp"
+#include "volume/picture.hpp"
 
 namespace tidal {
 namespace {
@@ -102,7 +105,13 @@ TEST_F(TidalMotionTool, FitThenWarpReproducesATrainingPhase) {
   const Result fitted = fit(write_patient_inputs(states));
   ASSERT_EQ(fitted.exit_code, 0) << fitted.output;
   EXPECT_TRUE(contains(fitted.output, "fitted on 10 phases")) << fitted.output;
-  EXPECT_TRUE(fs::exists(path("patient.png")));
+  const volume::PatientPackage package = volume::read_patient(path("patient.vdb"));
+  volume::Picture labelled = volume::coronal(package.ct);
+  volume::overlay_labels(labelled, package.labels);
+  const volume::Picture fit_picture = volume::read_png(path("patient.png"));
+  const auto fit_panel = testing::find_panel(fit_picture, labelled);
+  ASSERT_TRUE(fit_panel) << "the reference CT with its labels is not in patient.png unchanged";
+  testing::expect_explained(fit_picture, *fit_panel);
 
   const Result info = tidal({"model", "info", path("patient.vdb"), "--json"});
   ASSERT_EQ(info.exit_code, 0) << info.output;
@@ -128,7 +137,12 @@ TEST_F(TidalMotionTool, FitThenWarpReproducesATrainingPhase) {
         ASSERT_LT(glm::length(phi.at(i, j, k) - true_motion(i, j, k, s)), 1e-4f);
   EXPECT_TRUE(fs::exists(path("warped.nii.gz")));
   EXPECT_TRUE(fs::exists(path("warped-labels.nii.gz")));
-  EXPECT_TRUE(fs::exists(path("warped.png")));
+  const volume::Picture warp_picture = volume::read_png(path("warped.png"));
+  const auto warp_panel = testing::find_panel(warp_picture, volume::coronal(package.ct));
+  ASSERT_TRUE(warp_panel) << "the reference CT is not in warped.png unchanged";
+  testing::expect_explained(warp_picture, *warp_panel);
+  EXPECT_EQ(testing::grey_bars(warp_picture, warp_panel->y + warp_panel->height).size(), 2u)
+      << "the reference and the warped CT each need an HU bar";
 
   const Result beyond = tidal(
       {"warp", "--model", path("patient.vdb"), "--volume", "5000", "--out", path("beyond.nii.gz")});
@@ -188,7 +202,10 @@ TEST_F(TidalMotionTool, FieldVerbsOnConstantFields) {
         ASSERT_EQ(ab.at(i, j, k),
                   inside ? glm::vec3(2.0f, 4.0f, -2.5f) : glm::vec3(2.0f, 0.0f, -2.5f));
       }
-  EXPECT_TRUE(fs::exists(path("ab.png")));
+  const volume::Picture ab_picture = volume::read_png(path("ab.png"));
+  const auto ab_panel = testing::find_panel(ab_picture, volume::coronal_field(ab));
+  ASSERT_TRUE(ab_panel) << "the composed field is not in ab.png unchanged";
+  testing::expect_explained(ab_picture, *ab_panel);
 
   const Result inverted = tidal({"field", "invert", path("a.nii.gz"), "--out", path("inv.nii.gz")});
   ASSERT_EQ(inverted.exit_code, 0) << inverted.output;
@@ -218,6 +235,48 @@ TEST_F(TidalMotionTool, FieldVerbsOnConstantFields) {
         const bool inside = i + 1 < g.size.x && k - 1 >= 0;
         ASSERT_EQ(moved.at(i, j, k), inside ? image.at(i + 1, j, k - 1) : -1000.0f);
       }
+}
+
+// Without a font (fontconfig finds none) the picture is still written, only its text is
+// missing, and the command says so once and succeeds.
+TEST_F(TidalMotionTool, WritesPicturesWithoutTextWhenNoFontIsFound) {
+  DisplacementField stretch(small_grid());
+  for (int k = 0; k < 8; ++k)
+    for (int j = 0; j < 10; ++j)
+      for (int i = 0; i < 12; ++i) stretch.at(i, j, k) = glm::vec3(0.05f * float(i * i), 0, 0);
+  volume::write_field(path("a.nii.gz"), stretch);  // a determinant that varies along i
+  {
+    std::ofstream no_fonts(path("fonts.conf"));
+    no_fonts << "<?xml version=\"1.0\"?>\n<!DOCTYPE fontconfig SYSTEM \"fonts.dtd\">\n"
+                "<fontconfig></fontconfig>\n";
+  }
+  const Result done =
+      testing::run({"/usr/bin/env", "FONTCONFIG_FILE=" + path("fonts.conf"), TIDAL_EXE, "field",
+                    "jacobian", path("a.nii.gz"), "--out", path("jacobian.nii.gz")});
+  ASSERT_EQ(done.exit_code, 0) << done.output;
+  std::size_t warnings = 0;
+  for (std::size_t at = 0; (at = done.output.find("no font found", at)) != std::string::npos; ++at)
+    ++warnings;
+  EXPECT_EQ(warnings, 1u) << done.output;
+  EXPECT_TRUE(contains(done.output, "fonts-dejavu-core")) << done.output;
+
+  const volume::Picture picture = volume::read_png(path("jacobian.png"));
+  const volume::Image determinant = volume::read_image(path("jacobian.nii.gz"));
+  const auto panel = testing::find_panel(picture, volume::coronal(determinant, -1, 0.0f, 2.0f));
+  ASSERT_TRUE(panel) << "the determinant is not in the picture unchanged";
+  EXPECT_EQ(testing::ink(picture, {0, 0, picture.width, panel->y}), 0) << "text without a font?";
+  EXPECT_EQ(testing::grey_bars(picture, panel->y + panel->height).size(), 1u)
+      << "the colour bar needs no font";
+
+  // With the font, the same command writes the text too.
+  ASSERT_EQ(
+      tidal({"field", "jacobian", path("a.nii.gz"), "--out", path("jacobian.nii.gz")}).exit_code,
+      0);
+  const volume::Picture with_text = volume::read_png(path("jacobian.png"));
+  const auto text_panel =
+      testing::find_panel(with_text, volume::coronal(determinant, -1, 0.0f, 2.0f));
+  ASSERT_TRUE(text_panel);
+  testing::expect_explained(with_text, *text_panel);
 }
 
 // plastimatch, the peer whose verbs these are, warps the same image by the same field to the

@@ -7,10 +7,13 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "motion/phantom.hpp"
 #include "motion/surrogate_table.hpp"
 #include "support/child_process.hpp"
+#include "support/pictures.hpp"
 #include "support/scratch_folder.hpp"
 #include "volume/io.hpp"
+#include "volume/picture.hpp"
 
 namespace tidal {
 namespace {
@@ -72,6 +75,75 @@ TEST_F(TidalPhantom, WritesBothPatientsInTheDocumentedLayout) {
     EXPECT_TRUE(fs::exists(b / phase_file("true-field", phase))) << phase;
   EXPECT_FALSE(fs::exists(b / phase_file("phase", 0)));  // its 4D CT is what Tidal predicts
   EXPECT_TRUE(fs::exists(b / "ct.png"));
+}
+
+// The coronal plane of `ct` that `figure` shows unchanged (its first panel), and where.
+std::optional<std::pair<int, volume::Box>> shown_plane(const volume::Picture& figure,
+                                                       const volume::Image& ct) {
+  for (int j = 0; j < ct.geometry.size.y; ++j)
+    if (auto at = testing::find_panel(figure, volume::coronal(ct, j))) return std::pair{j, *at};
+  return std::nullopt;
+}
+
+// A block of `size` × `size` pixels of `colour`: a legend's swatch, not a curve's dot.
+bool has_swatch(const volume::Picture& picture, volume::Rgb colour, int size = 10) {
+  for (int y = 0; y + size <= picture.height; ++y)
+    for (int x = 0; x + size <= picture.width; ++x) {
+      bool all = true;
+      for (int dy = 0; all && dy < size; ++dy)
+        for (int dx = 0; all && dx < size; ++dx) all = picture.at(x + dx, y + dy) == colour;
+      if (all) return true;
+    }
+  return false;
+}
+
+TEST_F(TidalPhantom, PicturesSayWhatTheyShow) {
+  const Result run = tidal({"phantom", "--out", folder_.string(), "--size", "32", "--phases", "5"});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const fs::path a = folder_ / "patient-a";
+  const motion::SurrogateTable surrogate = motion::read_surrogate_table(a / "surrogate.csv");
+  int exhale = 0;
+  for (const auto& p : surrogate.phases)
+    if (p.state.volume_ml < surrogate.phases[exhale].state.volume_ml) exhale = p.phase;
+
+  // phases.png: the reference CT through the tumour, unchanged, with title, labels, HU bars.
+  const volume::Picture phases = volume::read_png(a / "phases.png");
+  const volume::Image reference = volume::read_image(a / phase_file("phase", 0));
+  const auto shown = shown_plane(phases, reference);
+  ASSERT_TRUE(shown) << "the reference phase's slice is not in phases.png unchanged";
+  const auto [plane, panel] = *shown;
+  testing::expect_explained(phases, panel);
+  EXPECT_EQ(testing::grey_bars(phases, panel.y + panel.height).size(), 4u) << "one HU bar a panel";
+  EXPECT_TRUE(has_swatch(phases, volume::label_colour(std::int32_t(motion::Tissue::liver))))
+      << "no legend entry for the liver";
+
+  // true-field-NN.png: the field over the reference CT, with its colour wheel.
+  std::string field_name = phase_file("true-field", exhale);
+  field_name.replace(field_name.find(".nii.gz"), 7, ".png");
+  const volume::Picture field_png = volume::read_png(a / field_name);
+  const volume::DisplacementField field = volume::read_field(a / phase_file("true-field", exhale));
+  const auto field_at =
+      testing::find_panel(field_png, volume::coronal_field(field, plane, 0, &reference));
+  ASSERT_TRUE(field_at) << "the field's slice is not in its picture unchanged";
+  testing::expect_explained(field_png, *field_at);
+  int wheel = 0;  // the wheel's edge pointing right (patient left) is fully saturated cyan
+  for (int y = field_at->y + field_at->height; y < field_png.height; ++y)
+    for (int x = 0; x < field_png.width; ++x)
+      wheel += field_png.at(x, y) == volume::field_colour(1, 0, 1);
+  EXPECT_GE(wheel, 1);
+
+  // breathing.png: plots with a title, tick values and axis titles, and a legend.
+  const volume::Picture breathing = volume::read_png(a / "breathing.png");
+  EXPECT_GT(testing::ink(breathing, {0, 0, breathing.width, 30}), 150) << "no title";
+  EXPECT_GT(testing::ink(breathing, {14, 100, 22, 250}), 60) << "no vertical axis title";
+  EXPECT_TRUE(has_swatch(breathing, {214, 39, 40})) << "no legend for the inhaling phases";
+  EXPECT_GT(testing::ink(breathing, {0, breathing.height - 26, breathing.width, 26}), 30);
+
+  // patient-b's ct.png: its breath-hold CT, the same way.
+  const volume::Picture ct_png = volume::read_png(folder_ / "patient-b" / "ct.png");
+  const auto b_shown = shown_plane(ct_png, volume::read_image(folder_ / "patient-b" / "ct.nii.gz"));
+  ASSERT_TRUE(b_shown);
+  testing::expect_explained(ct_png, b_shown->second);
 }
 
 TEST_F(TidalPhantom, RefusesSizesAndPhasesThatCannotWork) {

@@ -9,8 +9,10 @@
 #include <nlohmann/json.hpp>
 
 #include "support/child_process.hpp"
+#include "support/pictures.hpp"
 #include "support/scratch_folder.hpp"
 #include "volume/io.hpp"
+#include "volume/picture.hpp"
 
 namespace tidal {
 namespace {
@@ -64,7 +66,20 @@ TEST_F(TidalRegisterTool, WritesTheFieldAReportAndAPicture) {
   const glm::vec3 centre = field.at(10, 10, 10);
   EXPECT_NEAR(centre.x, 2.0, 0.3);
   EXPECT_NEAR(centre.z, -1.0, 0.3);
-  EXPECT_TRUE(fs::exists(path("field.png")));
+  // The picture: |F − M| before on half its largest value, unchanged, with a title, labels,
+  // a grey bar for each of before, after and the Jacobian, and the inputs named.
+  const volume::Image fixed = volume::read_image(path("fixed.nii.gz"));
+  const volume::Image moving = volume::read_image(path("moving.nii.gz"));
+  volume::Image before(fixed.geometry);
+  for (std::size_t n = 0; n < before.voxels.size(); ++n)
+    before.voxels[n] = std::abs(fixed.voxels[n] - moving.voxels[n]);
+  const float range =
+      std::max(1.0f, *std::max_element(before.voxels.begin(), before.voxels.end()) / 2);
+  const volume::Picture picture = volume::read_png(path("field.png"));
+  const auto panel = testing::find_panel(picture, volume::coronal(before, -1, 0.0f, range));
+  ASSERT_TRUE(panel) << "|F − M| is not in field.png unchanged";
+  testing::expect_explained(picture, *panel);
+  EXPECT_EQ(testing::grey_bars(picture, panel->y + panel->height).size(), 3u);
   std::ifstream report_file(path("field.json"));
   ASSERT_TRUE(report_file.good());
   const nlohmann::json report = nlohmann::json::parse(report_file);

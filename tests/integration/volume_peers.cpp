@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "support/child_process.hpp"
+#include "support/pictures.hpp"
 #include "support/volumes.hpp"
 #include "volume/dicom.hpp"
 #include "volume/io.hpp"
@@ -154,7 +155,12 @@ TEST_F(Peers, ImportsAPlastimatchDicomSeriesWithItsGeometryAndValues) {
       run({kTidal, "import", "dicom", series.string(), "--out", file("imported.nii.gz").string()});
   ASSERT_EQ(imported.exit_code, 0) << imported.output;
   EXPECT_TRUE(contains(imported.output, "16 slices of series")) << imported.output;
-  EXPECT_TRUE(fs::exists(file("imported.png"))) << "no coronal picture beside the output";
+  const volume::Picture picture = volume::read_png(file("imported.png"));
+  const auto panel =
+      testing::find_panel(picture, volume::coronal(read_image(file("imported.nii.gz"))));
+  ASSERT_TRUE(panel) << "no coronal picture of the CT, unchanged, beside the output";
+  testing::expect_explained(picture, *panel);
+  EXPECT_EQ(testing::grey_bars(picture, panel->y + panel->height).size(), 1u) << "no HU bar";
   for (const Image& back : {read_dicom_series(series).ct, read_image(file("imported.nii.gz"))}) {
     const Geometry& g = back.geometry;
     EXPECT_EQ(g.size, ct.geometry.size);

@@ -22,7 +22,10 @@ void compose_files(const std::string& first, const std::string& second, const st
     volume::write_field(out, composed);
     fmt::print("{}: {} applied after {}, on {}\n", out, second, first,
                composed.geometry.describe());
-    write_picture(out, volume::coronal_field(composed));
+    write_picture(out, {.title = "Composed displacement C = B∘A (A first, then B), middle coronal "
+                                 "slice",
+                        .panels = {volume::field_panel(composed, "C: in-plane displacement")},
+                        .source = fmt::format("A {}, B {}", first, second)});
   });
 }
 
@@ -52,7 +55,10 @@ void invert_file(const std::string& input, const std::string& out, int iteration
                  "tidal field invert: warning: not every voxel settled to {:g} mm within {} "
                  "iterations; more --iterations may help\n",
                  tolerance_mm, iterations);
-    write_picture(out, volume::coronal_field(inverse.field));
+    write_picture(out, {.title = "Inverse displacement V of F (V(x) + F(x + V(x)) = 0), middle "
+                                 "coronal slice",
+                        .panels = {volume::field_panel(inverse.field, "V: in-plane displacement")},
+                        .source = input});
   });
 }
 
@@ -62,7 +68,11 @@ void jacobian_file(const std::string& input, const std::string& out, bool json) 
         motion::jacobian_determinant(volume::read_field(input));
     if (!out.empty()) {
       volume::write_image(out, jacobian.determinant);
-      write_picture(out, volume::coronal(jacobian.determinant, -1, 0.0f, 2.0f));
+      write_picture(out, {.title = "Jacobian determinant of x ↦ x + F(x), middle coronal slice",
+                          .panels = {volume::grey_panel(jacobian.determinant,
+                                                        "det J: 1 keeps volume, ≤ 0 folds",
+                                                        "(volume ratio)", -1, 0.0f, 2.0f)},
+                          .source = input});
     }
     if (json) {
       fmt::print("{}\n", nlohmann::ordered_json{{"field", input},
@@ -89,11 +99,17 @@ void apply_file(const std::string& field_path, const std::string& input, const s
     if (labels) {
       const volume::Labels warped = motion::warp_labels(volume::read_labels(input), u);
       volume::write_labels(out, warped);
-      write_picture(out, labels_picture(warped));
+      write_picture(out, {.title = "Labels seen through the field (nearest label), middle "
+                                   "coronal slice",
+                          .panels = {labels_panel(warped, "warped labels")},
+                          .source = fmt::format("labels {}, field {}", input, field_path)});
     } else {
       const volume::Image warped = motion::warp_image(volume::read_image(input), u, outside);
       volume::write_image(out, warped);
-      write_picture(out, volume::coronal(warped));
+      write_picture(out, {.title = "Image seen through the field (trilinear), middle coronal "
+                                   "slice",
+                          .panels = {volume::grey_panel(warped, "warped image", "HU")},
+                          .source = fmt::format("image {}, field {}", input, field_path)});
     }
     fmt::print("{}: {} seen through {} ({}), on {}\n", out, input, field_path,
                labels ? "nearest label" : "trilinear", u.geometry.describe());

@@ -36,7 +36,12 @@ void import_dicom(const std::string& folder, const std::string& out) {
         });
     progress.reset();
     volume::write_image(out, series.ct);
-    write_picture(out, volume::coronal(series.ct));
+    write_picture(
+        out, {.title = fmt::format("CT of DICOM series {}, middle coronal slice",
+                                   series.series_description.empty() ? series.series_instance_uid
+                                                                     : series.series_description),
+              .panels = {volume::grey_panel(series.ct, series.ct.geometry.describe(), "HU")},
+              .source = folder});
     const volume::Geometry& g = series.ct.geometry;
     std::printf(
         "%s\n",

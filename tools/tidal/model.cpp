@@ -68,24 +68,32 @@ nlohmann::ordered_json error_json(const motion::ErrorStats& stats) {
           {"voxels", stats.voxels}};
 }
 
-// Pictures of what the model does over its training range: the reference with its labels,
-// the motion from the smallest to the largest volume at zero flow (a1·Δv), and the
-// inhale-exhale difference at equal volume (a2·Δv', hysteresis).
-volume::Picture model_picture(const volume::PatientPackage& patient) {
+// What the model does over its training range: the reference with its labels, the motion from
+// the smallest to the largest volume at zero flow (a1·Δv), and the inhale-exhale difference at
+// equal volume (a2·Δv', hysteresis).
+volume::Figure model_picture(const volume::PatientPackage& patient) {
   const volume::PatientMetadata& m = patient.meta;
   auto scaled = [](const DisplacementField& a, double by) {
     DisplacementField field = a;
     for (glm::vec3& d : field.voxels) d *= float(by);
     return field;
   };
-  volume::Picture reference = volume::coronal(patient.ct);
-  volume::overlay_labels(reference, patient.labels);
-  return volume::beside(
-      {reference,
-       volume::coronal_field(scaled(*patient.a1, m.volume_max_ml - m.volume_min_ml), -1, 0,
-                             &patient.ct),
-       volume::coronal_field(scaled(*patient.a2, m.flow_max_ml_s - m.flow_min_ml_s), -1, 0,
-                             &patient.ct)});
+  const double volume_span = m.volume_max_ml - m.volume_min_ml;
+  const double flow_span = m.flow_max_ml_s - m.flow_min_ml_s;
+  return {
+      .title = fmt::format("Patient package: reference CT (phase {:02}) and its motion model over "
+                           "the training range, middle coronal slice",
+                           m.reference_phase),
+      .panels = {volume::labelled_panel(patient.ct, patient.labels, tissue_label_names(),
+                                        "reference CT and labels"),
+                 volume::field_panel(
+                     scaled(*patient.a1, volume_span),
+                     fmt::format("a1·Δv: breathing in {:.0f} ml at zero flow", volume_span), -1, 0,
+                     &patient.ct),
+                 volume::field_panel(scaled(*patient.a2, flow_span),
+                                     fmt::format("a2·Δv': hysteresis over {:.0f} ml/s", flow_span),
+                                     -1, 0, &patient.ct)},
+      .source = m.provenance};
 }
 
 namespace {

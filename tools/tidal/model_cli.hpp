@@ -32,7 +32,7 @@ void write_report(const std::filesystem::path& path, const nlohmann::ordered_jso
 nlohmann::ordered_json error_json(const motion::ErrorStats& stats);
 
 // The reference with its labels and the model's motion over its training range.
-volume::Picture model_picture(const volume::PatientPackage& patient);
+volume::Figure model_picture(const volume::PatientPackage& patient);
 
 void add_model_build_command(CLI::App& model);
 void add_model_transfer_command(CLI::App& model);

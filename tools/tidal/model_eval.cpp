@@ -76,6 +76,39 @@ volume::Image magnitude(const DisplacementField& u) {
   return out;
 }
 
+// Coronal: the CT with the package's labels; with the truth, |φ| and |u_true| on one scale and
+// |φ − u_true| (scale ÷ 4) of the phase of largest lung motion.
+volume::Figure eval_picture(const volume::PatientPackage& patient, const EvalArguments& args,
+                            int phase, const std::optional<DisplacementField>& prediction,
+                            const std::optional<DisplacementField>& truth) {
+  volume::Figure figure{
+      .title = fmt::format("Evaluation of the package's motion model{}, "
+                           "middle coronal slice",
+                           truth ? fmt::format(" against the true motion of "
+                                               "phase {:02} (largest lung motion)",
+                                               phase)
+                                 : ""),
+      .panels = {volume::labelled_panel(patient.ct, patient.labels, tissue_label_names(),
+                                        "CT and the package's labels")},
+      .source = args.model};
+  if (!truth) return figure;
+  const volume::Image truth_mm = magnitude(*truth);
+  const float largest =
+      std::max(1.0f, *std::max_element(truth_mm.voxels.begin(), truth_mm.voxels.end()));
+  DisplacementField error = *prediction;
+  for (std::size_t n = 0; n < error.voxels.size(); ++n) error.voxels[n] -= truth->voxels[n];
+  figure.panels.push_back(
+      volume::grey_panel(magnitude(*prediction), "model motion |φ|", "mm", -1, 0.0f, largest));
+  figure.panels.push_back(
+      volume::grey_panel(truth_mm, "true motion |u_true|", "mm", -1, 0.0f, largest));
+  figure.panels.push_back(volume::grey_panel(magnitude(error), "error |φ − u_true| (scale ÷ 4)",
+                                             "mm", -1, 0.0f, largest / 4));
+  figure.source =
+      fmt::format("model {}, truth {}", args.model,
+                  (fs::path(args.truth) / fmt::format("true-field-{:02}.nii.gz", phase)).string());
+  return figure;
+}
+
 void evaluate(const EvalArguments& args) {
   run_reporting_failures([&] {
     const volume::PatientPackage patient = volume::read_patient(args.model);
@@ -90,6 +123,7 @@ void evaluate(const EvalArguments& args) {
     // The phase of largest true motion, for the picture.
     std::optional<DisplacementField> shown_truth, shown_prediction;
     double shown_motion = -1;
+    int shown_phase = 0;
     if (!args.truth.empty()) {
       const motion::SurrogateTable table =
           motion::read_surrogate_table(fs::path(args.truth) / "surrogate.csv");
@@ -137,6 +171,7 @@ void evaluate(const EvalArguments& args) {
             shown_motion = motion.mean_mm;
             shown_truth = truth;
             shown_prediction = prediction;
+            shown_phase = row.phase;
           }
         }
         phases.push_back(phase);
@@ -255,27 +290,12 @@ void evaluate(const EvalArguments& args) {
         out["inverse_consistency_mm"] = report["inverse_consistency_mm"];
     }
 
-    // Coronal: the CT with the package's labels; with --truth, |φ| and |u_true| on one scale
-    // and |φ − u_true| of the phase of largest lung motion.
-    std::vector<volume::Picture> pictures;
-    pictures.push_back(volume::coronal(patient.ct));
-    volume::overlay_labels(pictures.back(), patient.labels);
-    if (shown_truth) {
-      const volume::Image truth = magnitude(*shown_truth);
-      const float largest =
-          std::max(1.0f, *std::max_element(truth.voxels.begin(), truth.voxels.end()));
-      DisplacementField error = *shown_prediction;
-      for (std::size_t n = 0; n < error.voxels.size(); ++n)
-        error.voxels[n] -= shown_truth->voxels[n];
-      pictures.push_back(volume::coronal(magnitude(*shown_prediction), -1, 0.0f, largest));
-      pictures.push_back(volume::coronal(truth, -1, 0.0f, largest));
-      pictures.push_back(volume::coronal(magnitude(error), -1, 0.0f, largest / 4));
-    }
     const fs::path picture_path =
         args.picture.empty()
             ? fs::path(picture_beside(args.model)).replace_extension().concat("-eval.png")
             : fs::path(args.picture);
-    volume::write_png(picture_path, volume::beside(pictures));
+    volume::write_png(picture_path, volume::draw(eval_picture(patient, args, shown_phase,
+                                                              shown_prediction, shown_truth)));
     fmt::print(stderr, "picture: {}\n", picture_path.string());
     out["picture"] = picture_path.string();
 

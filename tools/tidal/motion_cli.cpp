@@ -3,6 +3,8 @@
 #include <unistd.h>
 #include <cstdio>
 
+#include "motion/phantom.hpp"
+
 namespace tidal::cli {
 
 Progress::Progress(std::string task, std::size_t steps)
@@ -28,16 +30,24 @@ std::filesystem::path picture_beside(const std::filesystem::path& output) {
   return picture.replace_extension(".png");
 }
 
-void write_picture(const std::filesystem::path& output, const volume::Picture& picture) {
+void write_picture(const std::filesystem::path& output, const volume::Figure& figure) {
   const std::filesystem::path path = picture_beside(output);
-  volume::write_png(path, picture);
+  volume::write_png(path, volume::draw(figure));
   fmt::print(stderr, "picture: {}\n", path.string());
 }
 
-volume::Picture labels_picture(const volume::Labels& labels) {
-  volume::Picture picture = volume::coronal(volume::Image(labels.geometry, -1000.0f));
-  volume::overlay_labels(picture, labels);
-  return picture;
+volume::LabelNames tissue_label_names() {
+  volume::LabelNames names;
+  for (const auto& [tissue, name] : motion::tissue_names())
+    names.emplace_back(static_cast<std::int32_t>(tissue), std::string(name));
+  return names;
+}
+
+volume::Panel labels_panel(const volume::Labels& labels, std::string label) {
+  volume::Panel panel = volume::labelled_panel(volume::Image(labels.geometry, -1000.0f), labels,
+                                               tissue_label_names(), std::move(label));
+  panel.key.map = volume::ColourKey::Map::none;  // the black under the labels means nothing
+  return panel;
 }
 
 }  // namespace tidal::cli

@@ -50,11 +50,14 @@ class Progress {
 // (ct.nii.gz → ct.png, patient.vdb → patient.png).
 std::filesystem::path picture_beside(const std::filesystem::path& output);
 
-// Writes the picture and says where on stderr; a picture that cannot be written is a failure
-// like any other output.
-void write_picture(const std::filesystem::path& output, const volume::Picture& picture);
+// Draws the figure, writes it and says where on stderr; a picture that cannot be written is a
+// failure like any other output.
+void write_picture(const std::filesystem::path& output, const volume::Figure& figure);
 
-// A picture of a label map on its own: labels over black.
-volume::Picture labels_picture(const volume::Labels& labels);
+// The names of the phantom's tissues (labels.json), for the legend of a label overlay.
+volume::LabelNames tissue_label_names();
+
+// A panel of a label map on its own: labels over black, with their legend.
+volume::Panel labels_panel(const volume::Labels& labels, std::string label);
 
 }  // namespace tidal::cli

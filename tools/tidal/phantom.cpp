@@ -15,6 +15,7 @@
 
 #include "cli.hpp"
 #include "motion/phantom.hpp"
+#include "motion_cli.hpp"
 #include "volume/io.hpp"
 #include "volume/picture.hpp"
 
@@ -134,14 +135,7 @@ int picture_plane(const motion::Phantom& phantom) {
   return std::clamp(static_cast<int>(std::lround(ijk.y)), 0, phantom.grid().size.y - 1);
 }
 
-volume::Picture with_labels(const volume::Image& ct, const volume::Labels& labels, int plane) {
-  volume::Picture picture = volume::coronal(ct, plane);
-  volume::overlay_labels(picture, labels, plane);
-  return picture;
-}
-
-// --- A plot drawn with the Picture type: curves and dots in a box, no text (docs/phantom.md
-// says what the axes are).
+// --- A plot drawn with the Picture type: curves and dots in a box, ticks and axis titles.
 
 class Plot {
  public:
@@ -156,47 +150,81 @@ class Plot {
     const int steps = std::max(1, static_cast<int>(glm::length(b - a)));
     for (int n = 0; n <= steps; ++n) disc(a + (b - a) * (double(n) / steps), radius, colour);
   }
-  // The box, and the zero line when zero is in range.
-  void axes() {
+  // The box, the zero line when zero is in range, ticks with their values, the axis titles.
+  void axes(const std::string& x_title, const std::string& y_title) {
     const volume::Rgb grey{160, 160, 160};
     line(x_low_, y_low_, x_high_, y_low_, grey);
     line(x_low_, y_high_, x_high_, y_high_, grey);
     line(x_low_, y_low_, x_low_, y_high_, grey);
     line(x_high_, y_low_, x_high_, y_high_, grey);
     if (y_low_ < 0 && y_high_ > 0) line(x_low_, 0, x_high_, 0, grey);
+    const volume::TextStyle ticks{11, {40, 40, 40}, false, false};
+    for (double x : tick_values(x_low_, x_high_)) {
+      const glm::dvec2 at = to_pixel(x, y_low_);
+      for (int d = 1; d <= 4; ++d) put(at + glm::dvec2(0, d), grey);
+      const std::string text = fmt::format("{:g}", x);
+      volume::draw_text(picture_, int(at.x) - volume::text_width(text, ticks) / 2, int(at.y) + 17,
+                        text, ticks);
+    }
+    for (double y : tick_values(y_low_, y_high_)) {
+      const glm::dvec2 at = to_pixel(x_low_, y);
+      for (int d = 1; d <= 4; ++d) put(at - glm::dvec2(d, 0), grey);
+      const std::string text = fmt::format("{:g}", y);
+      volume::draw_text(picture_, int(at.x) - 7 - volume::text_width(text, ticks), int(at.y) + 4,
+                        text, ticks);
+    }
+    const volume::TextStyle title{13, {0, 0, 0}, false, false};
+    volume::draw_text(picture_, kLeft + (plot_width() - volume::text_width(x_title, title)) / 2,
+                      picture_.height - 8, x_title, title);
+    volume::TextStyle vertical = title;
+    vertical.vertical = true;
+    volume::draw_text(picture_, 16, kTop + (plot_height() + volume::text_width(y_title, title)) / 2,
+                      y_title, vertical);
   }
   const volume::Picture& picture() const { return picture_; }
 
  private:
-  static constexpr int kMargin = 24;
+  static constexpr int kLeft = 64, kRight = 16, kTop = 12, kBottom = 46;
+  int plot_width() const { return picture_.width - kLeft - kRight; }
+  int plot_height() const { return picture_.height - kTop - kBottom; }
+  // Round values 1, 2 or 5 × 10^n apart, about five of them, inside [low, high].
+  static std::vector<double> tick_values(double low, double high) {
+    const double rough = (high - low) / 5;
+    const double power = std::pow(10.0, std::floor(std::log10(rough)));
+    double step = power;
+    for (double factor : {2.0, 5.0, 10.0})
+      if (step < rough) step = factor * power;
+    std::vector<double> values;
+    for (double v = std::ceil(low / step) * step; v <= high; v += step)
+      values.push_back(std::abs(v) < step * 1e-9 ? 0.0 : v);
+    return values;
+  }
   glm::dvec2 to_pixel(double x, double y) const {
-    return {kMargin + (x - x_low_) / (x_high_ - x_low_) * (picture_.width - 2 * kMargin),
-            picture_.height - kMargin -
-                (y - y_low_) / (y_high_ - y_low_) * (picture_.height - 2 * kMargin)};
+    return {kLeft + (x - x_low_) / (x_high_ - x_low_) * plot_width(),
+            kTop + plot_height() - (y - y_low_) / (y_high_ - y_low_) * plot_height()};
+  }
+  void put(glm::dvec2 at, volume::Rgb colour) {
+    const int x = static_cast<int>(std::lround(at.x)), y = static_cast<int>(std::lround(at.y));
+    if (x >= 0 && y >= 0 && x < picture_.width && y < picture_.height) picture_.at(x, y) = colour;
   }
   void disc(glm::dvec2 centre, int radius, volume::Rgb colour) {
-    const int cx = static_cast<int>(std::lround(centre.x));
-    const int cy = static_cast<int>(std::lround(centre.y));
     for (int dy = -radius; dy <= radius; ++dy)
-      for (int dx = -radius; dx <= radius; ++dx) {
-        const int x = cx + dx, y = cy + dy;
-        if (dx * dx + dy * dy <= radius * radius && x >= 0 && y >= 0 && x < picture_.width &&
-            y < picture_.height)
-          picture_.at(x, y) = colour;
-      }
+      for (int dx = -radius; dx <= radius; ++dx)
+        if (dx * dx + dy * dy <= radius * radius) put(centre + glm::dvec2(dx, dy), colour);
   }
-  volume::Picture picture_{480, 360, {255, 255, 255}};
+  volume::Picture picture_{520, 390, {255, 255, 255}};
   double x_low_, x_high_, y_low_, y_high_;
 };
 
 constexpr volume::Rgb kInhale{214, 39, 40}, kExhale{31, 119, 180}, kInk{0, 0, 0};
+constexpr volume::Rgb kSignal{150, 150, 150};
 
 // Left: flow v' against volume v over the acquired cycle, the phases as dots (red inhaling,
 // blue exhaling), the reference ringed. Right: the true cranio-caudal displacement at the
 // tumour against v: two branches at the same volume, the motion's hysteresis.
-volume::Picture breathing_picture(const motion::Phantom& phantom,
-                                  const motion::SpirometrySignal& signal,
-                                  const motion::Acquisition& acquisition) {
+volume::Figure breathing_picture(const std::string& name, const motion::Phantom& phantom,
+                                 const motion::SpirometrySignal& signal,
+                                 const motion::Acquisition& acquisition, const fs::path& folder) {
   const double start = acquisition.phases.front().time_s;
   const double length = signal.time_of_cycle(signal.cycles(start) + 1.0) - start;
   const glm::dvec3 tumour = phantom.patient().anatomy.tumour_centre_mm;
@@ -219,12 +247,12 @@ volume::Picture breathing_picture(const motion::Phantom& phantom,
   const auto [s_low, s_high] = range(&Sample::shift, 0.08);
   Plot loop(v_low, v_high, f_low, f_high);
   Plot motion(v_low, v_high, s_low, s_high);
-  loop.axes();
-  motion.axes();
+  loop.axes("volume v (ml)", "flow v' (ml/s)");
+  motion.axes("volume v (ml)", "u_z at the tumour (mm, + superior)");
   for (std::size_t n = 1; n < samples.size(); ++n) {
     const Sample &a = samples[n - 1], &b = samples[n];
     const volume::Rgb colour = b.flow >= 0 ? kInhale : kExhale;
-    loop.line(a.volume, a.flow, b.volume, b.flow, {150, 150, 150}, 1);
+    loop.line(a.volume, a.flow, b.volume, b.flow, kSignal, 1);
     motion.line(a.volume, a.shift, b.volume, b.shift, colour, 1);
   }
   for (const auto& p : acquisition.phases) {
@@ -237,10 +265,23 @@ volume::Picture breathing_picture(const motion::Phantom& phantom,
     loop.dot(p.state.volume_ml, p.state.flow_ml_s, 5, colour);
     motion.dot(p.state.volume_ml, shift, 5, colour);
   }
-  return volume::beside({loop.picture(), motion.picture()});
+  volume::Figure figure{
+      .title = fmt::format("{}: one breathing cycle as the spirometer reads it, and the true "
+                           "motion of the tumour centre",
+                           name),
+      .panels = {{loop.picture(), "breathing loop: flow against volume", {}},
+                 {motion.picture(), "tumour motion against volume: hysteresis", {}}},
+      .source = (folder / "spirometry.csv").string() + ", surrogate.csv (the phases)"};
+  figure.panels[0].key.swatches = {{kSignal, "the signal over the cycle"},
+                                   {kInhale, "phase while inhaling (v' > 0)"},
+                                   {kExhale, "phase while exhaling"},
+                                   {kInk, "reference phase (ringed)"}};
+  figure.panels[1].key.swatches = {{kInhale, "inhaling branch"}, {kExhale, "exhaling branch"}};
+  return figure;
 }
 
 struct PatientRun {
+  std::uint64_t seed;
   motion::Patient patient;
   motion::SpirometrySignal signal;
   motion::Acquisition acquisition;
@@ -249,13 +290,98 @@ struct PatientRun {
 
   PatientRun(std::uint64_t seed, const Options& options, const volume::Geometry& grid,
              fs::path where)
-      : patient(motion::Patient::from_seed(seed)),
+      : seed(seed),
+        patient(motion::Patient::from_seed(seed)),
         signal(patient),
         acquisition(motion::acquire_cycle(signal, options.phases)),
         phantom(patient, grid, acquisition.phases[acquisition.reference].state),
         folder(std::move(where)) {}
   motion::BreathingState state(int phase) const { return acquisition.phases[phase].state; }
 };
+
+// What the pictures need, kept from the jobs that compute it.
+struct Shown {
+  int exhale_a = 0, exhale_b = 0;  // the phases of deepest exhalation
+  motion::Phantom::Frame reference_a, exhale_frame_a, reference_b;
+  volume::DisplacementField exhale_field_b;
+};
+
+// patient-a: phases.png, true-field-NN.png of the deepest exhalation, breathing.png.
+void write_pictures_a(const PatientRun& a, const Shown& shown) {
+  const volume::LabelNames names = tissue_label_names();
+  const int plane_a = picture_plane(a.phantom);
+  const int reference = a.acquisition.reference, exhale = shown.exhale_a;
+  auto volume_text = [](const PatientRun& run, int phase) {
+    return fmt::format("v = {:.0f} ml", run.state(phase).volume_ml);
+  };
+  volume::write_png(
+      a.folder / "phases.png",
+      volume::draw(
+          {.title = fmt::format("patient-a (seed {}): the reference phase {:02} and the deepest "
+                                "exhalation, phase {:02}; coronal slice {} through the tumour",
+                                a.seed, reference, exhale, plane_a),
+           .panels =
+               {volume::grey_panel(shown.reference_a.ct,
+                                   fmt::format("phase {:02}, reference ({})", reference,
+                                               volume_text(a, reference)),
+                                   "HU", plane_a),
+                volume::grey_panel(
+                    shown.exhale_frame_a.ct,
+                    fmt::format("phase {:02}, deepest exhale ({})", exhale, volume_text(a, exhale)),
+                    "HU", plane_a),
+                volume::labelled_panel(shown.reference_a.ct, shown.reference_a.labels, names,
+                                       fmt::format("phase {:02} with labels", reference), plane_a),
+                volume::labelled_panel(shown.exhale_frame_a.ct, shown.exhale_frame_a.labels, names,
+                                       fmt::format("phase {:02} with labels", exhale), plane_a)},
+           .source = fmt::format("{}, {} and their {}, {}",
+                                 (a.folder / numbered("phase", reference, ".nii.gz")).string(),
+                                 numbered("phase", exhale, ".nii.gz"),
+                                 numbered("labels", reference, ".nii.gz"),
+                                 numbered("labels", exhale, ".nii.gz"))}));
+  volume::write_png(
+      a.folder / numbered("true-field", exhale, ".png"),
+      volume::draw({.title = fmt::format("patient-a: the true displacement of phase {:02} into "
+                                         "the reference phase {:02}; coronal slice {}",
+                                         exhale, reference, plane_a),
+                    .panels = {volume::field_panel(
+                        shown.exhale_frame_a.field,
+                        fmt::format("u_{:02} over phase {:02}", exhale, reference), plane_a, 0,
+                        &shown.reference_a.ct)},
+                    .source = (a.folder / numbered("true-field", exhale, ".nii.gz")).string()}));
+  volume::write_png(a.folder / "breathing.png",
+                    volume::draw(breathing_picture(fmt::format("patient-a (seed {})", a.seed),
+                                                   a.phantom, a.signal, a.acquisition, a.folder)));
+}
+
+// patient-b: ct.png, true-field-NN.png of the deepest exhalation, breathing.png.
+void write_pictures_b(const PatientRun& b, const Shown& shown) {
+  const volume::LabelNames names = tissue_label_names();
+  const int plane_b = picture_plane(b.phantom);
+  volume::write_png(
+      b.folder / "ct.png",
+      volume::draw(
+          {.title = fmt::format("patient-b (seed {}): the breath-hold CT at maximum inhalation; "
+                                "coronal slice {} through the tumour",
+                                b.seed, plane_b),
+           .panels = {volume::grey_panel(shown.reference_b.ct, "breath-hold CT", "HU", plane_b),
+                      volume::labelled_panel(shown.reference_b.ct, shown.reference_b.labels, names,
+                                             "with labels", plane_b)},
+           .source = fmt::format("{}, labels.nii.gz", (b.folder / "ct.nii.gz").string())}));
+  volume::write_png(
+      b.folder / numbered("true-field", shown.exhale_b, ".png"),
+      volume::draw(
+          {.title = fmt::format("patient-b: the true displacement of its phase {:02} "
+                                "(deepest exhalation) into the breath-hold CT; coronal "
+                                "slice {}",
+                                shown.exhale_b, plane_b),
+           .panels = {volume::field_panel(
+               shown.exhale_field_b, fmt::format("u_{:02} over the breath-hold CT", shown.exhale_b),
+               plane_b, 0, &shown.reference_b.ct)},
+           .source = (b.folder / numbered("true-field", shown.exhale_b, ".nii.gz")).string()}));
+  volume::write_png(b.folder / "breathing.png",
+                    volume::draw(breathing_picture(fmt::format("patient-b (seed {})", b.seed),
+                                                   b.phantom, b.signal, b.acquisition, b.folder)));
+}
 
 void phantom(const Options& options) {
   if (options.out.empty()) throw BadUsage("--out DIR is required");
@@ -280,9 +406,9 @@ void phantom(const Options& options) {
   const PatientRun b(options.seed + 1, options, grid, out / "patient-b");
   const int exhale_a = exhale_phase(a.acquisition), exhale_b = exhale_phase(b.acquisition);
 
-  // What the pictures need is kept from the jobs that compute it.
-  motion::Phantom::Frame reference_a, exhale_frame_a, reference_b;
-  volume::DisplacementField exhale_field_b;
+  Shown shown;
+  shown.exhale_a = exhale_a;
+  shown.exhale_b = exhale_b;
 
   std::vector<std::function<void()>> jobs;
   Progress progress(2 * options.phases + 1);
@@ -294,9 +420,9 @@ void phantom(const Options& options) {
       volume::write_field(a.folder / numbered("true-field", phase, ".nii.gz"), frame.field);
       progress.done(fmt::format("patient-a phase {:02}", phase));
       if (phase == a.acquisition.reference)
-        reference_a = std::move(frame);
+        shown.reference_a = std::move(frame);
       else if (phase == exhale_a)
-        exhale_frame_a = std::move(frame);
+        shown.exhale_frame_a = std::move(frame);
     });
   }
   jobs.push_back([&] {
@@ -304,14 +430,14 @@ void phantom(const Options& options) {
     volume::write_image(b.folder / "ct.nii.gz", frame.ct);
     volume::write_labels(b.folder / "labels.nii.gz", frame.labels);
     progress.done("patient-b breath-hold CT");
-    reference_b = std::move(frame);
+    shown.reference_b = std::move(frame);
   });
   for (int phase = 0; phase < options.phases; ++phase) {
     jobs.push_back([&, phase] {
       volume::DisplacementField field = b.phantom.field(b.state(phase), 1);
       volume::write_field(b.folder / numbered("true-field", phase, ".nii.gz"), field);
       progress.done(fmt::format("patient-b true field {:02}", phase));
-      if (phase == exhale_b) exhale_field_b = std::move(field);
+      if (phase == exhale_b) shown.exhale_field_b = std::move(field);
     });
   }
   try {
@@ -322,24 +448,8 @@ void phantom(const Options& options) {
     }
     run_jobs(jobs, options.threads);
 
-    const int plane_a = picture_plane(a.phantom), plane_b = picture_plane(b.phantom);
-    volume::write_png(
-        a.folder / "phases.png",
-        volume::beside({volume::coronal(reference_a.ct, plane_a),
-                        volume::coronal(exhale_frame_a.ct, plane_a),
-                        with_labels(reference_a.ct, reference_a.labels, plane_a),
-                        with_labels(exhale_frame_a.ct, exhale_frame_a.labels, plane_a)}));
-    volume::write_png(a.folder / numbered("true-field", exhale_a, ".png"),
-                      volume::coronal_field(exhale_frame_a.field, plane_a, 0, &reference_a.ct));
-    volume::write_png(a.folder / "breathing.png",
-                      breathing_picture(a.phantom, a.signal, a.acquisition));
-    volume::write_png(b.folder / "ct.png",
-                      volume::beside({volume::coronal(reference_b.ct, plane_b),
-                                      with_labels(reference_b.ct, reference_b.labels, plane_b)}));
-    volume::write_png(b.folder / numbered("true-field", exhale_b, ".png"),
-                      volume::coronal_field(exhale_field_b, plane_b, 0, &reference_b.ct));
-    volume::write_png(b.folder / "breathing.png",
-                      breathing_picture(b.phantom, b.signal, b.acquisition));
+    write_pictures_a(a, shown);
+    write_pictures_b(b, shown);
   } catch (const volume::IoError& e) {
     throw Failure(e.what());
   } catch (const std::system_error& e) {  // fmt::output_file

@@ -149,10 +149,17 @@ void register_files(const RegisterArguments& args) {
         absolute_difference(fixed, motion::warp_image_extending(moving, result.field));
     const float range =
         std::max(1.0f, *std::max_element(before.voxels.begin(), before.voxels.end()) / 2);
-    write_picture(args.out,
-                  volume::beside({volume::coronal(before, -1, 0.0f, range),
-                                  volume::coronal(after, -1, 0.0f, range),
-                                  volume::coronal(jacobian.determinant, -1, 0.0f, 2.0f)}));
+    write_picture(
+        args.out,
+        {.title = fmt::format("Registration of the moving image onto the fixed one ({}, {}), "
+                              "middle coronal slice",
+                              registration::name_of(options.metric),
+                              registration::name_of(options.regularizer)),
+         .panels = {volume::grey_panel(before, "before: |F − M|", "HU", -1, 0.0f, range),
+                    volume::grey_panel(after, "after: |F − M∘(id + u)|", "HU", -1, 0.0f, range),
+                    volume::grey_panel(jacobian.determinant, "Jacobian determinant of id + u",
+                                       "(volume ratio)", -1, 0.0f, 2.0f)},
+         .source = fmt::format("fixed F {}, moving M {}", args.fixed, args.moving)});
     fmt::print(
         "{}: {} registered to {} in {:.1f} s ({} iterations); {} {:.6g} → {:.6g}; Jacobian "
         "min {:.3f}, max {:.3f}, {} voxels fold; report {}\n",

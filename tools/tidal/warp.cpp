@@ -45,8 +45,15 @@ void warp(const WarpArguments& args) {
     if (!args.field_out.empty()) volume::write_field(args.field_out, field);
     fmt::print("{}: {} at v = {:g} ml, v' = {:g} ml/s\n", args.out, args.model, state.volume_ml,
                state.flow_ml_s);
-    write_picture(args.out, volume::beside({volume::coronal(patient.ct), volume::coronal(ct),
-                                            volume::coronal_field(field, -1, 0, &ct)}));
+    write_picture(
+        args.out,
+        {.title = fmt::format("The patient at v = {:g} ml, v' = {:g} ml/s{}, middle coronal slice",
+                              state.volume_ml, state.flow_ml_s,
+                              model.extrapolates(state) ? " (extrapolated)" : ""),
+         .panels = {volume::grey_panel(patient.ct, "reference CT", "HU"),
+                    volume::grey_panel(ct, "warped CT: I_ref(x + φ(x))", "HU"),
+                    volume::field_panel(field, "φ(x; v, v') over the warped CT", -1, 0, &ct)},
+         .source = args.model});
   });
 }
 
