@@ -7,6 +7,7 @@ add_library(tidal_volume STATIC
   metaimage.cpp
   dicom.cpp
   patient.cpp
+  atomic_file.cpp
 )
 target_include_directories(tidal_volume PUBLIC ${PROJECT_SOURCE_DIR}/libs)
 find_package(PNG REQUIRED)
