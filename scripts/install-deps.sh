@@ -11,6 +11,7 @@ packages=(
   nlohmann-json3-dev libcli11-dev libfmt-dev
   libglm-dev zlib1g-dev libpng-dev
   libnifti2-dev libgdcm-dev libopenvdb-dev   # NIfTI, DICOM, the patient package
+  liblog4cplus-dev         # OpenVDB's log, sent to stderr so that stdout stays parseable
   libboost-iostreams-dev   # OpenVDB's headers and find module need Boost; Debian forgot the dependency
   iceoryx libiceoryx-posh-dev   # peer in bench/bus_latency
   plastimatch dcmtk             # interoperability peers in tests

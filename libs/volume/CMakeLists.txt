@@ -8,6 +8,7 @@ add_library(tidal_volume STATIC
   dicom.cpp
   patient.cpp
   atomic_file.cpp
+  reading.cpp
 )
 target_include_directories(tidal_volume PUBLIC ${PROJECT_SOURCE_DIR}/libs)
 find_package(PNG REQUIRED)
@@ -21,8 +22,10 @@ find_library(ZNZ_LIBRARY znz REQUIRED)
 list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
 find_package(OpenVDB REQUIRED)
 find_library(IMATH_LIBRARY Imath-3_1 REQUIRED)
+# OpenVDB logs through log4cplus; patient.cpp sends that log to stderr.
+find_library(LOG4CPLUS_LIBRARY log4cplus REQUIRED)
 target_include_directories(tidal_volume PRIVATE ${NIFTI_INCLUDE_DIR})
 target_link_libraries(tidal_volume
   PUBLIC fmt::fmt
   PRIVATE PNG::PNG ZLIB::ZLIB gdcmMSFF ${NIFTI2_LIBRARY} ${ZNZ_LIBRARY} OpenVDB::openvdb
-          ${IMATH_LIBRARY})
+          ${IMATH_LIBRARY} ${LOG4CPLUS_LIBRARY})

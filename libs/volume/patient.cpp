@@ -2,10 +2,24 @@
 #include "volume/patient.hpp"
 
 #include <fmt/format.h>
+#include <log4cplus/consoleappender.h>
+#include <log4cplus/logger.h>
+#include <openvdb/io/Stream.h>
 #include <openvdb/openvdb.h>
+#include <zlib.h>
 
+#include <algorithm>
+#include <bit>
+#include <cerrno>
+#include <cstring>
+#include <exception>
+#include <fstream>
 #include <mutex>
+#include <sstream>
 #include <string>
+
+#include "volume/atomic_file.hpp"
+#include "volume/reading.hpp"
 
 namespace tidal::volume {
 namespace {
@@ -17,7 +31,14 @@ constexpr float kCtBackground = -1000.0f;  // air, where a viewer looks outside 
 
 void initialize_openvdb() {
   static std::once_flag once;
-  std::call_once(once, [] { vdb::initialize(); });
+  std::call_once(once, [] {
+    vdb::initialize();
+    // OpenVDB logs its warnings to stdout, which carries results (`tidal model info --json`).
+    log4cplus::Logger log = log4cplus::Logger::getInstance(LOG4CPLUS_TEXT("openvdb"));
+    log.removeAllAppenders();
+    log.addAppender(
+        log4cplus::SharedAppenderPtr(new log4cplus::ConsoleAppender(/*logToStdErr=*/true)));
+  });
 }
 
 vdb::Coord coord(int i, int j, int k) {
@@ -77,10 +98,10 @@ void require_grid(const fs::path& path, const Volume<Value>& volume, const Geome
 
 class MetadataReader {
  public:
-  MetadataReader(const fs::path& path, vdb::MetaMap::Ptr meta) : path_(path), meta_(meta) {}
+  MetadataReader(const fs::path& path, const vdb::MetaMap& meta) : path_(path), meta_(meta) {}
   template <typename MetadataType>
   auto get(const std::string& key) const {
-    const auto value = meta_->getMetadata<MetadataType>(key);
+    const auto value = meta_.getMetadata<MetadataType>(key);
     if (!value)
       throw IoError(path_,
                     fmt::format("its metadata lacks {} (or it is not a {})", key,
@@ -91,15 +112,17 @@ class MetadataReader {
 
  private:
   fs::path path_;
-  vdb::MetaMap::Ptr meta_;
+  const vdb::MetaMap& meta_;
 };
 
 template <typename GridType>
-typename GridType::Ptr read_grid(vdb::io::File& file, const fs::path& path, const char* name) {
-  if (!file.hasGrid(name))
+typename GridType::Ptr find_grid(const vdb::GridPtrVec& grids, const fs::path& path,
+                                 const char* name) {
+  const vdb::GridBase::Ptr found = vdb::findGridByName(grids, name);
+  if (!found)
     throw IoError(path, fmt::format("it has no grid named \"{}\"", name),
                   "It is not a complete Tidal patient package: write it again");
-  auto grid = vdb::gridPtrCast<GridType>(file.readGrid(name));
+  auto grid = vdb::gridPtrCast<GridType>(found);
   if (!grid)
     throw IoError(path, fmt::format("its grid \"{}\" is not a {}", name, GridType::gridType()),
                   "It is not a Tidal patient package: write it again");
@@ -107,14 +130,180 @@ typename GridType::Ptr read_grid(vdb::io::File& file, const fs::path& path, cons
 }
 
 template <typename GridType, typename Value, typename Convert>
-Volume<Value> volume_of(const GridType& grid, const Geometry& g, Convert convert) {
-  Volume<Value> volume(g);
+Volume<Value> volume_of(const fs::path& path, const GridType& grid, const Geometry& g,
+                        Convert convert) {
+  Volume<Value> volume = allocate_volume<Value>(path, g);
   auto accessor = grid.getConstAccessor();
   for (int k = 0; k < g.size.z; ++k)
     for (int j = 0; j < g.size.y; ++j)
       for (int i = 0; i < g.size.x; ++i)
         volume.at(i, j, k) = convert(accessor.getValue(coord(i, j, k)));
   return volume;
+}
+
+// The integrity trailer after the OpenVDB bytes (docs/files.md), little-endian:
+// magic "TIDALPKG", trailer version, CRC-32 (zlib) of the bytes before it, their count.
+constexpr char kTrailerMagic[8] = {'T', 'I', 'D', 'A', 'L', 'P', 'K', 'G'};
+constexpr std::uint32_t kTrailerVersion = 1;
+constexpr std::size_t kTrailerBytes = 24;
+static_assert(std::endian::native == std::endian::little, "the trailer is written as it lies");
+
+struct Trailer {
+  char magic[8];
+  std::uint32_t version;
+  std::uint32_t crc32;
+  std::uint64_t length;
+};
+static_assert(sizeof(Trailer) == kTrailerBytes);
+
+std::uint32_t crc32_of(std::uint32_t crc, const char* bytes, std::size_t size) {
+  while (size > 0) {  // zlib takes at most 4 GiB at a time
+    const auto chunk = static_cast<uInt>(std::min<std::size_t>(size, 1u << 30));
+    crc = static_cast<std::uint32_t>(crc32(crc, reinterpret_cast<const Bytef*>(bytes), chunk));
+    bytes += chunk;
+    size -= chunk;
+  }
+  return crc;
+}
+
+// OpenVDB's output on its way to an AtomicFile, counted into the trailer. OpenVDB's stream
+// writing does not seek, so the CRC is taken as the bytes pass.
+class PackageOut : public std::streambuf {
+ public:
+  explicit PackageOut(AtomicFile& file) : file_(file) { setp(buffer_, buffer_ + sizeof buffer_); }
+  // The write error OpenVDB's stream swallowed, if there was one.
+  void rethrow_write_failure() const {
+    if (failure_) std::rethrow_exception(failure_);
+  }
+  // Writes what is buffered and the trailer.
+  void finish() {
+    drain();
+    rethrow_write_failure();
+    Trailer trailer{};
+    std::copy(std::begin(kTrailerMagic), std::end(kTrailerMagic), trailer.magic);
+    trailer.version = kTrailerVersion;
+    trailer.crc32 = crc_;
+    trailer.length = length_;
+    file_.write(&trailer, sizeof trailer);
+  }
+
+ protected:
+  int_type overflow(int_type c) override {
+    drain();
+    if (failure_) return traits_type::eof();
+    if (!traits_type::eq_int_type(c, traits_type::eof())) sputc(traits_type::to_char_type(c));
+    return traits_type::not_eof(c);
+  }
+  int sync() override {
+    drain();
+    return failure_ ? -1 : 0;
+  }
+
+ private:
+  void drain() {
+    const std::size_t size = static_cast<std::size_t>(pptr() - pbase());
+    setp(buffer_, buffer_ + sizeof buffer_);
+    if (size == 0 || failure_) return;
+    try {
+      file_.write(buffer_, size);
+    } catch (...) {
+      failure_ = std::current_exception();
+      return;
+    }
+    crc_ = crc32_of(crc_, buffer_, size);
+    length_ += size;
+  }
+
+  AtomicFile& file_;
+  char buffer_[1 << 16];
+  std::uint32_t crc_ = 0;
+  std::uint64_t length_ = 0;
+  std::exception_ptr failure_;
+};
+
+// The whole file, its trailer checked; what remains are the OpenVDB bytes Tidal wrote.
+std::string verified_package_bytes(const fs::path& path) {
+  std::error_code error;
+  const std::uintmax_t size = fs::file_size(path, error);
+  if (error)
+    throw IoError(path, fmt::format("cannot read it ({})", error.message()),
+                  "Check the path, or write the package with `tidal model fit`");
+  std::string bytes;
+  try {
+    bytes.resize(size);
+  } catch (const std::bad_alloc&) {
+    throw_out_of_memory(path, size);
+  }
+  std::ifstream in(path, std::ios::binary);
+  in.read(bytes.data(), static_cast<std::streamsize>(size));
+  if (!in || std::size_t(in.gcount()) != size)
+    throw IoError(path, fmt::format("cannot read its {} bytes ({})", size, std::strerror(errno)),
+                  "Check the file's permissions and the disk");
+
+  Trailer trailer{};
+  if (size >= kTrailerBytes)
+    std::memcpy(&trailer, bytes.data() + size - kTrailerBytes, kTrailerBytes);
+  if (size < kTrailerBytes ||
+      !std::equal(std::begin(kTrailerMagic), std::end(kTrailerMagic), trailer.magic))
+    throw IoError(path,
+                  "it does not end in a Tidal integrity trailer: it is cut short, damaged, not a "
+                  "patient package, or was written before Tidal checked packages",
+                  "Write it again with `tidal model fit` or `tidal model build`");
+  if (trailer.version != kTrailerVersion)
+    throw IoError(path,
+                  fmt::format("its integrity trailer has version {}; this Tidal reads version {}",
+                              trailer.version, kTrailerVersion),
+                  "Read it with the Tidal that wrote it, or upgrade this one; if neither wrote it, "
+                  "the file is damaged: write it again");
+  const std::uint64_t length = size - kTrailerBytes;
+  if (trailer.length != length)
+    throw IoError(path,
+                  fmt::format("its integrity trailer counts {} bytes before it, but {} are there",
+                              trailer.length, length),
+                  "The file is damaged or cut short: write it again");
+  if (const std::uint32_t crc = crc32_of(0, bytes.data(), length); crc != trailer.crc32)
+    throw IoError(
+        path,
+        fmt::format("it fails its integrity check (CRC-32 {:08x}, the trailer says {:08x})", crc,
+                    trailer.crc32),
+        "The file is damaged: write it again with `tidal model fit` or `tidal model build`");
+  bytes.resize(length);
+  return bytes;
+}
+
+// The Geometry and PatientMetadata from the file metadata.
+Geometry read_metadata(const fs::path& path, const vdb::MetaMap& map, PatientMetadata& m) {
+  const MetadataReader meta(path, map);
+  m.format_version = meta.get<vdb::Int32Metadata>("format_version");
+  if (m.format_version > kPatientFormatVersion || m.format_version < 1)
+    throw IoError(path,
+                  fmt::format("it has format version {}; this Tidal reads versions 1 to {}",
+                              m.format_version, kPatientFormatVersion),
+                  "Read it with the Tidal that wrote it, or upgrade this one");
+  Geometry g;
+  const vdb::Vec3i size = meta.get<vdb::Vec3IMetadata>("size");
+  const vdb::Vec3d spacing = meta.get<vdb::Vec3DMetadata>("spacing_mm");
+  const vdb::Vec3d origin = meta.get<vdb::Vec3DMetadata>("origin_mm");
+  const char* axis_keys[] = {"direction_i", "direction_j", "direction_k"};
+  for (int a = 0; a < 3; ++a) {
+    g.size[a] = size[a];
+    g.spacing_mm[a] = spacing[a];
+    g.origin_mm[a] = origin[a];
+    const vdb::Vec3d axis = meta.get<vdb::Vec3DMetadata>(axis_keys[a]);
+    g.direction[a] = glm::dvec3(axis[0], axis[1], axis[2]);
+  }
+  if (const std::string problem = g.problem(); !problem.empty())
+    throw IoError(path, "its geometry metadata is unusable: " + problem,
+                  "The file is damaged: write it again");
+  m.volume_min_ml = meta.get<vdb::DoubleMetadata>("volume_min_ml");
+  m.volume_max_ml = meta.get<vdb::DoubleMetadata>("volume_max_ml");
+  m.flow_min_ml_s = meta.get<vdb::DoubleMetadata>("flow_min_ml_s");
+  m.flow_max_ml_s = meta.get<vdb::DoubleMetadata>("flow_max_ml_s");
+  m.reference_phase = meta.get<vdb::Int32Metadata>("reference_phase");
+  m.phase_count = meta.get<vdb::Int32Metadata>("phase_count");
+  m.units = meta.get<vdb::StringMetadata>("units");
+  m.provenance = meta.get<vdb::StringMetadata>("provenance");
+  return g;
 }
 
 }  // namespace
@@ -132,10 +321,6 @@ void write_patient(const fs::path& path, const PatientPackage& patient) {
   if (coefficients != 0 && coefficients != 3)
     throw IoError(path, fmt::format("the model has {} of its 3 coefficient fields", coefficients),
                   "Give all of a1, a2 and a3, or none");
-  const fs::path folder = path.parent_path();
-  if (!folder.empty() && !fs::is_directory(folder))
-    throw IoError(path, fmt::format("folder {} does not exist", folder.string()),
-                  "Create it first");
 
   vdb::GridPtrVec grids;
   grids.push_back(
@@ -182,23 +367,19 @@ void write_patient(const fs::path& path, const PatientPackage& patient) {
   meta.insertMeta("units", vdb::StringMetadata(m.units));
   meta.insertMeta("provenance", vdb::StringMetadata(m.provenance));
 
-  fs::path partial = path;
-  partial += ".partial";
+  // One pass through OpenVDB's stream writer into a temporary file, then the trailer.
+  AtomicFile file(path);
+  PackageOut out(file);
   try {
-    vdb::io::File file(partial.string());
-    file.write(grids, meta);
-    file.close();
+    std::ostream stream(&out);
+    vdb::io::Stream(stream).write(grids, meta);
   } catch (const vdb::Exception& e) {
-    std::error_code ignored;
-    fs::remove(partial, ignored);
-    throw IoError(path, fmt::format("OpenVDB could not write it ({})", e.what()),
-                  "Check that the folder is writable and the disk is not full");
+    out.rethrow_write_failure();  // the disk's error is the cause, if there was one
+    throw IoError(path, fmt::format("OpenVDB could not write it ({})", excerpt(e.what(), 200)),
+                  "Free memory and try again");
   }
-  std::error_code error;
-  fs::rename(partial, path, error);
-  if (error)
-    throw IoError(path, fmt::format("cannot replace it ({})", error.message()),
-                  "Check the folder's permissions");
+  out.finish();
+  file.commit();
 }
 
 PatientPackage read_patient(const fs::path& path) {
@@ -207,71 +388,38 @@ PatientPackage read_patient(const fs::path& path) {
     throw IoError(path, "it does not exist",
                   "Check the path, or write the package with "
                   "`tidal model fit`");
-  vdb::io::File file(path.string());
-  try {
-    file.open();
-  } catch (const vdb::Exception& e) {
-    throw IoError(path, fmt::format("OpenVDB cannot open it ({})", e.what()),
-                  "It is truncated, damaged or not a patient package: write it again with "
-                  "`tidal model fit`");
-  }
+  // Checked whole before OpenVDB parses a byte of it: OpenVDB trusts what it reads.
+  std::string verified = verified_package_bytes(path);
+  const std::size_t length = verified.size();
+  std::istringstream bytes(std::move(verified));
   PatientPackage patient;
   try {
-    const MetadataReader meta(path, file.getMetadata());
-    PatientMetadata& m = patient.meta;
-    m.format_version = meta.get<vdb::Int32Metadata>("format_version");
-    if (m.format_version > kPatientFormatVersion || m.format_version < 1)
-      throw IoError(path,
-                    fmt::format("it has format version {}; this Tidal reads versions 1 to {}",
-                                m.format_version, kPatientFormatVersion),
-                    "Read it with the Tidal that wrote it, or upgrade this one");
-    Geometry g;
-    const vdb::Vec3i size = meta.get<vdb::Vec3IMetadata>("size");
-    const vdb::Vec3d spacing = meta.get<vdb::Vec3DMetadata>("spacing_mm");
-    const vdb::Vec3d origin = meta.get<vdb::Vec3DMetadata>("origin_mm");
-    const char* axis_keys[] = {"direction_i", "direction_j", "direction_k"};
-    for (int a = 0; a < 3; ++a) {
-      g.size[a] = size[a];
-      g.spacing_mm[a] = spacing[a];
-      g.origin_mm[a] = origin[a];
-      const vdb::Vec3d axis = meta.get<vdb::Vec3DMetadata>(axis_keys[a]);
-      g.direction[a] = glm::dvec3(axis[0], axis[1], axis[2]);
-    }
-    if (const std::string problem = g.problem(); !problem.empty())
-      throw IoError(path, "its geometry metadata is unusable: " + problem,
-                    "The file is damaged: write it again");
-    m.volume_min_ml = meta.get<vdb::DoubleMetadata>("volume_min_ml");
-    m.volume_max_ml = meta.get<vdb::DoubleMetadata>("volume_max_ml");
-    m.flow_min_ml_s = meta.get<vdb::DoubleMetadata>("flow_min_ml_s");
-    m.flow_max_ml_s = meta.get<vdb::DoubleMetadata>("flow_max_ml_s");
-    m.reference_phase = meta.get<vdb::Int32Metadata>("reference_phase");
-    m.phase_count = meta.get<vdb::Int32Metadata>("phase_count");
-    m.units = meta.get<vdb::StringMetadata>("units");
-    m.provenance = meta.get<vdb::StringMetadata>("provenance");
-
-    patient.ct = volume_of<vdb::FloatGrid, float>(*read_grid<vdb::FloatGrid>(file, path, "ct"), g,
-                                                  [](float hu) { return hu; });
+    vdb::io::Stream file(bytes, /*delayLoad=*/false);
+    const vdb::GridPtrVecPtr grids = file.getGrids();
+    const Geometry g = read_metadata(path, *file.getMetadata(), patient.meta);
+    patient.ct = volume_of<vdb::FloatGrid, float>(
+        path, *find_grid<vdb::FloatGrid>(*grids, path, "ct"), g, [](float hu) { return hu; });
     patient.labels = volume_of<vdb::Int32Grid, std::int32_t>(
-        *read_grid<vdb::Int32Grid>(file, path, "labels"), g, [](std::int32_t id) { return id; });
-    const int coefficients =
-        int(file.hasGrid("a1")) + int(file.hasGrid("a2")) + int(file.hasGrid("a3"));
+        path, *find_grid<vdb::Int32Grid>(*grids, path, "labels"), g,
+        [](std::int32_t id) { return id; });
+    const char* names[] = {"a1", "a2", "a3"};
+    const int coefficients = int(std::count_if(std::begin(names), std::end(names), [&](auto name) {
+      return vdb::findGridByName(*grids, name) != nullptr;
+    }));
     if (coefficients != 0 && coefficients != 3)
       throw IoError(path, fmt::format("it has {} of the model's 3 coefficient grids", coefficients),
                     "The package is incomplete: fit the model again");
-    if (coefficients == 3) {
-      const auto to_glm = [](const vdb::Vec3f& u) { return glm::vec3(u.x(), u.y(), u.z()); };
-      patient.a1 = volume_of<vdb::Vec3fGrid, glm::vec3>(
-          *read_grid<vdb::Vec3fGrid>(file, path, "a1"), g, to_glm);
-      patient.a2 = volume_of<vdb::Vec3fGrid, glm::vec3>(
-          *read_grid<vdb::Vec3fGrid>(file, path, "a2"), g, to_glm);
-      patient.a3 = volume_of<vdb::Vec3fGrid, glm::vec3>(
-          *read_grid<vdb::Vec3fGrid>(file, path, "a3"), g, to_glm);
-    }
+    std::optional<DisplacementField>* fields[] = {&patient.a1, &patient.a2, &patient.a3};
+    const auto to_glm = [](const vdb::Vec3f& u) { return glm::vec3(u.x(), u.y(), u.z()); };
+    for (int n = 0; n < coefficients; ++n)
+      *fields[n] = volume_of<vdb::Vec3fGrid, glm::vec3>(
+          path, *find_grid<vdb::Vec3fGrid>(*grids, path, names[n]), g, to_glm);
   } catch (const vdb::Exception& e) {
-    throw IoError(path, fmt::format("OpenVDB could not read it ({})", e.what()),
-                  "The file is damaged or truncated: write it again");
+    throw IoError(path, fmt::format("OpenVDB could not read it ({})", excerpt(e.what(), 200)),
+                  "The file is damaged: write it again");
+  } catch (const std::bad_alloc&) {  // OpenVDB's grids; the volumes name their own size
+    throw_out_of_memory(path, length);
   }
-  file.close();
   return patient;
 }
 

@@ -6,6 +6,9 @@
 // background 0, only labelled voxels stored), "a1", "a2", "a3" (Vec3fGrid, mm per ml, mm per
 // ml/s, mm; LPS components). All grids share one voxel grid; its Geometry is each grid's
 // transform and, exactly, the file metadata size, spacing_mm, origin_mm, direction_i/j/k.
+// After the OpenVDB data comes a 24-byte integrity trailer (magic, version, CRC-32, length),
+// checked before OpenVDB parses a byte, so a damaged file is an error, never a crash or a
+// different patient.
 #pragma once
 
 #include <filesystem>
@@ -38,11 +41,13 @@ struct PatientPackage {
   PatientMetadata meta;
 };
 
-// Throws IoError if the file cannot be opened, is not a patient package, is of a newer
-// format version, or lacks a grid or a metadata key.
+// Throws IoError if the file cannot be read, lacks the integrity trailer or fails its check
+// (cut short, damaged, or written before Tidal checked packages), is not a patient package,
+// is of a newer format version, or lacks a grid or a metadata key.
 PatientPackage read_patient(const std::filesystem::path& path);
-// Writes through a temporary file beside `path`, so that a reader never sees half a package.
-// Throws IoError if the grids do not share the CT's geometry, or the file cannot be written.
+// Writes through an AtomicFile, so that a reader never sees half a package and a failed
+// write leaves the file that was there. Throws IoError if the grids do not share the CT's
+// geometry, or the file cannot be written.
 void write_patient(const std::filesystem::path& path, const PatientPackage& patient);
 
 }  // namespace tidal::volume

@@ -4,11 +4,14 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <limits>
 #include <string>
 #include <thread>
@@ -302,6 +305,28 @@ TEST_F(ModelServiceProcess, RefusesAMissingPackageWithExit1) {
   const auto result = testing::run({kModelExe, "--patient", (folder_ / "missing.vdb").string()});
   EXPECT_EQ(result.exit_code, 1);
   EXPECT_TRUE(testing::contains(result.output, "cannot load the patient package")) << result.output;
+}
+
+// A package damaged on disk (here the byte at 5000 flipped) is refused before it is parsed:
+// exit 1 with one line naming the file, never a crash or a different patient.
+TEST_F(ModelServiceProcess, RefusesADamagedPackageWithExit1) {
+  const std::string patient = write_package("patient.vdb");
+  std::string bytes;
+  {
+    std::ifstream in(patient, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  ASSERT_GT(bytes.size(), 5001u);
+  bytes[5000] ^= 0x5a;
+  bytes[5001] ^= 0x01;
+  std::ofstream(patient, std::ios::binary | std::ios::trunc) << bytes;
+  const auto result = testing::run({kModelExe, "--patient", patient});
+  EXPECT_EQ(result.exit_code, 1);
+  EXPECT_TRUE(result.output.starts_with("tidal-model: cannot load the patient package "))
+      << result.output;
+  EXPECT_TRUE(testing::contains(result.output, patient + ": it fails its integrity check"))
+      << result.output;
+  EXPECT_EQ(std::count(result.output.begin(), result.output.end(), '\n'), 1) << result.output;
 }
 
 TEST_F(ModelServiceProcess, RefusesAPackageWithoutAModelWithExit1) {

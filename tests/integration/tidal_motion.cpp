@@ -4,14 +4,19 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
+#include <string>
 #include <tuple>
+#include <vector>
 
 #include "support/child_process.hpp"
+#include "support/limits.hpp"
 #include "support/scratch_folder.hpp"
 #include "volume/io.hpp"
 
@@ -134,6 +139,54 @@ TEST_F(TidalMotionTool, FitThenWarpReproducesATrainingPhase) {
       {"warp", "--model", path("patient.vdb"), "--volume", "5000", "--out", path("beyond.nii.gz")});
   EXPECT_EQ(beyond.exit_code, 0) << beyond.output;
   EXPECT_TRUE(contains(beyond.output, "extrapolates")) << beyond.output;
+}
+
+std::string read_file(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+void write_file(const fs::path& path, const std::string& bytes) {
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
+}
+
+// A package damaged on disk, as 10 of 60 two-byte flips crashed OpenVDB (e.g. at byte 5000):
+// every command that reads it says so in one line and exits 1.
+TEST_F(TidalMotionTool, ADamagedPackageIsAOneLineErrorForEveryCommand) {
+  ASSERT_EQ(fit(write_patient_inputs(breathing_states())).exit_code, 0);
+  std::string bytes = read_file(path("patient.vdb"));
+  ASSERT_GT(bytes.size(), 5001u);
+  bytes[5000] ^= 0x5a;
+  bytes[5001] ^= 0x01;
+  write_file(path("patient.vdb"), bytes);
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"model", "info", path("patient.vdb")},
+        std::vector<std::string>{"model", "info", path("patient.vdb"), "--json"},
+        std::vector<std::string>{"warp", "--model", path("patient.vdb"), "--volume", "300", "--out",
+                                 path("warped.nii.gz")}}) {
+    const Result result = tidal(args);
+    EXPECT_EQ(result.exit_code, 1) << args[0] << " " << args[1] << ": " << result.output;
+    EXPECT_TRUE(result.output.starts_with("tidal: " + path("patient.vdb") +
+                                          ": it fails its integrity check"))
+        << result.output;
+    EXPECT_EQ(std::count(result.output.begin(), result.output.end(), '\n'), 1) << result.output;
+  }
+  EXPECT_FALSE(fs::exists(path("warped.nii.gz")));
+}
+
+// OpenVDB made a temporary copy of a package in $TMPDIR to read it, warned on stdout when that
+// failed (breaking --json) and left the copy behind. Parsed from memory, nothing goes there.
+TEST_F(TidalMotionTool, InfoJsonStaysJsonAndLeavesNothingInTheTemporaryFolder) {
+  ASSERT_EQ(fit(write_patient_inputs(breathing_states())).exit_code, 0);
+  fs::create_directory(path("tmp"));
+  const Result info = testing::run_limited(
+      {TIDAL_EXE, "model", "info", path("patient.vdb"), "--json"}, {.file_size_bytes = 2000},
+      {"TMPDIR=" + path("tmp"), "OPENVDB_TEMP_DIR=" + path("tmp")});
+  ASSERT_EQ(info.exit_code, 0) << info.output;
+  nlohmann::json described;
+  EXPECT_NO_THROW(described = nlohmann::json::parse(info.output)) << info.output;
+  EXPECT_EQ(described["phase_count"], 10);
+  EXPECT_TRUE(fs::is_empty(path("tmp")));
 }
 
 TEST_F(TidalMotionTool, FitReportsNoResidualForLinearMotion) {
