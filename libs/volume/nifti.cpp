@@ -16,6 +16,9 @@
 #include <mutex>
 #include <string>
 
+#include "volume/atomic_file.hpp"
+#include "volume/reading.hpp"
+
 namespace tidal::volume {
 namespace {
 
@@ -79,6 +82,34 @@ std::uint32_t header_u32(const unsigned char* bytes, int at, bool swapped) {
   return swapped ? __builtin_bswap32(value) : value;
 }
 
+// An uncompressed file can be measured exactly; a .nii.gz only against the most that deflate
+// can expand (load() finds it short while it reads the voxels).
+void require_room(const fs::path& path, bool uncompressed, std::uint64_t vox_offset,
+                  std::uint64_t values, int value_bytes) {
+  const std::uint64_t needed = vox_offset + values * static_cast<std::uint64_t>(value_bytes);
+  const std::uint64_t length = fs::file_size(path);
+  if (!uncompressed) return require_inflatable(path, length, needed);
+  if (length < needed)
+    throw IoError(path,
+                  fmt::format("it has {} bytes but its header needs {} ({} values of {} bytes "
+                              "from byte {})",
+                              length, needed, values, value_bytes, vox_offset),
+                  kRewrite);
+}
+
+// zlib found the compressed data damaged (or its CRC-32 wrong): say so, not "too short".
+[[noreturn]] void throw_damaged_gzip(const fs::path& path, gzFile_s* file) {
+  int error = Z_OK;
+  const char* message = gzerror(file, &error);
+  if (error == Z_ERRNO)
+    throw IoError(path, fmt::format("cannot read it ({})", std::strerror(errno)),
+                  "Check the file's permissions and the disk");
+  throw IoError(path,
+                fmt::format("it is not a valid gzip file (zlib: {}): it is damaged",
+                            excerpt(message ? message : "unknown error")),
+                kRewrite);
+}
+
 // Checks the header before libnifti reads the file, so that a bad file gets an error that
 // names the exact field at fault instead of a null pointer.
 void check_header(const fs::path& path) {
@@ -88,12 +119,13 @@ void check_header(const fs::path& path) {
                   "Check the path and the file's permissions");
   unsigned char bytes[kHeaderBytes];
   const int got = gzread(file.get(), bytes, kHeaderBytes);
+  if (got < 0) throw_damaged_gzip(path, file.get());
+  const bool direct = gzdirect(file.get()) != 0;
   if (got < kHeaderBytes)
     throw IoError(path,
-                  fmt::format("it has {} bytes, fewer than a NIfTI-1 header ({} bytes)",
-                              std::max(got, 0), kHeaderBytes),
+                  fmt::format("it has {} bytes{}, fewer than a NIfTI-1 header ({} bytes)", got,
+                              direct ? "" : " once decompressed", kHeaderBytes),
                   kRewrite);
-  const bool direct = gzdirect(file.get()) != 0;
   file.reset();
 
   const std::uint32_t header_size = header_u32(bytes, 0, false);
@@ -148,19 +180,7 @@ void check_header(const fs::path& path) {
                               "number of at least {}",
                               vox_offset, kFirstVoxelByte),
                   kRewrite);
-  // Only an uncompressed file can be measured without decompressing it; load() finds a
-  // .nii.gz short while it reads the voxels.
-  if (direct) {
-    const std::uint64_t needed =
-        static_cast<std::uint64_t>(vox_offset) + values * static_cast<std::uint64_t>(value_bytes);
-    const std::uint64_t length = fs::file_size(path);
-    if (length < needed)
-      throw IoError(path,
-                    fmt::format("it has {} bytes but its header needs {} ({} values of {} bytes "
-                                "from byte {})",
-                                length, needed, values, value_bytes, vox_offset),
-                    kRewrite);
-  }
+  require_room(path, direct, static_cast<std::uint64_t>(vox_offset), values, value_bytes);
 }
 
 // Along axis 1..7; dimensions beyond dim[0] count as 1, whatever the header holds there.
@@ -177,9 +197,7 @@ NiftiPtr load(const fs::path& path) {
   if (!image) throw IoError(path, "libnifti could not read its header", kRewrite);
   const std::size_t bytes = static_cast<std::size_t>(image->nvox) * image->nbyper;
   image->data = std::malloc(std::max<std::size_t>(bytes, 1));  // nifti_image_free frees it
-  if (!image->data)
-    throw IoError(path, fmt::format("no memory for its {} bytes of voxels", bytes),
-                  "Free memory or use a smaller volume");
+  if (!image->data) throw_out_of_memory(path, bytes);
   std::unique_ptr<gzFile_s, GzClose> file(gzopen(path.c_str(), "rb"));
   if (!file || gzseek(file.get(), static_cast<z_off_t>(image->iname_offset), SEEK_SET) < 0)
     throw IoError(path, "cannot reach its voxels", kRewrite);
@@ -187,8 +205,15 @@ NiftiPtr load(const fs::path& path) {
   while (done < bytes) {
     const unsigned chunk = static_cast<unsigned>(std::min<std::size_t>(bytes - done, 1u << 30));
     const int got = gzread(file.get(), static_cast<char*>(image->data) + done, chunk);
-    if (got <= 0) break;
+    if (got < 0) throw_damaged_gzip(path, file.get());
+    if (got == 0) break;
     done += static_cast<std::size_t>(got);
+  }
+  // gzip's CRC-32 is checked only at the stream's end: read to it.
+  for (char rest[4096]; done == bytes && !gzdirect(file.get());) {
+    const int got = gzread(file.get(), rest, sizeof rest);
+    if (got < 0) throw_damaged_gzip(path, file.get());
+    if (got == 0) break;
   }
   if (done < bytes)
     throw IoError(path,
@@ -295,10 +320,78 @@ void check_writable(const fs::path& path) {
   const std::string name = path.filename().string();
   if (!name.ends_with(".nii") && !name.ends_with(".nii.gz"))
     throw IoError(path, "a NIfTI file name must end in .nii or .nii.gz", "Rename the output");
-  const fs::path folder = path.parent_path();
-  if (!folder.empty() && !fs::is_directory(folder))
-    throw IoError(path, fmt::format("folder {} does not exist", folder.string()),
-                  "Create it first");
+}
+
+// Deflates bytes into a gzip stream (what a .nii.gz holds) on their way to `file`.
+class GzipOut {
+ public:
+  explicit GzipOut(AtomicFile& file) : file_(file) {
+    // 15 + 16: a gzip wrapper around deflate's largest window; level 6 as gzopen("wb") uses.
+    if (deflateInit2(&stream_, Z_DEFAULT_COMPRESSION, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY) !=
+        Z_OK)
+      throw IoError(file_.path(), "zlib could not start", "Free memory and try again");
+  }
+  ~GzipOut() { deflateEnd(&stream_); }
+  GzipOut(const GzipOut&) = delete;
+  GzipOut& operator=(const GzipOut&) = delete;
+
+  void write(const void* bytes, std::size_t size) {
+    const auto* at = static_cast<const unsigned char*>(bytes);
+    while (size > 0) {  // zlib takes at most 4 GiB at a time
+      const auto chunk = static_cast<uInt>(std::min<std::size_t>(size, 1u << 30));
+      stream_.next_in = const_cast<Bytef*>(at);
+      stream_.avail_in = chunk;
+      deflate_until(Z_NO_FLUSH, [&] { return stream_.avail_in == 0; });
+      at += chunk;
+      size -= chunk;
+    }
+  }
+  void finish() {
+    deflate_until(Z_FINISH, [&] { return false; });
+  }
+
+ private:
+  // Runs deflate, passing what it makes to the file, until `done` or the stream ends.
+  template <typename Done>
+  void deflate_until(int flush, Done done) {
+    unsigned char out[1 << 16];
+    while (true) {
+      stream_.next_out = out;
+      stream_.avail_out = sizeof out;
+      const int result = deflate(&stream_, flush);
+      if (result == Z_STREAM_ERROR)
+        throw IoError(file_.path(), "zlib could not compress the voxels", "Try again");
+      file_.write(out, sizeof out - stream_.avail_out);
+      if (result == Z_STREAM_END || (stream_.avail_out != 0 && done())) return;
+    }
+  }
+
+  AtomicFile& file_;
+  z_stream stream_{};
+};
+
+// The bytes libnifti's nifti_image_write would write (header, 4 bytes saying "no extensions",
+// voxels), through an AtomicFile: libnifti reports a failed write only on stderr.
+void write_file(const fs::path& path, nifti_image& image) {
+  nifti_set_iname_offset(&image, 1);  // 352: the header and the extension flags
+  nifti_1_header header{};
+  if (nifti_convert_nim2n1hdr(&image, &header) != 0)
+    throw IoError(path, "libnifti could not make its header", "Check the volume's geometry");
+  const char no_extensions[4] = {0, 0, 0, 0};
+  const std::size_t voxel_bytes = static_cast<std::size_t>(image.nvox) * image.nbyper;
+  AtomicFile file(path);
+  if (path.filename().string().ends_with(".gz")) {
+    GzipOut gzip(file);
+    gzip.write(&header, sizeof header);
+    gzip.write(no_extensions, sizeof no_extensions);
+    gzip.write(image.data, voxel_bytes);
+    gzip.finish();
+  } else {
+    file.write(&header, sizeof header);
+    file.write(no_extensions, sizeof no_extensions);
+    file.write(image.data, voxel_bytes);
+  }
+  file.commit();
 }
 
 // Writes voxels already in NIfTI order (components slowest) with Tidal's geometry as both
@@ -352,13 +445,7 @@ void write(const fs::path& path, const Geometry& g, int datatype, const void* va
   image->pixdim[2] = image->dy = g.spacing_mm.y;
   image->pixdim[3] = image->dz = g.spacing_mm.z;
 
-  std::error_code ignored;
-  fs::remove(path, ignored);  // so that a file left from before cannot pass the check below
-  nifti_image_write(image.get());
-  // nifti_image_write returns nothing; the file on disk is the only evidence.
-  if (!fs::exists(path) || fs::file_size(path) == 0)
-    throw IoError(path, "libnifti could not write it",
-                  "Check that the folder is writable and the disk is not full");
+  write_file(path, *image);
 }
 
 }  // namespace
@@ -366,7 +453,7 @@ void write(const fs::path& path, const Geometry& g, int datatype, const void* va
 Image read_nifti_image(const fs::path& path) {
   const NiftiPtr nifti = load(path);
   require_one_volume(*nifti, path);
-  Image image(geometry_of(*nifti, path));
+  Image image = allocate_volume<float>(path, geometry_of(*nifti, path));
   const bool apply_scaling = scaled(*nifti);
   const double slope = nifti->scl_slope, intercept = nifti->scl_inter;
   visit_values(*nifti, [&](const auto* values) {
@@ -396,7 +483,7 @@ Labels read_nifti_labels(const fs::path& path) {
                               "stored as they are",
                               nifti->scl_slope, nifti->scl_inter),
                   "Write the label map without scaling");
-  Labels labels(geometry_of(*nifti, path));
+  Labels labels = allocate_volume<std::int32_t>(path, geometry_of(*nifti, path));
   visit_values(*nifti, [&](const auto* values) {
     for (std::size_t n = 0; n < labels.voxels.size(); ++n)
       labels.voxels[n] = static_cast<std::int32_t>(values[n]);
@@ -423,7 +510,7 @@ DisplacementField read_nifti_field(const fs::path& path) {
   if (scaled(*nifti))
     throw IoError(path, "its vectors are scaled (scl_slope/scl_inter)",
                   "Write the field without scaling");
-  DisplacementField field(geometry_of(*nifti, path));
+  DisplacementField field = allocate_volume<glm::vec3>(path, geometry_of(*nifti, path));
   const std::size_t count = field.voxels.size();
   visit_values(*nifti, [&](const auto* values) {
     for (std::size_t n = 0; n < count; ++n)

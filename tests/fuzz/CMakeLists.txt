@@ -8,7 +8,8 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   find_package(ZLIB REQUIRED)
   set(volume ${PROJECT_SOURCE_DIR}/libs/volume)
   add_executable(volume_files_fuzz volume_files_fuzz.cpp ${volume}/nifti.cpp
-                                   ${volume}/metaimage.cpp ${volume}/geometry.cpp)
+                                   ${volume}/metaimage.cpp ${volume}/geometry.cpp
+                                   ${volume}/reading.cpp ${volume}/atomic_file.cpp)
   target_include_directories(volume_files_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/libs
                                                        ${NIFTI_INCLUDE_DIR})
   set(fuzz_flags -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all)

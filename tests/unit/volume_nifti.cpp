@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <cmath>
@@ -12,6 +13,7 @@
 #include <limits>
 #include <vector>
 
+#include "support/limits.hpp"
 #include "support/volumes.hpp"
 
 namespace tidal::volume {
@@ -58,6 +60,21 @@ struct HandMadeHeader {
 template <typename T>
 std::string values_bytes(const std::vector<T>& values) {
   return {reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T)};
+}
+
+// `bytes` as a .nii.gz holds them.
+std::string gzipped(const std::string& bytes) {
+  z_stream stream{};
+  EXPECT_EQ(deflateInit2(&stream, 9, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY), Z_OK);
+  std::string out(deflateBound(&stream, bytes.size()), '\0');
+  stream.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(bytes.data()));
+  stream.avail_in = static_cast<uInt>(bytes.size());
+  stream.next_out = reinterpret_cast<Bytef*>(out.data());
+  stream.avail_out = static_cast<uInt>(out.size());
+  EXPECT_EQ(deflate(&stream, Z_FINISH), Z_STREAM_END);
+  out.resize(stream.total_out);
+  deflateEnd(&stream);
+  return out;
 }
 
 template <typename T>
@@ -291,6 +308,64 @@ TEST_F(Nifti, RefusesToWriteWhereItCannot) {
   Image broken = ct;
   broken.voxels.pop_back();
   EXPECT_IO_ERROR(write_nifti_image(file("broken.nii"), broken), file("broken.nii"), "209 values");
+}
+
+// A flipped byte inside the compressed data is "damaged", not "0 bytes" or "too short".
+TEST_F(Nifti, SaysADamagedGzipFileIsDamaged) {
+  write_nifti_image(file("whole.nii.gz"), testing::random_ct(testing::turned_grid({30, 30, 30})));
+  const std::string whole = read_bytes(file("whole.nii.gz"));
+  for (const std::size_t at : {std::size_t{40}, whole.size() / 2, whole.size() - 6}) {
+    std::string bytes = whole;
+    bytes[at] ^= 0x10;
+    write_bytes(file("flipped.nii.gz"), bytes);
+    EXPECT_IO_ERROR(read_nifti_image(file("flipped.nii.gz")), file("flipped.nii.gz"),
+                    "it is not a valid gzip file (zlib: ");
+  }
+}
+
+// A few KB of gzip whose header claims 1000³ int16 (2 GB): refused before the voxels are
+// allocated; the child may use only 256 MB more address space than it starts with.
+TEST_F(Nifti, RefusesACompressedFileThatCannotHoldWhatTheHeaderClaims) {
+  if (!testing::kAddressSpaceCanBeLimited) GTEST_SKIP() << "AddressSanitizer: no RLIMIT_AS";
+  HandMadeHeader header;
+  header.dim[1] = header.dim[2] = header.dim[3] = 1000;
+  write_bytes(file("bomb.nii.gz"), gzipped(header.bytes() + std::string(1 << 20, '\0')));
+  const int exit_code = testing::in_limited_child({.more_address_space_bytes = 256 << 20}, [&] {
+    try {
+      read_nifti_image(file("bomb.nii.gz"));
+      return 2;
+    } catch (const IoError& e) {
+      return std::string(e.what()).find("cannot hold the 2000000352 bytes") != std::string::npos
+                 ? 0
+                 : 3;
+    } catch (const std::bad_alloc&) {
+      return 4;
+    }
+  });
+  EXPECT_EQ(exit_code, 0);
+}
+
+// A write past the file size limit (libnifti would only print NWAD) is an error; the file that
+// was there stays, whole.
+TEST_F(Nifti, AFailedWriteKeepsTheOldFile) {
+  const Image small = testing::random_ct(testing::turned_grid());
+  const Image large = testing::random_ct(testing::turned_grid({40, 40, 40}));
+  for (const char* name : {"ct.nii", "ct.nii.gz"}) {
+    write_nifti_image(file(name), small);
+    const std::string old_bytes = read_bytes(file(name));
+    const int exit_code = testing::in_limited_child({.file_size_bytes = 4096}, [&] {
+      try {
+        write_nifti_image(file(name), large);
+        return 2;
+      } catch (const IoError& e) {
+        return std::string(e.what()).find("File too large") != std::string::npos ? 0 : 3;
+      }
+    });
+    EXPECT_EQ(exit_code, 0) << name;
+    EXPECT_EQ(read_bytes(file(name)), old_bytes) << name;
+    EXPECT_TRUE(testing::same_bits(read_nifti_image(file(name)), small)) << name;
+  }
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(folder_), {}), 2);
 }
 
 }  // namespace
