@@ -24,6 +24,9 @@ std::string Geometry::problem() const {
                          spacing_mm.z);
     if (!std::isfinite(origin_mm[a])) return "origin is not a finite point";
   }
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b)
+      if (!std::isfinite(direction[a][b])) return "direction is not finite";
   for (int a = 0; a < 3; ++a) {
     for (int b = 0; b < 3; ++b) {
       const double dot = glm::dot(direction[a], direction[b]);

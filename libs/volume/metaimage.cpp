@@ -14,7 +14,11 @@
 #include <map>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <vector>
+
+#include "volume/atomic_file.hpp"
+#include "volume/reading.hpp"
 
 namespace tidal::volume {
 namespace {
@@ -76,7 +80,12 @@ std::string read_whole(const fs::path& path) {
   if (error)  // a folder or a device: nothing a volume can be read from
     throw IoError(path, fmt::format("cannot read it ({})", error.message()),
                   "Give a regular MetaImage file");
-  std::string content(size, '\0');
+  std::string content;
+  try {
+    content.resize(size);
+  } catch (const std::bad_alloc&) {
+    throw_out_of_memory(path, size);
+  }
   in.read(content.data(), static_cast<std::streamsize>(content.size()));
   content.resize(static_cast<std::size_t>(in.gcount()));
   return content;
@@ -95,11 +104,14 @@ struct Entry {
   int line = 0;
 };
 
+// A header's lines by key, read as numbers or flags; every error names the line and the key
+// and quotes at most a few dozen bytes of the file.
 class Header {
  public:
   Header(fs::path path, std::map<std::string, Entry> entries)
       : path_(std::move(path)), entries_(std::move(entries)) {}
 
+  const fs::path& path() const { return path_; }
   const Entry* find(const std::string& key) const {
     const auto it = entries_.find(key);
     return it == entries_.end() ? nullptr : &it->second;
@@ -109,6 +121,7 @@ class Header {
     throw IoError(path_, fmt::format("its header has no {}", key),
                   "Add it, or write the file again with ITK or Tidal");
   }
+  // Exactly `count` numbers; floating-point ones must be finite.
   template <typename Number>
   std::vector<Number> numbers(const std::string& key, std::size_t count) const {
     const Entry& entry = require(key);
@@ -125,10 +138,17 @@ class Header {
       at = next;
     }
     if (values.size() != count || at < end)
-      throw IoError(
-          path_,
-          fmt::format("line {}: {} = {} should be {} numbers", entry.line, key, entry.value, count),
-          kRewrite);
+      throw IoError(path_,
+                    fmt::format("line {}: {} = {} should be {} numbers", entry.line, excerpt(key),
+                                excerpt(entry.value), count),
+                    kRewrite);
+    if constexpr (std::is_floating_point_v<Number>)
+      for (const Number value : values)
+        if (!std::isfinite(value))
+          throw IoError(path_,
+                        fmt::format("line {}: {} = {} holds {}, not a finite number", entry.line,
+                                    key, excerpt(entry.value), value),
+                        kRewrite);
     return values;
   }
   bool flag(const std::string& key, bool otherwise) const {
@@ -136,10 +156,10 @@ class Header {
     if (!entry) return otherwise;
     if (entry->value == "True" || entry->value == "true" || entry->value == "1") return true;
     if (entry->value == "False" || entry->value == "false" || entry->value == "0") return false;
-    throw IoError(
-        path_,
-        fmt::format("line {}: {} = {} should be True or False", entry->line, key, entry->value),
-        kRewrite);
+    throw IoError(path_,
+                  fmt::format("line {}: {} = {} should be True or False", entry->line, key,
+                              excerpt(entry->value)),
+                  kRewrite);
   }
   // The first key of `keys` that is present (MetaIO accepts synonyms for some).
   std::string first_of(std::initializer_list<const char*> keys) const {
@@ -153,40 +173,13 @@ class Header {
   std::map<std::string, Entry> entries_;
 };
 
-void swap_bytes(std::vector<unsigned char>& bytes, int width) {
-  for (std::size_t at = 0; at + width <= bytes.size(); at += width)
-    std::reverse(bytes.begin() + at, bytes.begin() + at + width);
-}
-
-std::vector<unsigned char> inflate_all(const fs::path& path, std::string_view compressed,
-                                       std::size_t expected) {
-  std::vector<unsigned char> out(expected);
-  z_stream stream{};
-  if (inflateInit2(&stream, 15 + 32) != Z_OK)  // 15 + 32: zlib or gzip wrapper, found by itself
-    throw IoError(path, "zlib could not start", "Free memory and try again");
-  stream.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(compressed.data()));
-  stream.avail_in = static_cast<uInt>(compressed.size());
-  stream.next_out = out.data();
-  stream.avail_out = static_cast<uInt>(out.size());
-  const int result = inflate(&stream, Z_FINISH);
-  const std::size_t produced = stream.total_out;
-  inflateEnd(&stream);
-  if (result != Z_STREAM_END || produced != expected)
-    throw IoError(path,
-                  fmt::format("its compressed voxels {} ({} of {} bytes inflated)",
-                              result == Z_BUF_ERROR || result == Z_OK ? "end early" : "are corrupt",
-                              produced, expected),
-                  kRewrite);
-  return out;
-}
-
-MetaFile read_meta(const fs::path& path) {
-  const std::string content = read_whole(path);
+// The "Key = Value" lines up to ElementDataFile, which ends the header; `data_start` is where
+// a .mha's voxels begin, right after that line.
+Header parse_header(const fs::path& path, const std::string& content, std::size_t& data_start) {
   std::map<std::string, Entry> entries;
   std::size_t at = 0;
   int line_number = 0;
   bool data_file_seen = false;
-  // ElementDataFile ends the header; in a .mha the voxels start right after its line.
   while (at < content.size() && !data_file_seen) {
     const std::size_t newline = content.find('\n', at);
     const std::size_t end = newline == std::string::npos ? content.size() : newline;
@@ -208,12 +201,17 @@ MetaFile read_meta(const fs::path& path) {
   if (!data_file_seen)
     throw IoError(path, "its header has no ElementDataFile",
                   "Give a MetaImage file (.mha or .mhd)");
-  const Header header(path, entries);
+  data_start = at;
+  return Header(path, std::move(entries));
+}
 
+// NDims, DimSize, ElementSpacing, Offset and TransformMatrix (or their synonyms).
+Geometry read_geometry(const Header& header) {
+  const fs::path& path = header.path();
   if (const Entry* type = header.find("ObjectType"); type && type->value != "Image")
-    throw IoError(path,
-                  fmt::format("line {}: ObjectType is {}, not Image", type->line, type->value),
-                  "Give a MetaImage image");
+    throw IoError(
+        path, fmt::format("line {}: ObjectType is {}, not Image", type->line, excerpt(type->value)),
+        "Give a MetaImage image");
   const int dimensions = header.numbers<int>("NDims", 1)[0];
   if (dimensions != 3 && dimensions != 2)
     throw IoError(path,
@@ -221,9 +219,7 @@ MetaFile read_meta(const fs::path& path) {
                               header.require("NDims").line, dimensions),
                   "Split it into 3-D files");
   const auto axes = static_cast<std::size_t>(dimensions);
-
-  MetaFile file;
-  Geometry& g = file.geometry;
+  Geometry g;
   const auto size = header.numbers<int>("DimSize", axes);
   for (std::size_t a = 0; a < axes; ++a) {
     if (size[a] <= 0)
@@ -251,14 +247,20 @@ MetaFile read_meta(const fs::path& path) {
   }
   if (const std::string problem = g.problem(); !problem.empty())
     throw IoError(path, "its geometry is unusable: " + problem, kRewrite);
+  return g;
+}
 
+// ElementType and ElementNumberOfChannels, and the bytes they promise on the geometry.
+void read_element(const Header& header, MetaFile& file) {
+  const fs::path& path = header.path();
   const Entry& type = header.require("ElementType");
   for (const ElementInfo& info : kElementTypes)
     if (type.value == info.name) file.element = info;
   if (file.element.bytes == 0)
-    throw IoError(path,
-                  fmt::format("line {}: ElementType {} is not supported", type.line, type.value),
-                  "Store the voxels as MET_UCHAR … MET_DOUBLE");
+    throw IoError(
+        path,
+        fmt::format("line {}: ElementType {} is not supported", type.line, excerpt(type.value)),
+        "Store the voxels as MET_UCHAR … MET_DOUBLE");
   if (header.find("ElementNumberOfChannels"))
     file.channels = header.numbers<int>("ElementNumberOfChannels", 1)[0];
   if (file.channels < 1 || file.channels > 4096)
@@ -268,45 +270,93 @@ MetaFile read_meta(const fs::path& path) {
                   kRewrite);
   // Checked before any multiplication can overflow; no volume is this big.
   constexpr double kMostBytes = double(std::uint64_t{1} << 42);
+  const Geometry& g = file.geometry;
   if (double(g.size.x) * g.size.y * g.size.z * file.channels * file.element.bytes > kMostBytes)
     throw IoError(path,
                   fmt::format("DimSize {}×{}×{} of {} promises more than {} bytes", g.size.x,
                               g.size.y, g.size.z, file.element.name, kMostBytes),
                   kRewrite);
-  if (!header.flag("BinaryData", true))
-    throw IoError(path, "its voxels are stored as text (BinaryData = False)",
-                  "Write it with binary data");
-  const bool big_endian =
-      header.flag(header.first_of({"BinaryDataByteOrderMSB", "ElementByteOrderMSB"}), false);
-  const bool compressed = header.flag("CompressedData", false);
+}
 
-  const std::size_t expected = g.voxel_count() * static_cast<std::size_t>(file.channels) *
-                               static_cast<std::size_t>(file.element.bytes);
+// Where the voxel bytes are: after the header of a .mha, or in the data file a .mhd names
+// (read into `external`, past its HeaderSize). `data_path` becomes the file that holds them.
+std::string_view locate_voxels(const Header& header, std::string_view content, std::size_t expected,
+                               std::string& external, fs::path& data_path) {
   const Entry& data_file = header.require("ElementDataFile");
-  std::string external;
-  std::string_view data;
-  fs::path data_path = path;
-  if (data_file.value == "LOCAL") {
-    data = std::string_view(content).substr(at);
-  } else if (data_file.value == "LIST" || data_file.value.find('%') != std::string::npos) {
-    throw IoError(path,
+  data_path = header.path();
+  if (data_file.value == "LOCAL") return content;
+  if (data_file.value == "LIST" || data_file.value.find('%') != std::string::npos)
+    throw IoError(header.path(),
                   fmt::format("line {}: ElementDataFile = {} (one file per slice) is not "
                               "supported",
-                              data_file.line, data_file.value),
+                              data_file.line, excerpt(data_file.value)),
                   "Convert it to a single .mha, e.g. with `plastimatch convert`");
-  } else {
-    data_path = path.parent_path() / data_file.value;
-    external = read_whole(data_path);
-    data = external;
-    // HeaderSize skips a foreign header in the raw file; -1 means "the voxels end the file".
-    if (header.find("HeaderSize")) {
-      const long skip = header.numbers<long>("HeaderSize", 1)[0];
-      const std::size_t start = skip >= 0 ? static_cast<std::size_t>(skip)
-                                          : (data.size() >= expected ? data.size() - expected : 0);
-      data = data.substr(std::min(start, data.size()));
-    }
+  data_path = header.path().parent_path() / data_file.value;
+  external = read_whole(data_path);
+  std::string_view data = external;
+  // HeaderSize skips a foreign header in the raw file; -1 means "the voxels end the file".
+  if (header.find("HeaderSize")) {
+    const long skip = header.numbers<long>("HeaderSize", 1)[0];
+    const std::size_t start = skip >= 0 ? static_cast<std::size_t>(skip)
+                                        : (data.size() >= expected ? data.size() - expected : 0);
+    data = data.substr(std::min(start, data.size()));
   }
-  if (compressed) {
+  return data;
+}
+
+void swap_bytes(std::vector<unsigned char>& bytes, int width) {
+  for (std::size_t at = 0; at + width <= bytes.size(); at += width)
+    std::reverse(bytes.begin() + at, bytes.begin() + at + width);
+}
+
+// Inflates in steps, so that memory follows what the stream holds, not what a header claims:
+// first room for 16 times the compressed bytes (more than CTs and fields compress), then
+// twice as much each time it fills.
+std::vector<unsigned char> inflate_all(const fs::path& path, std::string_view compressed,
+                                       std::size_t expected) {
+  require_inflatable(path, compressed.size(), expected);
+  std::vector<unsigned char> out;
+  z_stream stream{};
+  if (inflateInit2(&stream, 15 + 32) != Z_OK)  // 15 + 32: zlib or gzip wrapper, found by itself
+    throw IoError(path, "zlib could not start", "Free memory and try again");
+  stream.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(compressed.data()));
+  stream.avail_in = static_cast<uInt>(std::min<std::size_t>(compressed.size(), 1u << 30));
+  int result = Z_OK;
+  try {
+    while (result == Z_OK && stream.total_out < expected) {
+      const std::size_t done = stream.total_out;
+      const std::size_t first = std::max<std::size_t>(16 * compressed.size(), 1 << 20);
+      out.resize(std::min(expected, done == 0 ? first : 2 * done));
+      stream.next_out = out.data() + done;
+      stream.avail_out = static_cast<uInt>(std::min<std::size_t>(out.size() - done, 1u << 30));
+      result = inflate(&stream, Z_NO_FLUSH);
+      if (stream.avail_in == 0 && compressed.size() > stream.total_in)
+        stream.avail_in =
+            static_cast<uInt>(std::min<std::size_t>(compressed.size() - stream.total_in, 1u << 30));
+    }
+    if (result == Z_OK) result = inflate(&stream, Z_FINISH);  // the stream's end and checksum
+  } catch (const std::bad_alloc&) {
+    inflateEnd(&stream);
+    throw_out_of_memory(path, expected);
+  }
+  const std::size_t produced = stream.total_out;
+  inflateEnd(&stream);
+  if (result != Z_STREAM_END || produced != expected)
+    throw IoError(path,
+                  fmt::format("its compressed voxels {} ({} of {} bytes inflated)",
+                              result == Z_BUF_ERROR || result == Z_OK ? "end early" : "are corrupt",
+                              produced, expected),
+                  kRewrite);
+  return out;
+}
+
+// The voxel bytes `file` promises, inflated if compressed, in this machine's byte order.
+void read_voxels(const Header& header, std::string_view data, const fs::path& data_path,
+                 MetaFile& file) {
+  const Geometry& g = file.geometry;
+  const std::size_t expected = g.voxel_count() * static_cast<std::size_t>(file.channels) *
+                               static_cast<std::size_t>(file.element.bytes);
+  if (header.flag("CompressedData", false)) {
     if (header.find("CompressedDataSize")) {
       const auto stored = header.numbers<std::size_t>("CompressedDataSize", 1)[0];
       if (stored > data.size())
@@ -325,9 +375,34 @@ MetaFile read_meta(const fs::path& path) {
                                 data.size(), expected, g.describe(), file.element.name,
                                 file.channels, file.element.bytes),
                     kRewrite);
-    file.bytes.assign(data.begin(), data.begin() + static_cast<std::ptrdiff_t>(expected));
+    try {
+      file.bytes.assign(data.begin(), data.begin() + static_cast<std::ptrdiff_t>(expected));
+    } catch (const std::bad_alloc&) {
+      throw_out_of_memory(data_path, expected);
+    }
   }
+  const bool big_endian =
+      header.flag(header.first_of({"BinaryDataByteOrderMSB", "ElementByteOrderMSB"}), false);
   if (big_endian && file.element.bytes > 1) swap_bytes(file.bytes, file.element.bytes);
+}
+
+MetaFile read_meta(const fs::path& path) {
+  const std::string content = read_whole(path);
+  std::size_t data_start = 0;
+  const Header header = parse_header(path, content, data_start);
+  MetaFile file;
+  file.geometry = read_geometry(header);
+  read_element(header, file);
+  if (!header.flag("BinaryData", true))
+    throw IoError(path, "its voxels are stored as text (BinaryData = False)",
+                  "Write it with binary data");
+  const std::size_t expected =
+      file.geometry.voxel_count() * std::size_t(file.channels) * std::size_t(file.element.bytes);
+  std::string external;
+  fs::path data_path;
+  const std::string_view data = locate_voxels(header, std::string_view(content).substr(data_start),
+                                              expected, external, data_path);
+  read_voxels(header, data, data_path, file);
   return file;
 }
 
@@ -387,9 +462,6 @@ void write_meta(const fs::path& path, const Geometry& g, std::string_view elemen
   if (!local && !name.ends_with(".mhd"))
     throw IoError(path, "a MetaImage file name must end in .mha or .mhd", "Rename the output");
   const fs::path folder = path.parent_path();
-  if (!folder.empty() && !fs::is_directory(folder))
-    throw IoError(path, fmt::format("folder {} does not exist", folder.string()),
-                  "Create it first");
   if (const std::string problem = g.problem(); !problem.empty())
     throw IoError(path, "the volume to write has an unusable geometry: " + problem,
                   "Fix the volume's geometry before writing it");
@@ -428,22 +500,18 @@ void write_meta(const fs::path& path, const Geometry& g, std::string_view elemen
   header += fmt::format("ElementType = {}\n", element_type);
   header += fmt::format("ElementDataFile = {}\n", data_name);
 
-  const auto write_file = [](const fs::path& target, std::string_view text, const void* bytes,
-                             std::size_t size) {
-    std::ofstream out(target, std::ios::binary | std::ios::trunc);
-    out.write(text.data(), static_cast<std::streamsize>(text.size()));
-    out.write(static_cast<const char*>(bytes), static_cast<std::streamsize>(size));
-    out.close();
-    if (!out)
-      throw IoError(target, fmt::format("cannot write it ({})", std::strerror(errno)),
-                    "Check that the folder is writable and the disk is not full");
-  };
+  // A .mhd's two files are both written completely before either replaces what was there.
+  AtomicFile header_file(path);
+  header_file.write(header);
   if (local) {
-    write_file(path, header, data, data_size);
-  } else {
-    write_file(path, header, nullptr, 0);
-    write_file(folder / data_name, {}, data, data_size);
+    header_file.write(data, data_size);
+    header_file.commit();
+    return;
   }
+  AtomicFile data_file(folder / data_name);
+  data_file.write(data, data_size);
+  data_file.commit();
+  header_file.commit();
 }
 
 void require_voxel_count(const fs::path& path, const Geometry& g, std::size_t count) {
@@ -458,7 +526,7 @@ void require_voxel_count(const fs::path& path, const Geometry& g, std::size_t co
 Image read_metaimage_image(const fs::path& path) {
   const MetaFile file = read_meta(path);
   require_channels(file, 1, path);
-  Image image(file.geometry);
+  Image image = allocate_volume<float>(path, file.geometry);
   visit_values(file, [&](const auto* values) {
     for (std::size_t n = 0; n < image.voxels.size(); ++n)
       image.voxels[n] = static_cast<float>(values[n]);
@@ -487,7 +555,7 @@ Labels read_metaimage_labels(const fs::path& path) {
                               file.element.name),
                   "Convert it, e.g. `plastimatch convert --input IN --output OUT.mha "
                   "--output-type short`");
-  Labels labels(file.geometry);
+  Labels labels = allocate_volume<std::int32_t>(path, file.geometry);
   visit_values(file, [&](const auto* values) {
     for (std::size_t n = 0; n < labels.voxels.size(); ++n)
       labels.voxels[n] = static_cast<std::int32_t>(values[n]);
@@ -504,7 +572,7 @@ DisplacementField read_metaimage_field(const fs::path& path) {
                               "MET_DOUBLE",
                               file.element.name),
                   "Write the field as float");
-  DisplacementField field(file.geometry);
+  DisplacementField field = allocate_volume<glm::vec3>(path, file.geometry);
   visit_values(file, [&](const auto* values) {
     for (std::size_t n = 0; n < field.voxels.size(); ++n)
       for (int c = 0; c < 3; ++c) field.voxels[n][c] = static_cast<float>(values[3 * n + c]);

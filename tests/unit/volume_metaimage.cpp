@@ -2,12 +2,14 @@
 #include "volume/metaimage.hpp"
 
 #include <gtest/gtest.h>
+#include <zlib.h>
 
 #include <cstdint>
 #include <cstring>
 #include <limits>
 #include <vector>
 
+#include "support/limits.hpp"
 #include "support/volumes.hpp"
 
 namespace tidal::volume {
@@ -164,6 +166,114 @@ TEST_F(MetaImage, RefusesToWriteWhereItCannot) {
   EXPECT_IO_ERROR(write_metaimage_image(file("ct.nrrd"), ct), file("ct.nrrd"), ".mha or .mhd");
   EXPECT_IO_ERROR(write_metaimage_image(file("absent/ct.mha"), ct), file("absent/ct.mha"),
                   "does not exist");
+}
+
+TEST_F(MetaImage, RefusesNonFiniteGeometryNamingTheKey) {
+  const std::string voxels(24, '\0');
+  for (const auto& [line, key] : std::vector<std::pair<std::string, std::string>>{
+           {"TransformMatrix = nan 0 0 0 1 0 0 0 1\n", "TransformMatrix"},
+           {"TransformMatrix = 1 0 0 0 1 0 0 0 inf\n", "TransformMatrix"},
+           {"Offset = 0 -inf 0\n", "Offset"},
+           {"ElementSpacing = 1 1 NaN\n", "ElementSpacing"}}) {
+    write_bytes(file("nan.mha"), kHeader4x3x2 + line +
+                                     "ElementType = MET_UCHAR\nElementDataFile = LOCAL\n" + voxels);
+    EXPECT_IO_ERROR(read_metaimage_image(file("nan.mha")), file("nan.mha"), "line 6: " + key);
+    EXPECT_IO_ERROR(read_metaimage_image(file("nan.mha")), file("nan.mha"), "not a finite number");
+  }
+}
+
+TEST_F(MetaImage, QuotesAtMostAFewDozenBytesOfTheFile) {
+  const std::string long_value(100000, '7');
+  write_bytes(file("long.mha"), "NDims = 3\nDimSize = " + long_value + "\nElementType = " +
+                                    std::string(100000, 'X') + "\nElementDataFile = LOCAL\n");
+  try {
+    read_metaimage_image(file("long.mha"));
+    ADD_FAILURE() << "no error";
+  } catch (const IoError& e) {
+    EXPECT_LT(std::string(e.what()).size(), 300u) << e.what();
+    EXPECT_NE(std::string(e.what()).find("line 2: DimSize = 7777"), std::string::npos) << e.what();
+  }
+}
+
+// 16 KB of zlib data whose header claims 1000³ floats (4 GB): refused before anything of that
+// size is allocated; the child may use only 256 MB more address space than it starts with.
+TEST_F(MetaImage, RefusesCompressedVoxelsThatCannotHoldWhatTheHeaderClaims) {
+  if (!testing::kAddressSpaceCanBeLimited) GTEST_SKIP() << "AddressSanitizer: no RLIMIT_AS";
+  std::string zeros(16 * 1000 * 1000, '\0');
+  uLongf packed_size = compressBound(zeros.size());
+  std::string packed(packed_size, '\0');
+  ASSERT_EQ(compress2(reinterpret_cast<Bytef*>(packed.data()), &packed_size,
+                      reinterpret_cast<const Bytef*>(zeros.data()), zeros.size(), 9),
+            Z_OK);
+  packed.resize(packed_size);
+  ASSERT_LT(packed.size(), 20000u);
+  write_bytes(file("bomb.mha"),
+              "NDims = 3\nDimSize = 1000 1000 1000\nCompressedData = True\n"
+              "ElementType = MET_FLOAT\nElementDataFile = LOCAL\n" +
+                  packed);
+  const int exit_code = testing::in_limited_child({.more_address_space_bytes = 256 << 20}, [&] {
+    try {
+      read_metaimage_image(file("bomb.mha"));
+      return 2;
+    } catch (const IoError& e) {
+      return std::string(e.what()).find("cannot hold the 4000000000 bytes") != std::string::npos
+                 ? 0
+                 : 3;
+    } catch (const std::bad_alloc&) {
+      return 4;
+    }
+  });
+  EXPECT_EQ(exit_code, 0);
+}
+
+// Memory that runs out while a volume is read is an error naming the file and the bytes. The
+// file is 1 GiB of zeros, sparse on disk; the child may use only 64 MB more address space.
+TEST_F(MetaImage, NamesTheFileAndTheBytesWhenMemoryRunsOut) {
+  if (!testing::kAddressSpaceCanBeLimited) GTEST_SKIP() << "AddressSanitizer: no RLIMIT_AS";
+  const std::string header =
+      "NDims = 3\nDimSize = 512 512 1024\nElementType = MET_FLOAT\nElementDataFile = LOCAL\n";
+  write_bytes(file("big.mha"), header);
+  std::filesystem::resize_file(file("big.mha"), header.size() + (std::uintmax_t{1} << 30));
+  const int exit_code = testing::in_limited_child({.more_address_space_bytes = 64 << 20}, [&] {
+    try {
+      read_metaimage_image(file("big.mha"));
+      return 2;
+    } catch (const IoError& e) {
+      const std::string message = e.what();
+      return message.starts_with(path("big.mha") + ": there is not enough memory to read it (") &&
+                     message.find(" bytes asked for)") != std::string::npos
+                 ? 0
+                 : 3;
+    } catch (const std::bad_alloc&) {
+      return 4;  // an error that names no file
+    }
+  });
+  EXPECT_EQ(exit_code, 0);
+}
+
+// A write past the file size limit is an error; the file that was there stays, whole.
+TEST_F(MetaImage, AFailedWriteKeepsTheOldFile) {
+  const Image ct = testing::random_ct(testing::turned_grid({40, 40, 40}));
+  for (const char* name : {"ct.mha", "ct.mhd"}) {
+    write_metaimage_image(file(name), testing::random_ct(testing::turned_grid()), false);
+    const std::string old_header = read_bytes(file(name));
+    const std::string old_raw = read_bytes(file("ct.raw"));
+    const int exit_code = testing::in_limited_child({.file_size_bytes = 4096}, [&] {
+      try {
+        write_metaimage_image(file(name), ct, false);
+        return 2;
+      } catch (const IoError& e) {
+        return std::string(e.what()).find("File too large") != std::string::npos ? 0 : 3;
+      }
+    });
+    EXPECT_EQ(exit_code, 0) << name;
+    EXPECT_EQ(read_bytes(file(name)), old_header) << name;
+    EXPECT_EQ(read_bytes(file("ct.raw")), old_raw) << name;
+    EXPECT_TRUE(testing::same_bits(read_metaimage_image(file(name)),
+                                   testing::random_ct(testing::turned_grid())))
+        << name;
+  }
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(folder_), {}), 3);
 }
 
 }  // namespace
