@@ -16,6 +16,8 @@
 #include <string>
 #include <vector>
 
+#include "volume/reading.hpp"
+
 namespace tidal::volume {
 namespace {
 
@@ -160,12 +162,20 @@ void require_one_series(const std::vector<Slice>& slices, const fs::path& folder
     if (count++ == 0) first = &slice;
   }
   if (series.size() == 1) return;
+  // At most 10 series, each with at most 64 bytes of its texts: a message, not a dump.
   std::string list;
-  for (const auto& [uid, entry] : series)
-    list += fmt::format("\n  {} ({} slices, {}{}{})", uid.empty() ? "(no SeriesInstanceUID)" : uid,
-                        entry.first, entry.second->modality,
+  std::size_t listed = 0;
+  for (const auto& [uid, entry] : series) {
+    if (++listed > 10) {
+      list += fmt::format("\n  … and {} more", series.size() - 10);
+      break;
+    }
+    list += fmt::format("\n  {} ({} slices, {}{}{})",
+                        uid.empty() ? "(no SeriesInstanceUID)" : excerpt(uid, 64), entry.first,
+                        excerpt(entry.second->modality, 16),
                         entry.second->series_description.empty() ? "" : ", ",
-                        entry.second->series_description);
+                        excerpt(entry.second->series_description, 64));
+  }
   throw IoError(folder, fmt::format("it holds {} series", series.size()),
                 "Put each series in a folder of its own and import the CT's folder:" + list);
 }
@@ -177,7 +187,7 @@ void require_same_frames(const std::vector<Slice>& slices, const fs::path& folde
     if (slice.modality != "CT")
       throw IoError(folder,
                     fmt::format("slice {} has modality {}, not CT", name(slice),
-                                slice.modality.empty() ? "(none)" : slice.modality),
+                                slice.modality.empty() ? "(none)" : excerpt(slice.modality, 16)),
                     "Tidal imports CT series only (values in HU): give the folder of a CT");
     if (slice.columns != first.columns || slice.rows != first.rows)
       throw IoError(folder,
@@ -293,7 +303,7 @@ DicomSeries read_dicom_series(const fs::path& folder,
     throw IoError(folder, "its slices give an unusable geometry: " + problem,
                   "Check ImageOrientationPatient and PixelSpacing of the series");
 
-  result.ct = Image(g);
+  result.ct = allocate_volume<float>(folder, g);
   const std::size_t per_slice = static_cast<std::size_t>(first.columns) * first.rows;
   for (std::size_t k = 0; k < slices.size(); ++k)
     std::copy(slices[k].hu.begin(), slices[k].hu.end(),

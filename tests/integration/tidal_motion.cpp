@@ -150,6 +150,16 @@ void write_file(const fs::path& path, const std::string& bytes) {
   std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
 }
 
+// What is in a folder besides `expected` (temporaries left behind, say).
+std::vector<std::string> strays(const fs::path& folder, const std::vector<std::string>& expected) {
+  std::vector<std::string> found;
+  for (const auto& entry : fs::directory_iterator(folder)) {
+    const std::string name = entry.path().filename().string();
+    if (std::find(expected.begin(), expected.end(), name) == expected.end()) found.push_back(name);
+  }
+  return found;
+}
+
 // A package damaged on disk, as 10 of 60 two-byte flips crashed OpenVDB (e.g. at byte 5000):
 // every command that reads it says so in one line and exits 1.
 TEST_F(TidalMotionTool, ADamagedPackageIsAOneLineErrorForEveryCommand) {
@@ -172,6 +182,45 @@ TEST_F(TidalMotionTool, ADamagedPackageIsAOneLineErrorForEveryCommand) {
     EXPECT_EQ(std::count(result.output.begin(), result.output.end(), '\n'), 1) << result.output;
   }
   EXPECT_FALSE(fs::exists(path("warped.nii.gz")));
+}
+
+// `ulimit -f` (or a full disk): the write fails, the command says so and exits 1, and the
+// package that was there stays as it was.
+TEST_F(TidalMotionTool, AFailedWriteKeepsTheOldPackageAndExits1) {
+  const std::vector<std::string> fields = write_patient_inputs(breathing_states());
+  ASSERT_EQ(fit(fields).exit_code, 0);
+  const std::string good = read_file(path("patient.vdb"));
+  ASSERT_GT(good.size(), 4000u);
+  std::vector<std::string> args = {TIDAL_EXE, "model", "fit", "--fields"};
+  args.insert(args.end(), fields.begin(), fields.end());
+  for (const char* arg : {"--surrogate", "surrogate.csv", "--reference", "ct.nii.gz", "--labels",
+                          "labels.nii.gz", "--out", "patient.vdb"})
+    args.push_back(contains(arg, "--") ? arg : path(arg));
+  const Result limited = testing::run_limited(args, {.file_size_bytes = 4000});
+  EXPECT_EQ(limited.exit_code, 1) << limited.output;
+  EXPECT_TRUE(contains(limited.output, "tidal: " + path("patient.vdb") + ": cannot write it"))
+      << limited.output;
+  EXPECT_FALSE(contains(limited.output, "model fitted")) << limited.output;
+  EXPECT_EQ(read_file(path("patient.vdb")), good);
+  const std::vector<std::string> inputs_and_outputs = {
+      "ct.nii.gz", "labels.nii.gz", "surrogate.csv", "patient.vdb", "patient.png"};
+  std::vector<std::string> expected = inputs_and_outputs;
+  for (const std::string& field : fields) expected.push_back(fs::path(field).filename().string());
+  EXPECT_EQ(strays(folder_, expected), std::vector<std::string>{});
+}
+
+TEST_F(TidalMotionTool, AFailedWarpKeepsTheOldOutputAndExits1) {
+  ASSERT_EQ(fit(write_patient_inputs(breathing_states())).exit_code, 0);
+  for (const char* name : {"warped.nii", "warped.nii.gz", "warped.mha"}) {
+    write_file(path(name), "the old file");
+    const Result limited = testing::run_limited(
+        {TIDAL_EXE, "warp", "--model", path("patient.vdb"), "--volume", "300", "--out", path(name)},
+        {.file_size_bytes = 1000});
+    EXPECT_EQ(limited.exit_code, 1) << limited.output;
+    EXPECT_TRUE(contains(limited.output, "tidal: " + path(name) + ": cannot write it"))
+        << limited.output;
+    EXPECT_EQ(read_file(path(name)), "the old file") << name;
+  }
 }
 
 // OpenVDB made a temporary copy of a package in $TMPDIR to read it, warned on stdout when that

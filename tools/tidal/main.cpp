@@ -38,6 +38,9 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "tidal 0.1.0");
   add_registered_verbs(app);
 
+  // A write past `ulimit -f` then fails with EFBIG, which the writer reports (and cleans up
+  // after), instead of killing the command half way.
+  std::signal(SIGXFSZ, SIG_IGN);
   std::signal(SIGINT, [](int) { interrupted = true; });
   std::signal(SIGTERM, [](int) { interrupted = true; });
   try {

@@ -3,7 +3,6 @@
 // eval live in model_build.cpp, model_transfer.cpp and model_eval.cpp.
 #include <fmt/format.h>
 #include <algorithm>
-#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "cli.hpp"
@@ -11,6 +10,7 @@
 #include "motion/regression_model.hpp"
 #include "motion/surrogate_table.hpp"
 #include "motion_cli.hpp"
+#include "volume/atomic_file.hpp"
 #include "volume/io.hpp"
 #include "volume/patient.hpp"
 #include "volume/picture.hpp"
@@ -55,10 +55,7 @@ std::filesystem::path report_beside(const std::filesystem::path& package) {
 }
 
 void write_report(const std::filesystem::path& path, const nlohmann::ordered_json& report) {
-  std::ofstream out(path);
-  out << report.dump(2) << "\n";
-  if (!out.flush())
-    throw Failure(fmt::format("cannot write {}; check the folder is writable", path.string()));
+  volume::write_file_atomically(path, report.dump(2) + "\n");
 }
 
 nlohmann::ordered_json error_json(const motion::ErrorStats& stats) {

@@ -1,7 +1,6 @@
 // tidal phantom --out DIR: a breathing 4D CT patient and a breath-hold 3D CT patient, both
 // with their true motion, as ground truth for registration and the motion model (docs/phantom.md).
 #include <fmt/format.h>
-#include <fmt/os.h>
 
 #include <atomic>
 #include <chrono>
@@ -15,6 +14,7 @@
 
 #include "cli.hpp"
 #include "motion/phantom.hpp"
+#include "volume/atomic_file.hpp"
 #include "volume/io.hpp"
 #include "volume/picture.hpp"
 
@@ -98,26 +98,25 @@ void write_labels_json(const fs::path& path) {
   nlohmann::ordered_json names;
   for (const auto& [tissue, name] : motion::tissue_names())
     names[std::to_string(static_cast<int>(tissue))] = std::string(name);
-  auto file = fmt::output_file(path.string());
-  file.print("{}\n", names.dump(2));
+  volume::write_file_atomically(path, names.dump(2) + "\n");
 }
 
 void write_surrogate_csv(const fs::path& path, const motion::Acquisition& acquisition) {
-  auto file = fmt::output_file(path.string());
-  file.print("phase,time_s,volume_ml,flow_ml_s,reference\n");
+  std::string text = "phase,time_s,volume_ml,flow_ml_s,reference\n";
   for (const auto& p : acquisition.phases)
-    file.print("{},{:.4f},{:.3f},{:.3f},{}\n", p.phase, p.time_s, p.state.volume_ml,
-               p.state.flow_ml_s, p.phase == acquisition.reference ? 1 : 0);
+    text += fmt::format("{},{:.4f},{:.3f},{:.3f},{}\n", p.phase, p.time_s, p.state.volume_ml,
+                        p.state.flow_ml_s, p.phase == acquisition.reference ? 1 : 0);
+  volume::write_file_atomically(path, text);
 }
 
 // The whole spirometer trace at 25 Hz: what a simulated spirometer replays.
 void write_spirometry_csv(const fs::path& path, const motion::SpirometrySignal& signal) {
-  auto file = fmt::output_file(path.string());
-  file.print("time_s,volume_ml,flow_ml_s\n");
+  std::string text = "time_s,volume_ml,flow_ml_s\n";
   for (int n = 0; n <= 60 * 25; ++n) {
     const double t = n / 25.0;
-    file.print("{:.2f},{:.3f},{:.3f}\n", t, signal.volume_ml(t), signal.flow_ml_s(t));
+    text += fmt::format("{:.2f},{:.3f},{:.3f}\n", t, signal.volume_ml(t), signal.flow_ml_s(t));
   }
+  volume::write_file_atomically(path, text);
 }
 
 // The phase of deepest exhalation: the largest motion, the one the pictures show.
@@ -342,9 +341,6 @@ void phantom(const Options& options) {
                       breathing_picture(b.phantom, b.signal, b.acquisition));
   } catch (const volume::IoError& e) {
     throw Failure(e.what());
-  } catch (const std::system_error& e) {  // fmt::output_file
-    throw Failure(fmt::format("cannot write in {}: {}. Check the folder and free space.",
-                              out.string(), e.what()));
   } catch (const std::runtime_error& e) {  // write_png
     throw Failure(e.what());
   }

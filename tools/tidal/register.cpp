@@ -6,7 +6,6 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <vector>
 
@@ -15,6 +14,7 @@
 #include "motion/field_algebra.hpp"
 #include "motion_cli.hpp"
 #include "registration/registration.hpp"
+#include "volume/atomic_file.hpp"
 #include "volume/io.hpp"
 #include "volume/picture.hpp"
 
@@ -137,10 +137,7 @@ void register_files(const RegisterArguments& args) {
                                           {"folded_voxels", jacobian.folded_voxels},
                                           {"folded_fraction", jacobian.folded_fraction}}},
                                         {"seconds", seconds}};
-    std::ofstream(report_path) << report.dump(2) << "\n";
-    if (!fs::exists(report_path))
-      throw Failure(
-          fmt::format("cannot write {}; check the folder is writable", report_path.string()));
+    volume::write_file_atomically(report_path, report.dump(2) + "\n");
 
     // Left to right: |F - M| before, |F - M∘φ| after (same grey scale), the Jacobian (0..2).
     const Image before = absolute_difference(
