@@ -321,12 +321,12 @@ std::vector<unsigned char> inflate_all(const fs::path& path, std::string_view co
     throw IoError(path, "zlib could not start", "Free memory and try again");
   stream.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(compressed.data()));
   stream.avail_in = static_cast<uInt>(std::min<std::size_t>(compressed.size(), 1u << 30));
+  const std::size_t first = std::max<std::size_t>(16 * compressed.size(), 1 << 20);
   int result = Z_OK;
   try {
     while (result == Z_OK && stream.total_out < expected) {
       const std::size_t done = stream.total_out;
-      const std::size_t first = std::max<std::size_t>(16 * compressed.size(), 1 << 20);
-      out.resize(std::min(expected, done == 0 ? first : 2 * done));
+      if (done == out.size()) out.resize(std::min(expected, done == 0 ? first : 2 * done));
       stream.next_out = out.data() + done;
       stream.avail_out = static_cast<uInt>(std::min<std::size_t>(out.size() - done, 1u << 30));
       result = inflate(&stream, Z_NO_FLUSH);

@@ -97,13 +97,16 @@ void require_room(const fs::path& path, bool uncompressed, std::uint64_t vox_off
                   kRewrite);
 }
 
-// zlib found the compressed data damaged (or its CRC-32 wrong): say so, not "too short".
+// zlib found the compressed data cut or damaged (its CRC-32 wrong, say): say which, not
+// "0 bytes".
 [[noreturn]] void throw_damaged_gzip(const fs::path& path, gzFile_s* file) {
   int error = Z_OK;
   const char* message = gzerror(file, &error);
   if (error == Z_ERRNO)
     throw IoError(path, fmt::format("cannot read it ({})", std::strerror(errno)),
                   "Check the file's permissions and the disk");
+  if (error == Z_BUF_ERROR)  // "unexpected end of file"
+    throw IoError(path, "its gzip stream ends early: the file is cut short", kRewrite);
   throw IoError(path,
                 fmt::format("it is not a valid gzip file (zlib: {}): it is damaged",
                             excerpt(message ? message : "unknown error")),
@@ -209,10 +212,13 @@ NiftiPtr load(const fs::path& path) {
     if (got == 0) break;
     done += static_cast<std::size_t>(got);
   }
-  // gzip's CRC-32 is checked only at the stream's end: read to it.
+  // gzip's CRC-32 is checked only at the stream's end: read to it. A stream cut before it
+  // ends with 0 bytes read and zlib's "unexpected end of file" set.
   for (char rest[4096]; done == bytes && !gzdirect(file.get());) {
     const int got = gzread(file.get(), rest, sizeof rest);
-    if (got < 0) throw_damaged_gzip(path, file.get());
+    int error = Z_OK;
+    gzerror(file.get(), &error);
+    if (got < 0 || error != Z_OK) throw_damaged_gzip(path, file.get());
     if (got == 0) break;
   }
   if (done < bytes)

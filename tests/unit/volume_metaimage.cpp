@@ -195,6 +195,16 @@ TEST_F(MetaImage, QuotesAtMostAFewDozenBytesOfTheFile) {
   }
 }
 
+// 8 MB of labels, nearly all 0, compress to a few KB: inflated in growing steps, whole.
+TEST_F(MetaImage, ReadsAHighlyCompressedVolumeWhole) {
+  Labels labels(testing::turned_grid({200, 200, 100}));
+  labels.voxels[12345] = 3;
+  labels.voxels.back() = 7;  // the last step's last voxel
+  write_metaimage_labels(file("labels.mha"), labels);
+  ASSERT_LT(std::filesystem::file_size(file("labels.mha")), 100000u);
+  EXPECT_TRUE(testing::same_bits(read_metaimage_labels(file("labels.mha")), labels));
+}
+
 // 16 KB of zlib data whose header claims 1000³ floats (4 GB): refused before anything of that
 // size is allocated; the child may use only 256 MB more address space than it starts with.
 TEST_F(MetaImage, RefusesCompressedVoxelsThatCannotHoldWhatTheHeaderClaims) {

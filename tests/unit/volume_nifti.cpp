@@ -323,6 +323,16 @@ TEST_F(Nifti, SaysADamagedGzipFileIsDamaged) {
   }
 }
 
+// Cut just before gzip's 8-byte trailer, every voxel still inflates; only the CRC-32 at the
+// end tells that the file is not whole, so it is read to its end.
+TEST_F(Nifti, RefusesAGzipFileCutBeforeItsChecksum) {
+  write_nifti_image(file("whole.nii.gz"), testing::random_ct(testing::turned_grid()));
+  const std::string whole = read_bytes(file("whole.nii.gz"));
+  write_bytes(file("cut.nii.gz"), whole.substr(0, whole.size() - 8));
+  EXPECT_IO_ERROR(read_nifti_image(file("cut.nii.gz")), file("cut.nii.gz"),
+                  "its gzip stream ends early: the file is cut short");
+}
+
 // A few KB of gzip whose header claims 1000³ int16 (2 GB): refused before the voxels are
 // allocated; the child may use only 256 MB more address space than it starts with.
 TEST_F(Nifti, RefusesACompressedFileThatCannotHoldWhatTheHeaderClaims) {
