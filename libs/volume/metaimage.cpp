@@ -4,12 +4,10 @@
 #include <zlib.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
-#include <fstream>
 #include <limits>
 #include <map>
 #include <string>
@@ -67,29 +65,9 @@ struct MetaFile {
   Geometry geometry;
   ElementInfo element{};
   int channels = 1;
-  std::vector<unsigned char> bytes;
+  Bytes bytes;
+  std::size_t size = 0;  // voxel count × channels × element bytes
 };
-
-std::string read_whole(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in)
-    throw IoError(path, fmt::format("cannot open it ({})", std::strerror(errno)),
-                  "Check the path and the file's permissions");
-  std::error_code error;
-  const std::uintmax_t size = fs::file_size(path, error);
-  if (error)  // a folder or a device: nothing a volume can be read from
-    throw IoError(path, fmt::format("cannot read it ({})", error.message()),
-                  "Give a regular MetaImage file");
-  std::string content;
-  try {
-    content.resize(size);
-  } catch (const std::bad_alloc&) {
-    throw_out_of_memory(path, size);
-  }
-  in.read(content.data(), static_cast<std::streamsize>(content.size()));
-  content.resize(static_cast<std::size_t>(in.gcount()));
-  return content;
-}
 
 std::string_view trim(std::string_view text) {
   const auto first = text.find_first_not_of(" \t\r");
@@ -292,7 +270,7 @@ std::string_view locate_voxels(const Header& header, std::string_view content, s
                               data_file.line, excerpt(data_file.value)),
                   "Convert it to a single .mha, e.g. with `plastimatch convert`");
   data_path = header.path().parent_path() / data_file.value;
-  external = read_whole(data_path);
+  external = read_file(data_path);
   std::string_view data = external;
   // HeaderSize skips a foreign header in the raw file; -1 means "the voxels end the file".
   if (header.find("HeaderSize")) {
@@ -304,50 +282,9 @@ std::string_view locate_voxels(const Header& header, std::string_view content, s
   return data;
 }
 
-void swap_bytes(std::vector<unsigned char>& bytes, int width) {
-  for (std::size_t at = 0; at + width <= bytes.size(); at += width)
-    std::reverse(bytes.begin() + at, bytes.begin() + at + width);
-}
-
-// Inflates in steps, so that memory follows what the stream holds, not what a header claims:
-// first room for 16 times the compressed bytes (more than CTs and fields compress), then
-// twice as much each time it fills.
-std::vector<unsigned char> inflate_all(const fs::path& path, std::string_view compressed,
-                                       std::size_t expected) {
-  require_inflatable(path, compressed.size(), expected);
-  std::vector<unsigned char> out;
-  z_stream stream{};
-  if (inflateInit2(&stream, 15 + 32) != Z_OK)  // 15 + 32: zlib or gzip wrapper, found by itself
-    throw IoError(path, "zlib could not start", "Free memory and try again");
-  stream.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(compressed.data()));
-  stream.avail_in = static_cast<uInt>(std::min<std::size_t>(compressed.size(), 1u << 30));
-  const std::size_t first = std::max<std::size_t>(16 * compressed.size(), 1 << 20);
-  int result = Z_OK;
-  try {
-    while (result == Z_OK && stream.total_out < expected) {
-      const std::size_t done = stream.total_out;
-      if (done == out.size()) out.resize(std::min(expected, done == 0 ? first : 2 * done));
-      stream.next_out = out.data() + done;
-      stream.avail_out = static_cast<uInt>(std::min<std::size_t>(out.size() - done, 1u << 30));
-      result = inflate(&stream, Z_NO_FLUSH);
-      if (stream.avail_in == 0 && compressed.size() > stream.total_in)
-        stream.avail_in =
-            static_cast<uInt>(std::min<std::size_t>(compressed.size() - stream.total_in, 1u << 30));
-    }
-    if (result == Z_OK) result = inflate(&stream, Z_FINISH);  // the stream's end and checksum
-  } catch (const std::bad_alloc&) {
-    inflateEnd(&stream);
-    throw_out_of_memory(path, expected);
-  }
-  const std::size_t produced = stream.total_out;
-  inflateEnd(&stream);
-  if (result != Z_STREAM_END || produced != expected)
-    throw IoError(path,
-                  fmt::format("its compressed voxels {} ({} of {} bytes inflated)",
-                              result == Z_BUF_ERROR || result == Z_OK ? "end early" : "are corrupt",
-                              produced, expected),
-                  kRewrite);
-  return out;
+void swap_bytes(unsigned char* bytes, std::size_t size, int width) {
+  for (std::size_t at = 0; at + width <= size; at += width)
+    std::reverse(bytes + at, bytes + at + width);
 }
 
 // The voxel bytes `file` promises, inflated if compressed, in this machine's byte order.
@@ -366,7 +303,9 @@ void read_voxels(const Header& header, std::string_view data, const fs::path& da
                       kRewrite);
       data = data.substr(0, stored);
     }
-    file.bytes = inflate_all(data_path, data, expected);
+    require_inflatable(data_path, data.size(), expected);
+    file.bytes = allocate_bytes(data_path, expected);
+    inflate_exactly(data_path, data, 0, file.bytes.get(), expected);
   } else {
     if (data.size() < expected)
       throw IoError(data_path,
@@ -375,19 +314,18 @@ void read_voxels(const Header& header, std::string_view data, const fs::path& da
                                 data.size(), expected, g.describe(), file.element.name,
                                 file.channels, file.element.bytes),
                     kRewrite);
-    try {
-      file.bytes.assign(data.begin(), data.begin() + static_cast<std::ptrdiff_t>(expected));
-    } catch (const std::bad_alloc&) {
-      throw_out_of_memory(data_path, expected);
-    }
+    file.bytes = allocate_bytes(data_path, expected);
+    std::memcpy(file.bytes.get(), data.data(), expected);
   }
+  file.size = expected;
   const bool big_endian =
       header.flag(header.first_of({"BinaryDataByteOrderMSB", "ElementByteOrderMSB"}), false);
-  if (big_endian && file.element.bytes > 1) swap_bytes(file.bytes, file.element.bytes);
+  if (big_endian && file.element.bytes > 1)
+    swap_bytes(file.bytes.get(), file.size, file.element.bytes);
 }
 
 MetaFile read_meta(const fs::path& path) {
-  const std::string content = read_whole(path);
+  const std::string content = read_file(path);
   std::size_t data_start = 0;
   const Header header = parse_header(path, content, data_start);
   MetaFile file;
@@ -408,7 +346,7 @@ MetaFile read_meta(const fs::path& path) {
 
 template <typename Visit>
 void visit_values(const MetaFile& file, Visit&& visit) {
-  const unsigned char* bytes = file.bytes.data();
+  const unsigned char* bytes = file.bytes.get();
   switch (file.element.type) {
     case ElementType::UChar:
       return visit(reinterpret_cast<const std::uint8_t*>(bytes));

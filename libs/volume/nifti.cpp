@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <fstream>
 #include <limits>
 #include <memory>
 #include <mutex>
@@ -97,25 +98,22 @@ void require_room(const fs::path& path, bool uncompressed, std::uint64_t vox_off
                   kRewrite);
 }
 
-// zlib found the compressed data cut or damaged (its CRC-32 wrong, say): say which, not
-// "0 bytes".
+// zlib found the compressed header damaged: say so, not "0 bytes".
 [[noreturn]] void throw_damaged_gzip(const fs::path& path, gzFile_s* file) {
   int error = Z_OK;
-  const char* message = gzerror(file, &error);
+  std::string message = gzerror(file, &error);
   if (error == Z_ERRNO)
     throw IoError(path, fmt::format("cannot read it ({})", std::strerror(errno)),
                   "Check the file's permissions and the disk");
-  if (error == Z_BUF_ERROR)  // "unexpected end of file"
-    throw IoError(path, "its gzip stream ends early: the file is cut short", kRewrite);
-  throw IoError(path,
-                fmt::format("it is not a valid gzip file (zlib: {}): it is damaged",
-                            excerpt(message ? message : "unknown error")),
+  if (message.starts_with(path.string() + ": "))  // gzerror names the file too
+    message.erase(0, path.string().size() + 2);
+  throw IoError(path, fmt::format("its compressed data are damaged (zlib: {})", excerpt(message)),
                 kRewrite);
 }
 
 // Checks the header before libnifti reads the file, so that a bad file gets an error that
-// names the exact field at fault instead of a null pointer.
-void check_header(const fs::path& path) {
+// names the exact field at fault instead of a null pointer. True if the file is compressed.
+bool check_header(const fs::path& path) {
   std::unique_ptr<gzFile_s, GzClose> file(gzopen(path.c_str(), "rb"));
   if (!file)
     throw IoError(path, fmt::format("cannot open it ({})", std::strerror(errno)),
@@ -184,6 +182,7 @@ void check_header(const fs::path& path) {
                               vox_offset, kFirstVoxelByte),
                   kRewrite);
   require_room(path, direct, static_cast<std::uint64_t>(vox_offset), values, value_bytes);
+  return !direct;
 }
 
 // Along axis 1..7; dimensions beyond dim[0] count as 1, whatever the header holds there.
@@ -195,37 +194,27 @@ std::int64_t extent(const nifti_image& image, int axis) {
 // replaces NaN and infinite floats by zero, which would hide exactly what must be reported.
 NiftiPtr load(const fs::path& path) {
   quiet_libnifti();
-  check_header(path);
+  const bool compressed = check_header(path);
   NiftiPtr image(nifti_image_read(path.c_str(), 0));
   if (!image) throw IoError(path, "libnifti could not read its header", kRewrite);
   const std::size_t bytes = static_cast<std::size_t>(image->nvox) * image->nbyper;
   image->data = std::malloc(std::max<std::size_t>(bytes, 1));  // nifti_image_free frees it
   if (!image->data) throw_out_of_memory(path, bytes);
-  std::unique_ptr<gzFile_s, GzClose> file(gzopen(path.c_str(), "rb"));
-  if (!file || gzseek(file.get(), static_cast<z_off_t>(image->iname_offset), SEEK_SET) < 0)
-    throw IoError(path, "cannot reach its voxels", kRewrite);
-  std::size_t done = 0;
-  while (done < bytes) {
-    const unsigned chunk = static_cast<unsigned>(std::min<std::size_t>(bytes - done, 1u << 30));
-    const int got = gzread(file.get(), static_cast<char*>(image->data) + done, chunk);
-    if (got < 0) throw_damaged_gzip(path, file.get());
-    if (got == 0) break;
-    done += static_cast<std::size_t>(got);
+  auto* voxels = static_cast<unsigned char*>(image->data);
+  const auto offset = static_cast<std::uint64_t>(image->iname_offset);
+  if (compressed) {
+    // Inflated here, not by gzread: gzread takes a file cut inside gzip's trailer for whole.
+    inflate_exactly(path, read_file(path), offset, voxels, bytes);
+  } else {
+    std::ifstream in(path, std::ios::binary);
+    in.seekg(static_cast<std::streamoff>(offset));
+    in.read(reinterpret_cast<char*>(voxels), static_cast<std::streamsize>(bytes));
+    if (static_cast<std::size_t>(in.gcount()) != bytes)
+      throw IoError(path,
+                    fmt::format("its voxels end after {} of {} bytes (from byte {})", in.gcount(),
+                                bytes, offset),
+                    kRewrite);
   }
-  // gzip's CRC-32 is checked only at the stream's end: read to it. A stream cut before it
-  // ends with 0 bytes read and zlib's "unexpected end of file" set.
-  for (char rest[4096]; done == bytes && !gzdirect(file.get());) {
-    const int got = gzread(file.get(), rest, sizeof rest);
-    int error = Z_OK;
-    gzerror(file.get(), &error);
-    if (got < 0 || error != Z_OK) throw_damaged_gzip(path, file.get());
-    if (got == 0) break;
-  }
-  if (done < bytes)
-    throw IoError(path,
-                  fmt::format("its voxels end after {} of {} bytes (from byte {})", done, bytes,
-                              image->iname_offset),
-                  kRewrite);
   if (image->byteorder != nifti_short_order() && image->swapsize > 1)
     nifti_swap_Nbytes(image->nvox, image->swapsize, image->data);
   return image;

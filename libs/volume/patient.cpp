@@ -10,10 +10,8 @@
 
 #include <algorithm>
 #include <bit>
-#include <cerrno>
 #include <cstring>
 #include <exception>
-#include <fstream>
 #include <mutex>
 #include <sstream>
 #include <string>
@@ -223,22 +221,8 @@ class PackageOut : public std::streambuf {
 
 // The whole file, its trailer checked; what remains are the OpenVDB bytes Tidal wrote.
 std::string verified_package_bytes(const fs::path& path) {
-  std::error_code error;
-  const std::uintmax_t size = fs::file_size(path, error);
-  if (error)
-    throw IoError(path, fmt::format("cannot read it ({})", error.message()),
-                  "Check the path, or write the package with `tidal model fit`");
-  std::string bytes;
-  try {
-    bytes.resize(size);
-  } catch (const std::bad_alloc&) {
-    throw_out_of_memory(path, size);
-  }
-  std::ifstream in(path, std::ios::binary);
-  in.read(bytes.data(), static_cast<std::streamsize>(size));
-  if (!in || std::size_t(in.gcount()) != size)
-    throw IoError(path, fmt::format("cannot read its {} bytes ({})", size, std::strerror(errno)),
-                  "Check the file's permissions and the disk");
+  std::string bytes = read_file(path);
+  const std::size_t size = bytes.size();
 
   Trailer trailer{};
   if (size >= kTrailerBytes)

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <new>
 #include <string>
 #include <string_view>
@@ -31,6 +32,14 @@ Volume<T> allocate_volume(const std::filesystem::path& path, const Geometry& g) 
   }
 }
 
+// The whole file; IoError if it cannot be opened, is not a regular file, or does not fit in
+// memory (its size bounds what is allocated).
+std::string read_file(const std::filesystem::path& path);
+
+// Bytes left uninitialised until written: memory is touched only as far as a stream fills it.
+using Bytes = std::unique_ptr<unsigned char[]>;
+Bytes allocate_bytes(const std::filesystem::path& path, std::size_t size);
+
 // Deflate (zlib and gzip) expands one byte to at most 1032 (RFC 1951: 258-byte matches coded
 // in as little as 2 bits).
 inline constexpr std::uint64_t kMostInflatedPerByte = 1032;
@@ -39,5 +48,12 @@ inline constexpr std::uint64_t kMostInflatedPerByte = 1032;
 // hold the `needed_bytes` a header promises.
 void require_inflatable(const std::filesystem::path& path, std::uint64_t compressed_bytes,
                         std::uint64_t needed_bytes);
+
+// Inflates the zlib or gzip stream `compressed` (the wrapper is found by itself): drops its
+// first `skip` bytes, puts the next `size` into `out`, and requires the stream to end there
+// with its checksum right. Throws IoError saying whether it ends early, is damaged, or holds
+// more. (zlib's gzread takes a gzip file cut inside its 8-byte trailer for a whole one.)
+void inflate_exactly(const std::filesystem::path& path, std::string_view compressed,
+                     std::uint64_t skip, unsigned char* out, std::size_t size);
 
 }  // namespace tidal::volume

@@ -105,7 +105,8 @@ TEST_F(MetaImage, RefusesCorruptCompressedVoxels) {
                                    "CompressedData = True\nElementType = MET_FLOAT\n"
                                    "ElementDataFile = LOCAL\n" +
                                    bytes);
-  EXPECT_IO_ERROR(read_metaimage_image(file("bad.mha")), file("bad.mha"), "are corrupt");
+  EXPECT_IO_ERROR(read_metaimage_image(file("bad.mha")), file("bad.mha"),
+                  "its compressed data are damaged (zlib: ");
 }
 
 TEST_F(MetaImage, NamesTheLineOfABadHeader) {
@@ -192,6 +193,26 @@ TEST_F(MetaImage, QuotesAtMostAFewDozenBytesOfTheFile) {
   } catch (const IoError& e) {
     EXPECT_LT(std::string(e.what()).size(), 300u) << e.what();
     EXPECT_NE(std::string(e.what()).find("line 2: DimSize = 7777"), std::string::npos) << e.what();
+  }
+}
+
+// Compressed data must end exactly after the voxels the header promises.
+TEST_F(MetaImage, RefusesCompressedVoxelsThatHoldMoreOrLess) {
+  for (const auto& [bytes, words] : std::vector<std::pair<std::size_t, std::string>>{
+           {30, "its compressed data hold more than the 24 bytes"},
+           {20, "its compressed data end early (20 of 24 bytes inflated)"}}) {
+    const std::string raw(bytes, '\x07');
+    uLongf packed_size = compressBound(raw.size());
+    std::string packed(packed_size, '\0');
+    ASSERT_EQ(compress2(reinterpret_cast<Bytef*>(packed.data()), &packed_size,
+                        reinterpret_cast<const Bytef*>(raw.data()), raw.size(), 6),
+              Z_OK);
+    packed.resize(packed_size);
+    write_bytes(file("packed.mha"), kHeader4x3x2 +
+                                        "CompressedData = True\nElementType = MET_UCHAR\n"
+                                        "ElementDataFile = LOCAL\n" +
+                                        packed);
+    EXPECT_IO_ERROR(read_metaimage_image(file("packed.mha")), file("packed.mha"), words);
   }
 }
 

@@ -272,7 +272,8 @@ TEST_F(Nifti, RefusesTruncatedFiles) {
   write_nifti_image(file("whole.nii.gz"), ct);
   const std::string packed = read_bytes(file("whole.nii.gz"));
   write_bytes(file("cut.nii.gz"), packed.substr(0, packed.size() / 2));
-  EXPECT_IO_ERROR(read_nifti_image(file("cut.nii.gz")), file("cut.nii.gz"), "its voxels end after");
+  EXPECT_IO_ERROR(read_nifti_image(file("cut.nii.gz")), file("cut.nii.gz"),
+                  "its compressed data end early");
 }
 
 TEST_F(Nifti, NamesTheFirstNanVoxel) {
@@ -319,7 +320,7 @@ TEST_F(Nifti, SaysADamagedGzipFileIsDamaged) {
     bytes[at] ^= 0x10;
     write_bytes(file("flipped.nii.gz"), bytes);
     EXPECT_IO_ERROR(read_nifti_image(file("flipped.nii.gz")), file("flipped.nii.gz"),
-                    "it is not a valid gzip file (zlib: ");
+                    "its compressed data are damaged (zlib: ");
   }
 }
 
@@ -330,7 +331,7 @@ TEST_F(Nifti, RefusesAGzipFileCutBeforeItsChecksum) {
   const std::string whole = read_bytes(file("whole.nii.gz"));
   write_bytes(file("cut.nii.gz"), whole.substr(0, whole.size() - 8));
   EXPECT_IO_ERROR(read_nifti_image(file("cut.nii.gz")), file("cut.nii.gz"),
-                  "its gzip stream ends early: the file is cut short");
+                  "its compressed data end before their checksum: the file is cut short");
 }
 
 // A few KB of gzip whose header claims 1000³ int16 (2 GB): refused before the voxels are
