@@ -43,12 +43,19 @@ void sync_folder(const fs::path& folder) {
 
 }  // namespace
 
-AtomicFile::AtomicFile(fs::path path) : path_(std::move(path)) {
-  const fs::path folder = path_.parent_path();
+AtomicFile::AtomicFile(fs::path path) : path_(std::move(path)), target_(path_) {
+  std::error_code error;
+  // A link is followed, so that the file it points to is replaced, not the link.
+  if (fs::is_symlink(path_, error)) target_ = fs::weakly_canonical(path_, error);
+  const fs::file_status status = fs::status(target_, error);
+  if (fs::exists(status) && !fs::is_regular_file(status))  // a folder, /dev/null, a FIFO
+    throw IoError(path_, "it exists and is not a regular file, so it cannot be replaced",
+                  "Give the name of a file");
+  const fs::path folder = target_.parent_path();
   if (!folder.empty() && !fs::is_directory(folder))
     throw IoError(path_, fmt::format("folder {} does not exist", folder.string()),
                   "Create it first");
-  fd_ = create_temporary(path_, temporary_);
+  fd_ = create_temporary(target_, temporary_);
   if (fd_ < 0)
     throw IoError(path_, fmt::format("cannot create a file beside it ({})", std::strerror(errno)),
                   "Check that the folder is writable");
@@ -93,13 +100,13 @@ void AtomicFile::commit() {
     throw IoError(path_, fmt::format("cannot close it ({})", std::strerror(error)),
                   kNothingReplaced);
   }
-  if (::rename(temporary_.c_str(), path_.c_str()) != 0) {
+  if (::rename(temporary_.c_str(), target_.c_str()) != 0) {
     const int error = errno;
     ::unlink(temporary_.c_str());
     throw IoError(path_, fmt::format("cannot replace it ({})", std::strerror(error)),
-                  "Check the folder's permissions, and that the path is not a folder");
+                  "Check the folder's permissions");
   }
-  sync_folder(path_.parent_path());
+  sync_folder(target_.parent_path());
 }
 
 void write_file_atomically(const fs::path& path, std::string_view bytes) {

@@ -22,7 +22,9 @@ namespace tidal::volume {
 
 class AtomicFile {
  public:
-  // Throws IoError if the folder does not exist or the temporary cannot be created there.
+  // Throws IoError if the path names something other than a regular file (a folder, a
+  // device), its folder does not exist, or the temporary cannot be created there. A symbolic
+  // link is followed: the file it points to is replaced.
   explicit AtomicFile(std::filesystem::path path);
   ~AtomicFile();
   AtomicFile(const AtomicFile&) = delete;
@@ -40,7 +42,8 @@ class AtomicFile {
  private:
   [[noreturn]] void fail(const std::string& what, int error);
 
-  std::filesystem::path path_;
+  std::filesystem::path path_;    // as given, for messages
+  std::filesystem::path target_;  // what is replaced: the path, or the file a link names
   std::filesystem::path temporary_;
   int fd_ = -1;
   std::size_t written_ = 0;

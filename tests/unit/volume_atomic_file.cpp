@@ -67,12 +67,24 @@ TEST_F(AtomicFileTest, AFailedWriteIsAnErrorAndKeepsTheOldFile) {
   EXPECT_EQ(files_in_folder(), 1);
 }
 
-TEST_F(AtomicFileTest, RefusesAMissingFolderAndAFolderInThePath) {
+TEST_F(AtomicFileTest, RefusesAMissingFolderAndWhatIsNotARegularFile) {
   EXPECT_IO_ERROR(AtomicFile{file("absent/out.txt")}, file("absent/out.txt"), "does not exist");
   fs::create_directory(file("folder"));
   EXPECT_IO_ERROR(write_file_atomically(file("folder"), "text"), file("folder"),
-                  "cannot replace it");
+                  "it exists and is not a regular file");
+  // As root, renaming over /dev/null would replace the device with a file.
+  EXPECT_IO_ERROR(AtomicFile{"/dev/null"}, "/dev/null", "it exists and is not a regular file");
   EXPECT_EQ(files_in_folder(), 1);
+  EXPECT_TRUE(fs::is_character_file("/dev/null"));
+}
+
+TEST_F(AtomicFileTest, ReplacesTheFileALinkPointsTo) {
+  write_bytes(file("real.txt"), "old");
+  fs::create_symlink("real.txt", file("link.txt"));
+  write_file_atomically(file("link.txt"), "new");
+  EXPECT_TRUE(fs::is_symlink(file("link.txt")));
+  EXPECT_EQ(read_bytes(file("real.txt")), "new");
+  EXPECT_EQ(files_in_folder(), 2);
 }
 
 }  // namespace
