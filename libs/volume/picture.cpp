@@ -10,18 +10,10 @@
 #include <memory>
 #include <stdexcept>
 
+#include "volume/atomic_file.hpp"
+
 namespace tidal::volume {
 namespace {
-
-using File = std::unique_ptr<std::FILE, int (*)(std::FILE*)>;
-
-File open_file(const std::filesystem::path& path, const char* mode) {
-  File file(std::fopen(path.c_str(), mode), &std::fclose);
-  if (!file)
-    throw std::runtime_error(
-        fmt::format("cannot open {}: {}", path.string(), std::strerror(errno)));
-  return file;
-}
 
 int middle_or(int j, int size) {
   return j < 0 ? size / 2 : std::min(j, size - 1);
@@ -113,15 +105,21 @@ Rgb field_colour(double right_mm, double up_mm, double max_mm) {
   return from_hsv(angle / (2 * M_PI) + 0.5, magnitude, 1.0);
 }
 
+// Encoded in memory, then written whole through AtomicFile: a failed write leaves no cut PNG.
 void write_png(const std::filesystem::path& path, const Picture& picture) {
-  File file = open_file(path, "wb");
+  std::string encoded;
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
   png_infop info = png ? png_create_info_struct(png) : nullptr;
   if (png == nullptr || info == nullptr || setjmp(png_jmpbuf(png))) {
     png_destroy_write_struct(&png, &info);
-    throw std::runtime_error(fmt::format("cannot write the PNG {}", path.string()));
+    throw std::runtime_error(fmt::format("cannot encode the PNG {}", path.string()));
   }
-  png_init_io(png, file.get());
+  png_set_write_fn(
+      png, &encoded,
+      [](png_structp p, png_bytep data, png_size_t size) {
+        static_cast<std::string*>(png_get_io_ptr(p))->append(reinterpret_cast<char*>(data), size);
+      },
+      nullptr);
   png_set_IHDR(png, info, picture.width, picture.height, 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
                PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
   png_write_info(png, info);
@@ -130,6 +128,7 @@ void write_png(const std::filesystem::path& path, const Picture& picture) {
         png, reinterpret_cast<png_const_bytep>(&picture.pixels[std::size_t(y) * picture.width]));
   png_write_end(png, nullptr);
   png_destroy_write_struct(&png, &info);
+  write_file_atomically(path, encoded);
 }
 
 Picture read_png(const std::filesystem::path& path) {

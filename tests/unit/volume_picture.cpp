@@ -5,7 +5,9 @@
 #include <unistd.h>
 #include <filesystem>
 
+#include "support/limits.hpp"
 #include "support/pictures.hpp"
+#include "volume/io_error.hpp"
 
 namespace tidal::volume {
 namespace {
@@ -28,6 +30,32 @@ TEST(Picture, PngRoundTripKeepsEveryPixel) {
   EXPECT_EQ(back.width, 7);
   EXPECT_EQ(back.height, 3);
   EXPECT_EQ(back.pixels, picture.pixels);
+}
+
+// A PNG that cannot be written whole (here: past the file size limit) is an error, and the
+// picture already there stays as it was.
+TEST(Picture, AFailedPngWriteKeepsTheOldPicture) {
+  const auto path =
+      std::filesystem::temp_directory_path() / ("picture-" + std::to_string(::getpid()) + ".png");
+  Picture small(4, 4);
+  write_png(path, small);
+  Picture large(512, 512);
+  for (int y = 0; y < 512; ++y)
+    for (int x = 0; x < 512; ++x)
+      large.at(x, y) = {std::uint8_t(x * 7 + y), std::uint8_t(x ^ y), std::uint8_t(y * 13)};
+  const int exit_code = testing::in_limited_child({.file_size_bytes = 4096}, [&] {
+    try {
+      write_png(path, large);
+      return 2;
+    } catch (const IoError& e) {
+      return std::string(e.what()).find("File too large") != std::string::npos ? 0 : 3;
+    }
+  });
+  EXPECT_EQ(exit_code, 0);
+  const Picture back = read_png(path);
+  std::filesystem::remove(path);
+  EXPECT_EQ(back.width, 4);
+  EXPECT_EQ(back.pixels, small.pixels);
 }
 
 TEST(Picture, CoronalPutsSuperiorAtTheTopAndWindowsHu) {
