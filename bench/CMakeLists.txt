@@ -1,4 +1,12 @@
 # Benchmarks: plain programs that print tables. docs/performance.md says how to read them.
+include(GoogleTest)
+
+# bench/common: what every benchmark shares (the percentile of every table).
+add_library(tidal_bench_common INTERFACE)
+target_include_directories(tidal_bench_common INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+add_executable(bench_common_tests common/percentile_test.cpp)
+target_link_libraries(bench_common_tests PRIVATE tidal_bench_common GTest::gtest_main)
+gtest_discover_tests(bench_common_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 
 # bus_latency: Tidal's bus side by side with iceoryx (when installed) and a Unix socket pair.
 add_executable(bus_latency
@@ -6,7 +14,7 @@ add_executable(bus_latency
   bus_latency/harness.cpp
   bus_latency/tidal_transport.cpp
   bus_latency/uds_transport.cpp)
-target_link_libraries(bus_latency PRIVATE tidal_bus tidal_msg fmt::fmt)
+target_link_libraries(bus_latency PRIVATE tidal_bus tidal_msg tidal_bench_common fmt::fmt)
 
 find_package(iceoryx_posh CONFIG QUIET)
 if(iceoryx_posh_FOUND)
@@ -39,7 +47,8 @@ set_tests_properties(bench.model_eval.rows PROPERTIES LABELS bench RUN_SERIAL TR
 
 # surrogate_to_field: surrogate publish → tidal-model's field published → a third process holds it.
 add_executable(surrogate_to_field surrogate_to_field/main.cpp)
-target_link_libraries(surrogate_to_field PRIVATE tidal_bus tidal_msg tidal_motion tidal_volume fmt::fmt)
+target_link_libraries(surrogate_to_field PRIVATE tidal_bus tidal_msg tidal_motion tidal_volume
+                                                 tidal_bench_common fmt::fmt)
 add_dependencies(surrogate_to_field tidal-model)  # it runs build/bin/tidal-model
 # Smoke test: a short run at 64³ prints a row with the documented keys; no timing is checked.
 add_test(NAME bench.surrogate_to_field.rows COMMAND surrogate_to_field --json --samples 20 --grid 64)

@@ -20,7 +20,10 @@
 #include <ctime>
 #include <exception>
 #include <new>
+#include <span>
 #include <thread>
+
+#include "common/percentile.hpp"
 
 namespace tidal::bench {
 namespace {
@@ -196,11 +199,8 @@ std::string describe_status(const char* who, int status) {
   return fmt::format("{} ended with wait status {}", who, status);
 }
 
-// Nearest rank: the smallest value with at least `q` of all values at or below it.
 double percentile_us(const std::vector<std::uint64_t>& sorted, double q) {
-  const auto rank = static_cast<std::size_t>(std::ceil(q * static_cast<double>(sorted.size())));
-  const std::size_t index = std::min(sorted.size() - 1, rank == 0 ? 0 : rank - 1);
-  return static_cast<double>(sorted[index]) / 1000.0;
+  return static_cast<double>(nearest_rank(std::span<const std::uint64_t>(sorted), q)) / 1000.0;
 }
 
 // One row's processes and shared block, as the benchmark process sees them.

@@ -37,6 +37,7 @@
 
 #include "bus/publisher.hpp"
 #include "bus/subscriber.hpp"
+#include "common/percentile.hpp"
 #include "motion/regression_model.hpp"
 #include "motion/thread_team.hpp"
 #include "msg/motion_field.hpp"
@@ -49,6 +50,7 @@ namespace {
 
 using namespace std::chrono_literals;
 namespace fs = std::filesystem;
+using tidal::bench::percentile;
 
 constexpr int kWarmUp = 5;  // first samples (page faults, thread start-up) are not counted
 constexpr int kMaxSamples = 4096;
@@ -135,12 +137,6 @@ struct ChildGuard {
     pid = 0;
   }
 };
-
-double percentile(std::vector<double> values, double p) {
-  std::sort(values.begin(), values.end());
-  const std::size_t index = std::min(values.size() - 1, std::size_t(p * (values.size() - 1) + 0.5));
-  return values[index];
-}
 
 struct Row {
   int grid;

@@ -1,0 +1,44 @@
+// bench/common/percentile.hpp: nearest rank as docs/performance.md states it.
+#include "percentile.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <numeric>
+#include <vector>
+
+namespace tidal::bench {
+namespace {
+
+std::vector<double> one_to(int n) {
+  std::vector<double> values(n);
+  std::iota(values.begin(), values.end(), 1.0);
+  return values;
+}
+
+TEST(Percentile, IsTheNearestRank) {
+  const std::vector<double> values = one_to(100);
+  EXPECT_EQ(percentile(values, 0.50), 50);
+  EXPECT_EQ(percentile(values, 0.99), 99);  // the second largest of 100
+  EXPECT_EQ(percentile(values, 0.07), 7);   // 0.07 × 100 is 7.000000000000001 in doubles
+  EXPECT_EQ(percentile(values, 1.0), 100);
+  EXPECT_EQ(percentile(values, 0.0), 1);
+  EXPECT_EQ(percentile(one_to(10), 0.99), 10);
+  EXPECT_EQ(percentile(one_to(10), 0.5), 5);
+  EXPECT_EQ(percentile(one_to(11), 0.5), 6);  // the median of an odd count
+  EXPECT_EQ(percentile(std::vector<double>{42}, 0.99), 42);
+}
+
+TEST(Percentile, SortsACopyOfValuesInAnyOrder) {
+  const std::vector<std::uint64_t> shuffled{30, 10, 50, 20, 40};
+  EXPECT_EQ(percentile(shuffled, 0.5), 30u);
+  EXPECT_EQ(percentile(shuffled, 0.8), 40u);
+  EXPECT_EQ(shuffled.front(), 30u);  // the caller's values stay as they were
+}
+
+TEST(Percentile, OfNoValuesIsAnError) {
+  EXPECT_THROW(percentile(std::vector<double>{}, 0.5), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace tidal::bench
