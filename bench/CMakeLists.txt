@@ -8,6 +8,26 @@ add_executable(bench_common_tests common/percentile_test.cpp)
 target_link_libraries(bench_common_tests PRIVATE tidal_bench_common GTest::gtest_main)
 gtest_discover_tests(bench_common_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 
+# tidal_bench_rows_test(<name> <target> ARGS … KEYS … [POSITIVE …] [ORDERED …] [NUMBER_WHEN …]
+#                       ROW_ID … ROWS … TIMEOUT <s>)
+# The smoke test bench.<name>.rows: check_rows.cmake runs the target with ARGS and passes only
+# on exit 0 with exactly the rows ROWS, each with exactly the keys KEYS and sane values.
+function(tidal_bench_rows_test name target)
+  cmake_parse_arguments(PARSE_ARGV 2 arg "" "TIMEOUT"
+                        "ARGS;KEYS;POSITIVE;ORDERED;NUMBER_WHEN;ROW_ID;ROWS")
+  set(defines "")
+  foreach(list IN ITEMS ARGS KEYS POSITIVE ORDERED NUMBER_WHEN ROW_ID ROWS)
+    list(JOIN arg_${list} " " joined)  # ctest splits a `;`: the script splits at spaces
+    list(APPEND defines "-D${list}=${joined}")
+  endforeach()
+  add_test(NAME bench.${name}.rows
+           COMMAND ${CMAKE_COMMAND} -DBENCH=$<TARGET_FILE:${target}> ${defines}
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/check_rows.cmake)
+  # Alone: it measures (and RouDi is one per machine).
+  set_tests_properties(bench.${name}.rows PROPERTIES LABELS bench RUN_SERIAL TRUE
+                       TIMEOUT ${arg_TIMEOUT})
+endfunction()
+
 # bus_latency: Tidal's bus side by side with iceoryx (when installed) and a Unix socket pair.
 add_executable(bus_latency
   bus_latency/main.cpp
@@ -28,32 +48,59 @@ else()
   set(bus_latency_iceoryx OFF)
 endif()
 
-# Smoke test: `--quick --json` runs, every line is a row with the documented keys and sane
-# statistics, and every transport, payload and mode is there. Timings are not checked.
-add_test(NAME bench.bus_latency.rows
-         COMMAND ${CMAKE_COMMAND} -DBENCH=$<TARGET_FILE:bus_latency>
-                 -DEXPECT_ICEORYX=${bus_latency_iceoryx}
-                 -P ${CMAKE_CURRENT_SOURCE_DIR}/bus_latency/check_rows.cmake)
-# Alone: it measures, and RouDi is one per machine.
-set_tests_properties(bench.bus_latency.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 180)
+# Smoke test: `--quick --json` exits 0 with one row per transport, payload and mode, p50 ≤ p99
+# ≤ max, msgs/s measured for 64 B only. Timings are not checked.
+set(bus_latency_rows "")
+foreach(transport IN ITEMS tidal uds iceoryx)
+  if(transport STREQUAL "iceoryx" AND NOT bus_latency_iceoryx)
+    continue()
+  endif()
+  foreach(payload IN ITEMS 64 1048576 25165824 201326592)
+    foreach(mode IN ITEMS event poll)
+      list(APPEND bus_latency_rows ${transport}/${payload}/${mode})
+    endforeach()
+  endforeach()
+endforeach()
+tidal_bench_rows_test(bus_latency bus_latency
+  ARGS --quick --json
+  KEYS transport:STRING payload_bytes:NUMBER mode:STRING p50_us:NUMBER p99_us:NUMBER
+       max_us:NUMBER msgs_per_s:NUMBER|NULL
+  POSITIVE p50_us msgs_per_s
+  ORDERED p50_us,p99_us,max_us
+  NUMBER_WHEN msgs_per_s@payload_bytes=64
+  ROW_ID transport payload_bytes mode
+  ROWS ${bus_latency_rows}
+  TIMEOUT 180)
 
 # model_eval: the motion model's evaluation next to memcpy of the same bytes, 1 and 2 threads.
 add_executable(model_eval model_eval/main.cpp)
 target_link_libraries(model_eval PRIVATE tidal_motion fmt::fmt)
-# Smoke test: `--quick --json` runs and prints rows with the documented keys; no timing is checked.
-add_test(NAME bench.model_eval.rows COMMAND model_eval --quick --json)
-set_tests_properties(bench.model_eval.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 120
-                     PASS_REGULAR_EXPRESSION "\"grid\":128,\"threads\":2,\"eval_ms\":[0-9.]+,\"memcpy_ms\":[0-9.]+,\"bandwidth_ratio\":[0-9.]+")
+# Smoke test: `--quick --json` exits 0 with a row per grid and thread count; no timing is checked.
+tidal_bench_rows_test(model_eval model_eval
+  ARGS --quick --json
+  KEYS grid:NUMBER threads:NUMBER eval_ms:NUMBER memcpy_ms:NUMBER bandwidth_ratio:NUMBER
+       bytes:NUMBER eval_gb_s:NUMBER memcpy_gb_s:NUMBER
+  POSITIVE eval_ms memcpy_ms bandwidth_ratio bytes eval_gb_s memcpy_gb_s
+  ROW_ID grid threads
+  ROWS 64/1 64/2 128/1 128/2
+  TIMEOUT 120)
 
 # surrogate_to_field: surrogate publish → tidal-model's field published → a third process holds it.
 add_executable(surrogate_to_field surrogate_to_field/main.cpp)
 target_link_libraries(surrogate_to_field PRIVATE tidal_bus tidal_msg tidal_motion tidal_volume
                                                  tidal_bench_common fmt::fmt)
 add_dependencies(surrogate_to_field tidal-model)  # it runs build/bin/tidal-model
-# Smoke test: a short run at 64³ prints a row with the documented keys; no timing is checked.
-add_test(NAME bench.surrogate_to_field.rows COMMAND surrogate_to_field --json --samples 20 --grid 64)
-set_tests_properties(bench.surrogate_to_field.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 120
-                     PASS_REGULAR_EXPRESSION "\"grid\":64,\"p50_ms\":[0-9.]+,\"p99_ms\":[0-9.]+")
+# Smoke test: a short run at 64³, normal scheduling (no SCHED_FIFO on a shared machine), exits 0
+# with the station's row and the floor's, p50 ≤ p99 ≤ max; no timing is checked.
+tidal_bench_rows_test(surrogate_to_field surrogate_to_field
+  ARGS --json --samples 20 --grid 64 --scheduling normal
+  KEYS grid:NUMBER p50_ms:NUMBER p99_ms:NUMBER scheduling:STRING path:STRING
+       publish_p50_ms:NUMBER publish_p99_ms:NUMBER max_ms:NUMBER
+  POSITIVE p50_ms publish_p50_ms
+  ORDERED p50_ms,p99_ms,max_ms publish_p50_ms,publish_p99_ms
+  ROW_ID grid scheduling path
+  ROWS 64/normal/station 64/normal/evaluation_alone
+  TIMEOUT 120)
 
 # registration_bench: Tidal's registration beside elastix and plastimatch on the phantom pair.
 add_executable(registration_bench registration/main.cpp)
@@ -64,21 +111,24 @@ target_compile_definitions(registration_bench PRIVATE
 find_program(registration_bench_elastix elastix)
 find_program(registration_bench_transformix transformix)
 find_program(registration_bench_plastimatch plastimatch)
+# Smoke test: `--quick --json` (a 32³ pair, peers at few iterations) exits 0 with every row
+# of the tools installed here, each tool's field closer to the truth than no motion at all and
+# lowering the SSD; accuracy beyond that and timings are not checked.
+set(registration_bench_rows tidal-diffusive/32 tidal-sliding/32)
 if(registration_bench_elastix AND registration_bench_transformix)
-  set(registration_bench_expect_elastix ON)
-else()
-  set(registration_bench_expect_elastix OFF)
+  list(APPEND registration_bench_rows elastix/32)
 endif()
 if(registration_bench_plastimatch)
-  set(registration_bench_expect_plastimatch ON)
-else()
-  set(registration_bench_expect_plastimatch OFF)
+  list(APPEND registration_bench_rows plastimatch/32)
 endif()
-# Smoke test: `--quick --json` (a 32³ pair, peers at few iterations) prints every row with the
-# documented keys and finite numbers; values and timings are not checked.
-add_test(NAME bench.registration.rows
-         COMMAND ${CMAKE_COMMAND} -DBENCH=$<TARGET_FILE:registration_bench>
-                 -DEXPECT_ELASTIX=${registration_bench_expect_elastix}
-                 -DEXPECT_PLASTIMATCH=${registration_bench_expect_plastimatch}
-                 -P ${CMAKE_CURRENT_SOURCE_DIR}/registration/check_rows.cmake)
-set_tests_properties(bench.registration.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 120)
+tidal_bench_rows_test(registration registration_bench
+  ARGS --quick --json
+  KEYS tool:STRING grid:NUMBER seconds:NUMBER mean_mm:NUMBER p95_mm:NUMBER min_jacobian:NUMBER
+       lungs_mean_mm:NUMBER lungs_p95_mm:NUMBER liver_mean_mm:NUMBER liver_p95_mm:NUMBER
+       body_mean_mm:NUMBER pleura_mean_mm:NUMBER|NULL folded_voxels:NUMBER motion_mm:NUMBER
+       ssd_before:NUMBER ssd_after:NUMBER
+  POSITIVE seconds mean_mm motion_mm ssd_after
+  ORDERED mean_mm,p95_mm mean_mm,motion_mm ssd_after,ssd_before
+  ROW_ID tool grid
+  ROWS ${registration_bench_rows}
+  TIMEOUT 120)
