@@ -72,15 +72,18 @@ tidal_bench_rows_test(bus_latency bus_latency
   ROWS ${bus_latency_rows}
   TIMEOUT 180)
 
-# model_eval: the motion model's evaluation next to memcpy of the same bytes, 1 and 2 threads.
+# model_eval: the motion model's evaluation next to a streaming kernel (read 3, write 1) and
+# memcpy of the same bytes, 1 and 2 threads.
 add_executable(model_eval model_eval/main.cpp)
 target_link_libraries(model_eval PRIVATE tidal_motion fmt::fmt)
 # Smoke test: `--quick --json` exits 0 with a row per grid and thread count; no timing is checked.
 tidal_bench_rows_test(model_eval model_eval
   ARGS --quick --json
-  KEYS grid:NUMBER threads:NUMBER eval_ms:NUMBER memcpy_ms:NUMBER bandwidth_ratio:NUMBER
-       bytes:NUMBER eval_gb_s:NUMBER memcpy_gb_s:NUMBER
-  POSITIVE eval_ms memcpy_ms bandwidth_ratio bytes eval_gb_s memcpy_gb_s
+  KEYS grid:NUMBER threads:NUMBER eval_ms:NUMBER stream_ms:NUMBER memcpy_ms:NUMBER
+       stream_ratio:NUMBER bandwidth_ratio:NUMBER bytes:NUMBER eval_gb_s:NUMBER
+       stream_gb_s:NUMBER memcpy_gb_s:NUMBER
+  POSITIVE eval_ms stream_ms memcpy_ms stream_ratio bandwidth_ratio bytes eval_gb_s stream_gb_s
+           memcpy_gb_s
   ROW_ID grid threads
   ROWS 64/1 64/2 128/1 128/2
   TIMEOUT 120)
