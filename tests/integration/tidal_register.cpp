@@ -56,7 +56,7 @@ TEST_F(TidalRegisterTool, WritesTheFieldAReportAndAPicture) {
   write_blob("moving.nii.gz", glm::dvec3(2.0, 0.0, -1.0));
   const Result done =
       tidal({"register", "--fixed", path("fixed.nii.gz"), "--moving", path("moving.nii.gz"),
-             "--out", path("field.nii.gz"), "--metric", "nssd", "--levels", "2"});
+             "--out", path("field.nii.gz"), "--metric", "nssd", "--levels", "2", "--threads", "1"});
   ASSERT_EQ(done.exit_code, 0) << done.output;
   EXPECT_TRUE(contains(done.output, "tidal register: level 1/2")) << done.output;
   const volume::DisplacementField field = volume::read_field(path("field.nii.gz"));
@@ -72,6 +72,7 @@ TEST_F(TidalRegisterTool, WritesTheFieldAReportAndAPicture) {
   EXPECT_EQ(report["jacobian"]["folded_voxels"], 0);
   EXPECT_GT(report["jacobian"]["min"].get<double>(), 0.0);
   EXPECT_EQ(report["metric"], "nssd");
+  EXPECT_EQ(report["threads"], 1);
 }
 
 TEST_F(TidalRegisterTool, SlidesAlongTheBoundaryOfTheLabelsGiven) {
@@ -155,6 +156,13 @@ TEST_F(TidalRegisterTool, NamesAMissingFileAndRefusesAnUnknownMetric) {
              path("field.nii.gz"), "--metric", "mutual-information"});
   EXPECT_EQ(unknown.exit_code, 2) << unknown.output;
   EXPECT_TRUE(contains(unknown.output, "ssd or nssd")) << unknown.output;
+  for (const char* threads : {"0", "65", "two"}) {
+    const Result bad =
+        tidal({"register", "--fixed", path("fixed.nii.gz"), "--moving", path("fixed.nii.gz"),
+               "--out", path("field.nii.gz"), "--threads", threads});
+    EXPECT_EQ(bad.exit_code, 2) << bad.output;
+    EXPECT_TRUE(contains(bad.output, "--threads")) << bad.output;
+  }
 }
 
 }  // namespace

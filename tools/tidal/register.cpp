@@ -13,6 +13,7 @@
 #include "cli.hpp"
 #include "motion/evaluation.hpp"
 #include "motion/field_algebra.hpp"
+#include "motion/parallel.hpp"
 #include "motion_cli.hpp"
 #include "registration/registration.hpp"
 #include "volume/io.hpp"
@@ -34,6 +35,7 @@ struct RegisterArguments {
   double alpha = registration::Options{}.alpha;
   int levels = 5;
   int iterations = 500;
+  unsigned threads = 0;  // 0: one per core
 };
 
 // |a - b| on a's grid (b already resampled there), for the before/after picture.
@@ -80,6 +82,7 @@ void register_files(const RegisterArguments& args) {
   options.alpha = args.alpha;
   options.levels = args.levels;
   options.max_iterations = args.iterations;
+  options.threads = args.threads;
   // One line per ten iterations and one at the end of each level: enough to see it converge.
   int last_level = -1;
   options.progress = [&](const registration::Progress& p) {
@@ -116,6 +119,7 @@ void register_files(const RegisterArguments& args) {
 
     const motion::JacobianDeterminant jacobian = motion::jacobian_determinant(result.field);
     const fs::path report_path = picture_beside(args.out).replace_extension(".json");
+    const unsigned threads = options.threads != 0 ? options.threads : motion::default_threads();
     const nlohmann::ordered_json report{{"fixed", args.fixed},
                                         {"moving", args.moving},
                                         {"field", args.out},
@@ -128,6 +132,7 @@ void register_files(const RegisterArguments& args) {
                                         {"alpha", options.alpha},
                                         {"update_alpha", options.update_alpha},
                                         {"levels", options.levels},
+                                        {"threads", threads},
                                         {"iterations", result.iterations},
                                         {"metric_before", result.metric_before},
                                         {"metric_after", result.metric_after},
@@ -197,6 +202,8 @@ void add_register_command(CLI::App& app) {
       ->check(CLI::Range(1, 8));
   cmd->add_option("--iterations", args.iterations, "At most this many per level (default 500)")
       ->check(CLI::Range(0, 100000));
+  cmd->add_option("--threads", args.threads, "Worker threads (default: one per core)")
+      ->check(CLI::Range(1, 64));
   cmd->callback([] { register_files(args); });
 }
 
