@@ -5,10 +5,14 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
 #include <fstream>
 #include <limits>
+#include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -344,8 +348,74 @@ TEST(HidDevice, WithoutThePathOpenNamesThePath) {
   }
 }
 
-TEST(HidDevice, ListingWorksWithoutDevices) {
-  for (const HidDeviceInfo& info : list_hid_devices()) EXPECT_FALSE(info.path.empty());
+// hidapi's hidraw backend lists one entry per /dev/hidraw* node: the same nodes the kernel
+// shows (none on the build machines, where the listing must be empty, not made up).
+TEST(HidDevice, ListsTheHidrawNodesTheKernelShows) {
+  std::vector<std::string> nodes;
+  for (const auto& entry : std::filesystem::directory_iterator("/dev"))
+    if (entry.path().filename().string().starts_with("hidraw")) nodes.push_back(entry.path());
+  const std::vector<HidDeviceInfo> listed = list_hid_devices();
+  EXPECT_EQ(listed.size(), nodes.size());
+  for (const HidDeviceInfo& info : listed)
+    EXPECT_NE(std::find(nodes.begin(), nodes.end(), info.path), nodes.end()) << info.path;
+}
+
+// A transport that hands over recorded reports as hidapi would, and records how it is used.
+class RecordedReports final : public HidTransport {
+ public:
+  struct Log {
+    int opened = 0, closed = 0;
+    std::vector<std::size_t> buffer_sizes;
+  };
+  RecordedReports(std::vector<std::vector<std::uint8_t>> reports, Log& log)
+      : reports_(std::move(reports)), log_(log) {}
+  void open() override {
+    ++log_.opened;
+    next_ = 0;
+  }
+  std::size_t read_report(std::span<std::uint8_t> report, std::chrono::milliseconds) override {
+    log_.buffer_sizes.push_back(report.size());
+    if (next_ == reports_.size()) return 0;
+    const std::vector<std::uint8_t>& bytes = reports_[next_++];
+    const std::size_t count = std::min(bytes.size(), report.size());  // hidapi cuts, too
+    std::copy_n(bytes.begin(), count, report.begin());
+    return count;
+  }
+  void close() noexcept override { ++log_.closed; }
+
+ private:
+  std::vector<std::vector<std::uint8_t>> reports_;
+  std::size_t next_ = 0;
+  Log& log_;
+};
+
+TEST(HidDevice, DecodesEachReportItsTransportHandsOver) {
+  HidSettings settings;
+  settings.report_id = 4;
+  settings.byte_offset = 2;
+  settings.type = HidValueType::int16;
+  settings.byte_order = ByteOrder::big;
+  settings.report_size_bytes = 8;
+  RecordedReports::Log log;
+  HidDevice device(settings, std::make_unique<RecordedReports>(
+                                 std::vector<std::vector<std::uint8_t>>{
+                                     {0x04, 0xaa, 0x01, 0x2c},              // 300
+                                     {0x05, 0x00, 0x7f, 0xff},              // another report id
+                                     {0x04, 0x00, 0xfc, 0x18, 0x00, 0x00},  // -1000
+                                     {0x04, 0x00, 0x7f, 0xff, 1, 2, 3, 4, 5, 6}},  // 32767, cut
+                                 log));
+  device.open();
+  std::vector<double> values;
+  while (auto reading = device.read(50ms)) {
+    EXPECT_EQ(reading->quality, 0u);
+    values.push_back(reading->raw);
+  }
+  EXPECT_EQ(values, (std::vector<double>{300, -1000, 32767}));
+  EXPECT_EQ(log.opened, 1);
+  // Every read asks for report_size_bytes: the largest report the device sends.
+  EXPECT_EQ(log.buffer_sizes, std::vector<std::size_t>(5, 8));
+  device.close();
+  EXPECT_EQ(log.closed, 1);
 }
 
 }  // namespace
