@@ -271,10 +271,45 @@ TEST_F(ModelServiceProcess, CoarserGridResamplesTheCoefficientsOnce) {
   ASSERT_TRUE(field);
   const LoadedModel coarse = load_model(patient, 6);
   EXPECT_EQ(field->size, (std::array<std::uint32_t, 3>{6, 6, 6}));
-  // The same box: 12 × 1.5 mm along i is 6 × 3 mm.
-  EXPECT_EQ(field->spacing_mm[0], 3.0);
   EXPECT_EQ(field->model_hash, model_hash(coarse.model));
-  expect_matches(*field, coarse.model, 333, 44);
+
+  // Independently of the library: the same box (12 × 1.5 mm is 6 × 3 mm, 10 × 2 mm is
+  // 6 × 3.33 mm, ...), coarse voxel c at fine index (c + ½)·fine/coarse − ½, and there the
+  // fine coefficients interpolated trilinearly, by hand, from their closed form.
+  const volume::Geometry fine = test_grid();
+  const glm::dvec3 fine_index_of_first = (glm::dvec3(0.5) * glm::dvec3(fine.size)) / 6.0 - 0.5;
+  glm::dvec3 first_xyz = fine.origin_mm;
+  for (int axis = 0; axis < 3; ++axis) {
+    EXPECT_NEAR(field->spacing_mm[axis], fine.spacing_mm[axis] * fine.size[axis] / 6, 1e-12);
+    first_xyz += fine.direction[axis] * (fine_index_of_first[axis] * fine.spacing_mm[axis]);
+  }
+  for (int axis = 0; axis < 3; ++axis)
+    EXPECT_NEAR(field->origin_mm[axis], first_xyz[axis], 1e-9) << "axis " << axis;
+  const auto model_at = [](int i, int j, int k) {
+    return glm::dvec3(a1_at(i, j, k)) * 333.0 + glm::dvec3(a2_at(i, j, k)) * 44.0 +
+           glm::dvec3(a3_at(i, j, k));
+  };
+  std::size_t compared = 0;
+  for (int ck = 0; ck < 6; ++ck)
+    for (int cj = 0; cj < 6; ++cj)
+      for (int ci = 0; ci < 6; ++ci) {
+        const glm::dvec3 at = (glm::dvec3(ci, cj, ck) + 0.5) * glm::dvec3(fine.size) / 6.0 - 0.5;
+        const glm::ivec3 low = glm::ivec3(glm::floor(at));
+        const glm::dvec3 t = at - glm::dvec3(low);
+        glm::dvec3 expected(0);
+        for (int corner = 0; corner < 8; ++corner) {
+          const glm::ivec3 step(corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
+          const glm::dvec3 weight = glm::mix(1.0 - t, t, glm::dvec3(step));
+          const glm::ivec3 ijk = low + step;
+          expected += weight.x * weight.y * weight.z * model_at(ijk.x, ijk.y, ijk.z);
+        }
+        const float* got = field->displacement_mm.data() + 3 * (ci + 6 * (cj + 6 * ck));
+        for (int c = 0; c < 3; ++c)
+          EXPECT_NEAR(got[c], expected[c], 1e-4 * (1 + std::abs(expected[c])))
+              << "coarse voxel " << ci << "," << cj << "," << ck << " component " << c;
+        ++compared;
+      }
+  EXPECT_EQ(compared, 216u);
 
   service->signal(SIGINT);
   EXPECT_EQ(service->wait(), 0);
