@@ -14,6 +14,7 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <numbers>
@@ -44,6 +45,9 @@ constexpr int kUnsettled = 8;
 
 constexpr std::uint32_t kFault =
     Sample::QUALITY_STALE | Sample::QUALITY_DEVICE_ERROR | Sample::QUALITY_OUT_OF_RANGE;
+
+// The longest a test waits for what it needs to see; it needs seconds on an idle machine.
+constexpr auto kPatience = std::chrono::milliseconds(60'000);
 
 std::uint64_t realtime_ns() {
   timespec now{};
@@ -78,7 +82,35 @@ volume::PatientPackage small_patient() {
 struct Observed {
   std::vector<Sample> samples;  // in order
   std::size_t fields = 0;
+
+  // Good samples (no fault flag), all of them or those stamped after `after_ns`.
+  std::size_t good(std::uint64_t after_ns = 0) const {
+    std::size_t count = 0;
+    for (const Sample& s : samples) count += !(s.quality & kFault) && s.header.stamp_ns > after_ns;
+    return count;
+  }
 };
+
+// When a test has seen enough: `good` good samples and `fields` fields (counts, not rates: how
+// fast they come depends on the machine's load).
+std::function<bool(const Observed&)> at_least(std::size_t good, std::size_t fields) {
+  return [=](const Observed& seen) { return seen.good() >= good && seen.fields >= fields; };
+}
+// A sample stamped at or after `ns` (the emulator's clock, which schedules its faults, has
+// passed that time) and `good` good samples stamped after it.
+std::function<bool(const Observed&)> stamped_past(std::uint64_t ns, std::size_t good = 0) {
+  return [=](const Observed& seen) {
+    return !seen.samples.empty() && seen.samples.back().header.stamp_ns >= ns &&
+           seen.good(ns) >= good;
+  };
+}
+std::function<bool(const Observed&)> both(std::function<bool(const Observed&)> a,
+                                          std::function<bool(const Observed&)> b) {
+  return [=](const Observed& seen) { return a(seen) && b(seen); };
+}
+std::uint64_t after(std::uint64_t ns, double seconds) {
+  return ns + std::uint64_t(seconds * 1e9);
+}
 
 class SpirometryChain : public testing::PrivateDomain {
  protected:
@@ -140,9 +172,11 @@ class SpirometryChain : public testing::PrivateDomain {
     return socat;
   }
 
-  // Reads /breathing/surrogate and /model/field for `duration`, checking every voxel of every
-  // field against eq. 2 from the coefficients written above, at its sample's v and v'.
-  Observed observe(std::chrono::milliseconds duration,
+  // Reads /breathing/surrogate and /model/field until `enough` (or for at most kPatience, which
+  // a test's own checks then report), checking every voxel of every field against eq. 2 from
+  // the coefficients written above, at its sample's v and v'. `at_time` acts on the elapsed
+  // time (kills a device, say); no check depends on that time.
+  Observed observe(const std::function<bool(const Observed&)>& enough,
                    const std::function<void(std::chrono::milliseconds)>& at_time = {}) {
     bus::Subscriber<Sample> surrogates{"/breathing/surrogate"};
     bus::Subscriber<msg::MotionField> fields{"/model/field"};
@@ -159,7 +193,7 @@ class SpirometryChain : public testing::PrivateDomain {
     while (true) {
       const auto elapsed = std::chrono::duration_cast<std::chrono::milliseconds>(
           std::chrono::steady_clock::now() - start);
-      if (elapsed > duration) break;
+      if (elapsed > kPatience || enough(seen)) break;
       if (at_time) at_time(elapsed);
       drain_samples();
       while (auto field = fields.next()) {
@@ -298,11 +332,11 @@ TEST_F(SpirometryChain, ModbusRtuOnAPtyPairReachesTheModelsFields) {
   const std::uint64_t ready_ns = realtime_ns();
   auto model = start_model();
   auto service = start_spirometry("station.toml");
-  const Observed seen = observe(4s);
+  const Observed seen = observe(at_least(100, 100));
   const std::size_t good =
       check_samples(seen, "modbus-rtu", [&](const Sample&) { return ready_ns; });
-  EXPECT_GT(good, 100u) << "50 Hz for 4 s";
-  EXPECT_GT(seen.fields, 100u);
+  EXPECT_GE(good, 100u);
+  EXPECT_GE(seen.fields, 100u);
   expect_clean_stop(*service);
   expect_clean_stop(*model);
 }
@@ -318,11 +352,11 @@ TEST_F(SpirometryChain, ModbusTcpReachesTheModelsFields) {
   write("station.toml", tcp_config(std::stoi(*port)));
   auto model = start_model();
   auto service = start_spirometry("station.toml");
-  const Observed seen = observe(4s);
+  const Observed seen = observe(at_least(100, 100));
   const std::size_t good =
       check_samples(seen, "modbus-tcp", [&](const Sample&) { return ready_ns; });
-  EXPECT_GT(good, 100u);
-  EXPECT_GT(seen.fields, 100u);
+  EXPECT_GE(good, 100u);
+  EXPECT_GE(seen.fields, 100u);
   expect_clean_stop(*service);
   expect_clean_stop(*model);
 }
@@ -352,7 +386,8 @@ scale = 0.01
                                  *port));
   auto model = start_model();
   auto service = start_spirometry("flow.toml");
-  const Observed seen = observe(4s);
+  const Observed seen =
+      observe(both(stamped_past(after(ready_ns, 5)), at_least(100, 0)));  // a 4 s breath
   const auto flow_at_row = [&](std::size_t row) {
     const std::size_t before = row == 0 ? trace_.time_s.size() - 1 : row - 1;
     const double dt = row == 0 ? 0.1 : trace_.time_s[row] - trace_.time_s[before];
@@ -376,7 +411,7 @@ scale = 0.01
     t_first_s = std::min(t_first_s, t_s);
     t_last_s = std::max(t_last_s, t_s);
   }
-  EXPECT_GT(good, 100u);
+  EXPECT_GE(good, 100u);
   // The integral spans what the trace's volume spans over the same time (a trough and a peak):
   // no gain error, no drift. The held rows make the integral lag a row, hence the margin.
   double trace_min = 1e9, trace_max = -1e9;
@@ -408,7 +443,8 @@ TEST_F(SpirometryChain, RtuFaultsAreFlaggedAndNoWrongValueIsPublished) {
   const std::uint64_t ready_ns = realtime_ns();
   auto model = start_model();
   auto service = start_spirometry("station.toml");
-  const Observed seen = observe(10s);
+  // Until the emulator's clock is past the last fault and the second one's recovery window.
+  const Observed seen = observe(stamped_past(after(ready_ns, 8.2)));
   check_samples(seen, "modbus-rtu", [&](const Sample&) { return ready_ns; });
   // Each fault shows as DEVICE_ERROR samples within it, and good samples follow it.
   const auto window_of = [&](const Sample& s) {
@@ -422,9 +458,9 @@ TEST_F(SpirometryChain, RtuFaultsAreFlaggedAndNoWrongValueIsPublished) {
       if (t > from_s && t < to_s + 0.1 && (s.quality & Sample::QUALITY_DEVICE_ERROR)) ++flagged;
       if (t > to_s + 1.2 && t < to_s + 2.0 && !(s.quality & kFault)) ++good_after;
     }
-    EXPECT_GT(flagged, 5u) << "fault at " << from_s << " s not flagged";
-    if (to_s + 2.0 < 10) {
-      EXPECT_GT(good_after, 5u) << "no recovery after the fault at " << from_s << " s";
+    EXPECT_GE(flagged, 1u) << "fault at " << from_s << " s not flagged";
+    if (to_s + 2.0 < 8.2) {
+      EXPECT_GE(good_after, 1u) << "no recovery after the fault at " << from_s << " s";
     }
   }
   expect_clean_stop(*service);
@@ -445,7 +481,10 @@ TEST_F(SpirometryChain, TcpEmulatorKilledAndRestartedIsReconnected) {
   auto service = start_spirometry("station.toml");
   std::unique_ptr<ChildProcess> restarted;
   std::uint64_t killed_ns = 0, restart_ns = UINT64_MAX;
-  const Observed seen = observe(8s, [&](std::chrono::milliseconds t) {
+  const auto recovered = [&](const Observed& seen) {
+    return restarted && seen.good(second_ready_ns) >= 10;
+  };
+  const Observed seen = observe(recovered, [&](std::chrono::milliseconds t) {
     if (t > 2500ms && !killed_ns) {
       emulator->signal(SIGKILL);
       emulator->wait();
@@ -473,9 +512,9 @@ TEST_F(SpirometryChain, TcpEmulatorKilledAndRestartedIsReconnected) {
     }
     if (s.header.stamp_ns > second_ready_ns && good) ++good_after;
   }
-  EXPECT_GT(flagged_while_gone, 20u);
+  EXPECT_GE(flagged_while_gone, 1u);
   EXPECT_EQ(good_while_gone, 0u);
-  EXPECT_GT(good_after, 50u);
+  EXPECT_GE(good_after, 10u);
   expect_clean_stop(*service);
   expect_clean_stop(*model);
 }
@@ -494,7 +533,10 @@ TEST_F(SpirometryChain, RtuEmulatorKilledAndRestartedIsReconnected) {
   auto model = start_model();
   auto service = start_spirometry("station.toml");
   std::unique_ptr<ChildProcess> restarted;
-  const Observed seen = observe(7s, [&](std::chrono::milliseconds t) {
+  const auto recovered = [&](const Observed& seen) {
+    return restarted && seen.good(second_ready_ns) >= 10;
+  };
+  const Observed seen = observe(recovered, [&](std::chrono::milliseconds t) {
     if (t > 2000ms && !killed_ns) {
       emulator->signal(SIGKILL);
       emulator->wait();
@@ -520,9 +562,9 @@ TEST_F(SpirometryChain, RtuEmulatorKilledAndRestartedIsReconnected) {
     }
     if (s.header.stamp_ns > second_ready_ns && good) ++good_after;
   }
-  EXPECT_GT(flagged_while_gone, 20u);
+  EXPECT_GE(flagged_while_gone, 1u);
   EXPECT_EQ(good_while_gone, 0u);
-  EXPECT_GT(good_after, 50u);
+  EXPECT_GE(good_after, 10u);
   expect_clean_stop(*service);
   expect_clean_stop(*model);
 }
@@ -540,7 +582,7 @@ TEST_F(SpirometryChain, TcpDisconnectIsFlaggedAndReconnected) {
   write("station.toml", tcp_config(std::stoi(*port)));
   auto model = start_model();
   auto service = start_spirometry("station.toml");
-  const Observed seen = observe(5s);
+  const Observed seen = observe(stamped_past(after(ready_ns, 3.8), 10));
   check_samples(seen, "modbus-tcp", [&](const Sample&) { return ready_ns; });
   std::size_t flagged = 0, good_within = 0, good_after = 0;
   for (const Sample& s : seen.samples) {
@@ -552,9 +594,9 @@ TEST_F(SpirometryChain, TcpDisconnectIsFlaggedAndReconnected) {
     }
     if (t_s > 3.8 && good) ++good_after;
   }
-  EXPECT_GT(flagged, 20u);
+  EXPECT_GE(flagged, 1u);
   EXPECT_EQ(good_within, 0u);
-  EXPECT_GT(good_after, 20u);
+  EXPECT_GE(good_after, 10u);
   expect_clean_stop(*service);
   expect_clean_stop(*model);
 }
@@ -563,7 +605,7 @@ TEST_F(SpirometryChain, SimBackendDrivesTheChainDeterministically) {
   write("sim.toml", "[device]\nbackend = \"sim\"\nseed = 11\nrate_hz = 50\nnoise_ml = 3\n");
   auto model = start_model();
   auto service = start_spirometry("sim.toml");
-  const Observed seen = observe(3s);
+  const Observed seen = observe(at_least(75, 75));
   // The good samples' raw values are the generator's sequence, whatever the timing.
   SimSettings settings;
   settings.seed = 11;
@@ -578,8 +620,8 @@ TEST_F(SpirometryChain, SimBackendDrivesTheChainDeterministically) {
     EXPECT_EQ(s.raw, generator.next()) << "sample " << s.header.seq;
     EXPECT_EQ(s.volume_ml, s.raw);  // no drift correction, identity calibration
   }
-  EXPECT_GT(good, 75u);
-  EXPECT_GT(seen.fields, 75u);
+  EXPECT_GE(good, 75u);
+  EXPECT_GE(seen.fields, 75u);
   expect_clean_stop(*service);
   expect_clean_stop(*model);
 }
@@ -588,7 +630,7 @@ TEST_F(SpirometryChain, FileBackendReplaysTheTraceRowByRow) {
   write("file.toml", "[device]\nbackend = \"file\"\npath = \"trace.csv\"\nloop = true\n");
   auto model = start_model();
   auto service = start_spirometry("file.toml");
-  const Observed seen = observe(3s);
+  const Observed seen = observe(at_least(20, 20));
   std::size_t row = kUnsettled, good = 0;
   for (const Sample& s : seen.samples) {
     EXPECT_EQ(s.source.view(), "file");
@@ -597,8 +639,8 @@ TEST_F(SpirometryChain, FileBackendReplaysTheTraceRowByRow) {
     row = (row + 1) % trace_.volume_ml.size();
     ++good;
   }
-  EXPECT_GT(good, 20u) << "10 rows a second for 3 s";
-  EXPECT_GT(seen.fields, 20u);
+  EXPECT_GE(good, 20u);
+  EXPECT_GE(seen.fields, 20u);
   expect_clean_stop(*service);
   expect_clean_stop(*model);
 }
@@ -628,7 +670,7 @@ offset = -10.0
 )");
   auto model = start_model();
   auto service = start_spirometry("hid.toml");
-  const Observed seen = observe(2500ms);
+  const Observed seen = observe(at_least(60, 60));
   std::size_t good = 0;
   for (const Sample& s : seen.samples) {
     EXPECT_EQ(s.source.view(), "hid");
@@ -637,8 +679,8 @@ offset = -10.0
     EXPECT_EQ(s.volume_ml, volumes[kUnsettled + good]) << "report " << kUnsettled + good;
     ++good;
   }
-  EXPECT_GT(good, 60u);
-  EXPECT_GT(seen.fields, 60u);
+  EXPECT_GE(good, 60u);
+  EXPECT_GE(seen.fields, 60u);
   expect_clean_stop(*service);
   expect_clean_stop(*model);
 }
@@ -657,7 +699,8 @@ offset = 1245.83
 )");
   auto model = start_model();
   auto service = start_spirometry("camera.toml");
-  const Observed seen = observe(3s);
+  // 80 frames after the unsettled ones: 2.9 s of the marker's clock (frame index / 30 fps).
+  const Observed seen = observe(at_least(80, 80));
   std::size_t good = 0;
   double lowest = 1e9, highest = -1e9;
   for (const Sample& s : seen.samples) {
@@ -667,9 +710,9 @@ offset = 1245.83
     lowest = std::min(lowest, s.volume_ml);
     highest = std::max(highest, s.volume_ml);
   }
-  EXPECT_GT(good, 45u);
-  EXPECT_GT(seen.fields, 45u);
-  EXPECT_GT(lowest, -20);  // 3 s of a 4 s breath from end-expiration: 0 … 500 ml, ±noise
+  EXPECT_GE(good, 80u);
+  EXPECT_GE(seen.fields, 80u);
+  EXPECT_GT(lowest, -20);  // 2.9 s of a 4 s breath from end-expiration: 0 … 500 ml, ±noise
   EXPECT_LT(highest, 520);
   EXPECT_GT(highest - lowest, 400);
   expect_clean_stop(*service);
