@@ -1,13 +1,18 @@
 // `tidal model build | transfer | eval` as a user runs them, on small phantoms (32³, 5 phases)
-// in a private folder: the package and report that come out, a patient transferred to itself,
-// the evaluation's JSON, and each kind of bad input with its message.
+// in a private folder: the package and report that come out, their accuracy against the
+// phantom's truth, a patient transferred to itself and to patient-b, the evaluation's JSON, and
+// each kind of bad input with its message.
+//
+// The accuracy bounds are what the method achieved on this phantom (seed 1, 32³ of 12 mm,
+// 5 phases; measured at commit 9b334eb), with a margin of about 1.5×: a bound a wrong
+// implementation passes tests nothing.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
-#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <utility>
 
 #include "support/child_process.hpp"
 #include "support/scratch_folder.hpp"
@@ -25,6 +30,15 @@ using testing::tidal;
 nlohmann::json read_json(const fs::path& path) {
   std::ifstream in(path);
   return nlohmann::json::parse(in);
+}
+
+// The JSON object a command printed after its progress lines.
+nlohmann::json json_of(const Result& result) {
+  return nlohmann::json::parse(result.output.substr(result.output.find('{')));
+}
+
+double mean_error_mm(const nlohmann::json& eval, const char* region) {
+  return eval["field_error_mm"][region]["mean"].get<double>();
 }
 
 class TidalModelTool : public testing::ScratchFolder {
@@ -73,45 +87,59 @@ TEST_F(TidalModelTool, BuildWritesThePackageAndTheLeaveOneOutError) {
             report["phases"][2]["metric_before"].get<double>());
   const nlohmann::json& loo = report["leave_one_phase_out"];
   ASSERT_EQ(loo["phases"].size(), 5u);
-  for (const char* region : {"whole_body", "lungs", "liver"}) {
+  // Measured: whole body 2.06 mm, lungs 2.73 mm, liver 1.66 mm. The phantom's motion is not
+  // linear in (v, v'), so a phase the fit did not see is missed by some: a "leave-one-out" that
+  // keeps the phase in its fit scores far less, hence the lower bounds at half.
+  for (const auto& [region, measured_mm] :
+       {std::pair{"whole_body", 2.06}, std::pair{"lungs", 2.73}, std::pair{"liver", 1.66}}) {
     const double mean = loo["mean_mm"][region].get<double>();
-    EXPECT_TRUE(std::isfinite(mean) && mean > 0) << region << " " << mean;
-    EXPECT_LT(mean, 10.0) << region;
+    EXPECT_GT(mean, 0.5 * measured_mm) << region;
+    EXPECT_LT(mean, 1.5 * measured_mm) << region;
   }
 }
 
-TEST_F(TidalModelTool, BuildsWithTheSlidingRegularizer) {
+TEST_F(TidalModelTool, BuildsWithTheSlidingRegularizerMoreAccuratelyInTheBody) {
   const Result built = build({"--regularizer", "sliding", "--warp-lung-mask"});
   ASSERT_EQ(built.exit_code, 0) << built.output;
   const nlohmann::json report = read_json(path("ref.json"));
   EXPECT_EQ(report["registration"]["regularizer"], "sliding");
   EXPECT_EQ(report["registration"]["lung_mask"], "reference mask warped to each phase");
-  EXPECT_TRUE(std::isfinite(report["leave_one_phase_out"]["mean_mm"]["liver"].get<double>()));
+  const Result evaluated =
+      tidal({"model", "eval", "--model", path("ref.vdb"), "--truth", study(), "--json"});
+  ASSERT_EQ(evaluated.exit_code, 0) << evaluated.output;
+  const nlohmann::json out = json_of(evaluated);
+  // Measured: liver 1.72 mm, lungs 2.26 mm, body 2.30 mm against the true fields; leave one
+  // out 1.43 mm over the body. The body bounds are tighter (1.2×) on purpose: the diffusive
+  // build gives 3.23 and 2.06 mm there, so a sliding build that does not slide fails them.
+  EXPECT_LT(mean_error_mm(out, "liver"), 2.6);
+  EXPECT_LT(mean_error_mm(out, "lungs"), 3.4);
+  EXPECT_LT(mean_error_mm(out, "body"), 2.8);
+  EXPECT_LT(report["leave_one_phase_out"]["mean_mm"]["whole_body"].get<double>(), 1.75);
 }
 
-TEST_F(TidalModelTool, EvalAgainstTheTrueFieldsGivesSmallErrorsAgainstTheMotion) {
+TEST_F(TidalModelTool, EvalAgainstTheTrueFieldsGivesTheMethodsAccuracy) {
   ASSERT_EQ(build().exit_code, 0);
   const Result evaluated = tidal({"model", "eval", "--model", path("ref.vdb"), "--truth", study(),
                                   "--truth-labels", a("labels-00.nii.gz"), "--json"});
   ASSERT_EQ(evaluated.exit_code, 0) << evaluated.output;
-  const std::string json_line = evaluated.output.substr(evaluated.output.find('{'));
-  const nlohmann::json out = nlohmann::json::parse(json_line);
+  const nlohmann::json out = json_of(evaluated);
   for (const char* label :
        {"background", "body", "lung_left", "lung_right", "liver", "tumour", "ribs", "spine",
         "heart", "kidney_left", "kidney_right", "spleen", "stomach", "aorta", "sternum", "lungs"}) {
     ASSERT_TRUE(out["dice"].contains(label)) << label;
-    EXPECT_DOUBLE_EQ(out["dice"][label].get<double>(), 1.0) << label;  // its own labels
+    // The package's labels are these very labels, so DICE is 1: a check of the comparison,
+    // not of the model (TransferToPatientB scores labels against another patient's).
+    EXPECT_DOUBLE_EQ(out["dice"][label].get<double>(), 1.0) << label;
     ASSERT_TRUE(out["field_error_mm"].contains(label)) << label;
     for (const char* key : {"mean", "p95", "max"})
       EXPECT_TRUE(out["field_error_mm"][label].contains(key)) << label << " " << key;
   }
-  // The registered model against the law at 12 mm voxels: well below the motion itself.
-  for (const char* region : {"liver", "lungs"}) {
-    const double error = out["field_error_mm"][region]["mean"].get<double>();
-    const double motion = out["field_error_mm"][region]["true_motion_mean"].get<double>();
-    EXPECT_GT(motion, 3.0) << region;
-    EXPECT_LT(error, 0.6 * motion) << region;
-  }
+  // The registered model against the law at 12 mm voxels. Measured: liver 1.95 mm of 11.1 mm
+  // of motion, lungs 2.71 mm of 8.65 mm.
+  EXPECT_NEAR(out["field_error_mm"]["liver"]["true_motion_mean"].get<double>(), 11.1, 0.1);
+  EXPECT_NEAR(out["field_error_mm"]["lungs"]["true_motion_mean"].get<double>(), 8.65, 0.1);
+  EXPECT_LT(mean_error_mm(out, "liver"), 2.9);
+  EXPECT_LT(mean_error_mm(out, "lungs"), 4.1);
   EXPECT_EQ(out["phases"].size(), 5u);
   EXPECT_TRUE(out.contains("leave_one_phase_out_mm"));
 
@@ -119,11 +147,9 @@ TEST_F(TidalModelTool, EvalAgainstTheTrueFieldsGivesSmallErrorsAgainstTheMotion)
   const Result calibrated = tidal({"model", "eval", "--model", path("ref.vdb"), "--truth", study(),
                                    "--calibrate-surrogate", "--json"});
   ASSERT_EQ(calibrated.exit_code, 0) << calibrated.output;
-  const nlohmann::json same =
-      nlohmann::json::parse(calibrated.output.substr(calibrated.output.find('{')));
+  const nlohmann::json same = json_of(calibrated);
   EXPECT_NEAR(same["surrogate_calibration"]["scale"].get<double>(), 1.0, 1e-12);
-  EXPECT_NEAR(same["field_error_mm"]["liver"]["mean"].get<double>(),
-              out["field_error_mm"]["liver"]["mean"].get<double>(), 1e-9);
+  EXPECT_NEAR(mean_error_mm(same, "liver"), mean_error_mm(out, "liver"), 1e-9);
   EXPECT_TRUE(out["jacobian"].contains("min"));
   EXPECT_TRUE(fs::exists(path("ref-eval.png")));
 }
@@ -155,6 +181,38 @@ TEST_F(TidalModelTool, TransferToItsOwnReferenceKeepsLabelsAndFindsNoMotion) {
         std::max(largest_motion_mm, double(glm::length(reference.a1->voxels[n])) * range_ml);
   }
   EXPECT_LT(largest_difference_mm, 0.1 * largest_motion_mm);
+}
+
+// The paper's transfer: patient-a's model onto patient-b's breath-hold CT, its carried labels
+// scored by DICE against patient-b's own true labels and its motion against patient-b's own
+// true fields.
+TEST_F(TidalModelTool, TransferToPatientBCarriesLabelsAndMotion) {
+  ASSERT_EQ(build().exit_code, 0);
+  const std::string b_labels = path("ph/patient-b/labels.nii.gz");
+  const Result moved =
+      tidal({"model", "transfer", "--model", path("ref.vdb"), "--target",
+             path("ph/patient-b/ct.nii.gz"), "--target-labels", b_labels, "--out", path("b.vdb")});
+  ASSERT_EQ(moved.exit_code, 0) << moved.output;
+  const nlohmann::json report = read_json(path("b.json"));
+  // Measured: liver 0.930, lungs 0.901, body 0.893. Patient-a's labels as they are, not
+  // carried, give 0.779, 0.760 and 0.837 against patient-b's: the bounds tell them apart.
+  EXPECT_GT(report["dice"]["liver"].get<double>(), 0.895);
+  EXPECT_GT(report["dice"]["lungs"].get<double>(), 0.85);
+  EXPECT_GT(report["dice"]["body"].get<double>(), 0.86);
+
+  const Result evaluated =
+      tidal({"model", "eval", "--model", path("b.vdb"), "--truth", path("ph/patient-b"),
+             "--truth-labels", b_labels, "--calibrate-surrogate", "--json"});
+  ASSERT_EQ(evaluated.exit_code, 0) << evaluated.output;
+  const nlohmann::json out = json_of(evaluated);
+  for (const char* label : {"liver", "lungs", "body"})
+    EXPECT_NEAR(out["dice"][label].get<double>(), report["dice"][label].get<double>(), 1e-12)
+        << label;
+  // Measured with patient-b's surrogate mapped onto the model's range (× 1.30): liver 2.06 mm
+  // of 11.3 mm of motion (3.08 mm uncalibrated), lungs 4.62 mm of 9.96 mm.
+  EXPECT_NEAR(out["surrogate_calibration"]["scale"].get<double>(), 1.30, 0.01);
+  EXPECT_LT(mean_error_mm(out, "liver"), 2.9);
+  EXPECT_LT(mean_error_mm(out, "lungs"), 6.9);
 }
 
 TEST_F(TidalModelTool, RefusesAStudyWithoutAPhaseImage) {
@@ -251,7 +309,7 @@ TEST_F(TidalModelTool, EvalNamesAMissingTrueFieldAndBadLandmarks) {
       tidal({"model", "eval", "--model", path("ref.vdb"), "--landmarks", path("seen.txt"),
              path("reference.txt"), "--landmark-volume", "300", "--json"});
   ASSERT_EQ(tre.exit_code, 0) << tre.output;
-  const nlohmann::json out = nlohmann::json::parse(tre.output.substr(tre.output.find('{')));
+  const nlohmann::json out = json_of(tre);
   EXPECT_EQ(out["landmarks"]["points"], 2);
   EXPECT_NEAR(out["landmarks"]["before_mm"]["mean"].get<double>(), 1.0, 1e-6);
 }
