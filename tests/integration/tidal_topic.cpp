@@ -1,11 +1,16 @@
 // `tidal topic` and `tidal doctor` as a user runs them: real processes, exit codes, output.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <thread>
+#include <vector>
 
+#include "bus/discovery.hpp"
 #include "bus/names.hpp"
 #include "bus/publisher.hpp"
 #include "bus/segment.hpp"
@@ -68,20 +73,49 @@ TEST_F(TidalTool, PubThenEchoDecodesWhatWasPublished) {
   EXPECT_EQ(publisher.wait(), 0);
 }
 
-TEST_F(TidalTool, HzMeasuresThePublishingRate) {
-  ChildProcess publisher(
-      {kTidal, "topic", "pub", "/station/clock", "Clock", "{}", "--rate", "100"});
-  Result hz =
-      tidal({"topic", "hz", "/station/clock", "--duration", "2.5", "--wait", "10", "--json"});
-  ASSERT_EQ(hz.exit_code, 0) << hz.output;
-  std::istringstream lines(hz.output);
-  std::string line, last;
-  while (std::getline(lines, line)) last = line;
-  auto report = nlohmann::json::parse(last);
-  // Stamps come from the publisher, so the rate is the publisher's, scheduling aside.
-  EXPECT_NEAR(report["rate_hz"].get<double>(), 100.0, 15.0) << last;
-  publisher.signal(SIGTERM);
-  EXPECT_EQ(publisher.wait(), 0);
+// hz reports the rate of the samples' publish stamps: checked against the stamps this test
+// reads itself, not against a wall-clock rate (a loaded machine publishes late).
+TEST_F(TidalTool, HzReportsTheRateOfThePublishStamps) {
+  bus::Publisher<msg::Clock> publisher{"/station/clock"};
+  bus::Subscriber<msg::Clock> reader{"/station/clock"};
+  ChildProcess hz(
+      {kTidal, "topic", "hz", "/station/clock", "--window", "11", "--duration", "5", "--json"});
+  // hz is attached once the segment counts two readers; then 11 samples, 2 ms apart.
+  const auto deadline = std::chrono::steady_clock::now() + 20s;
+  const auto readers = [&] {
+    for (const bus::TopicInfo& info : bus::list_topics(domain_))
+      if (info.topic == "/station/clock") return info.readers;
+    return 0u;
+  };
+  while (readers() < 2 && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(10ms);
+  ASSERT_EQ(readers(), 2u) << "tidal topic hz did not attach";
+  std::vector<std::uint64_t> stamps_ns;
+  for (int n = 0; n < 11; ++n) {
+    ASSERT_GT(publisher.publish(msg::Clock{}), 0u);
+    const auto sample = reader.next();
+    ASSERT_TRUE(sample);
+    stamps_ns.push_back(sample.publish_ns());
+    std::this_thread::sleep_for(2ms);
+  }
+  std::string last;  // hz reports every second; the last report has all 11 stamps
+  while (auto next = hz.read_line(20s)) last = *next;
+  EXPECT_EQ(hz.wait(), 0);
+  ASSERT_FALSE(last.empty()) << "hz printed no report";
+  const nlohmann::json report = nlohmann::json::parse(last);
+  std::vector<double> periods_s;  // from whole nanoseconds: a double of the epoch has 0.2 µs
+  for (std::size_t n = 1; n < stamps_ns.size(); ++n)
+    periods_s.push_back(double(stamps_ns[n] - stamps_ns[n - 1]) * 1e-9);
+  const double mean_s =
+      double(stamps_ns.back() - stamps_ns.front()) * 1e-9 / double(periods_s.size());
+  EXPECT_EQ(report["window"], 10);
+  EXPECT_NEAR(report["rate_hz"].get<double>(), 1.0 / mean_s, 1e-6 / mean_s) << last;
+  EXPECT_NEAR(report["min_s"].get<double>(), *std::min_element(periods_s.begin(), periods_s.end()),
+              1e-9)
+      << last;
+  EXPECT_NEAR(report["max_s"].get<double>(), *std::max_element(periods_s.begin(), periods_s.end()),
+              1e-9)
+      << last;
 }
 
 TEST_F(TidalTool, BadInputGetsAClearErrorAndExitCode) {
