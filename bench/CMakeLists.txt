@@ -108,6 +108,7 @@ tidal_bench_rows_test(surrogate_to_field surrogate_to_field
 # registration_bench: Tidal's registration beside elastix and plastimatch on the phantom pair.
 add_executable(registration_bench registration/main.cpp)
 target_link_libraries(registration_bench PRIVATE tidal_registration tidal_motion tidal_volume fmt::fmt)
+add_dependencies(registration_bench tidal)  # Tidal's rows run build/bin/tidal register
 # The peers' parameter files are read from the source tree, where a lab edits them.
 target_compile_definitions(registration_bench PRIVATE
   TIDAL_BENCH_REGISTRATION_DIR="${CMAKE_CURRENT_SOURCE_DIR}/registration")
@@ -117,21 +118,25 @@ find_program(registration_bench_plastimatch plastimatch)
 # Smoke test: `--quick --json` (a 32³ pair, peers at few iterations) exits 0 with every row
 # of the tools installed here, each tool's field closer to the truth than no motion at all and
 # lowering the SSD; accuracy beyond that and timings are not checked.
-set(registration_bench_rows tidal-diffusive/32 tidal-sliding/32)
+set(registration_bench_tools tidal-diffusive)
 if(registration_bench_elastix AND registration_bench_transformix)
-  list(APPEND registration_bench_rows elastix/32)
+  list(APPEND registration_bench_tools elastix)
 endif()
 if(registration_bench_plastimatch)
-  list(APPEND registration_bench_rows plastimatch/32)
+  list(APPEND registration_bench_tools plastimatch)
 endif()
+set(registration_bench_rows tidal-sliding/body+cavity/32)
+foreach(tool IN LISTS registration_bench_tools)
+  list(APPEND registration_bench_rows ${tool}/none/32 ${tool}/body/32)
+endforeach()
 tidal_bench_rows_test(registration registration_bench
   ARGS --quick --json
-  KEYS tool:STRING grid:NUMBER seconds:NUMBER mean_mm:NUMBER p95_mm:NUMBER min_jacobian:NUMBER
-       lungs_mean_mm:NUMBER lungs_p95_mm:NUMBER liver_mean_mm:NUMBER liver_p95_mm:NUMBER
-       body_mean_mm:NUMBER pleura_mean_mm:NUMBER|NULL folded_voxels:NUMBER motion_mm:NUMBER
-       ssd_before:NUMBER ssd_after:NUMBER
+  KEYS tool:STRING labels:STRING grid:NUMBER threads:NUMBER seconds:NUMBER mean_mm:NUMBER
+       p95_mm:NUMBER min_jacobian:NUMBER lungs_mean_mm:NUMBER lungs_p95_mm:NUMBER
+       liver_mean_mm:NUMBER liver_p95_mm:NUMBER body_mean_mm:NUMBER pleura_mean_mm:NUMBER|NULL
+       folded_voxels:NUMBER motion_mm:NUMBER ssd_before:NUMBER ssd_after:NUMBER
   POSITIVE seconds mean_mm motion_mm ssd_after
   ORDERED mean_mm,p95_mm mean_mm,motion_mm ssd_after,ssd_before
-  ROW_ID tool grid
+  ROW_ID tool labels grid
   ROWS ${registration_bench_rows}
-  TIMEOUT 120)
+  TIMEOUT 300)

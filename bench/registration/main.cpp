@@ -5,10 +5,15 @@
 // as in docs/registration.md. Every field is scored against the phantom's true field of the
 // fixed phase, in the fixed phase's labels, with motion/evaluation.hpp.
 //
-// Tidal's time is register_images() alone; a peer's is its subprocesses' wall time, their own
-// reading and writing included (elastix + transformix, plastimatch register).
+// Every tool gets the same: the two images as uncompressed MetaImage files, the same threads,
+// and per row the same labels — none, or the body (the metric counted there only: Tidal's
+// --metric-mask, elastix's -fMask, plastimatch's fixed_roi); Tidal's sliding row also has the
+// cavity's organs, which no peer here can use. Every tool runs as a process (`tidal register`,
+// elastix + transformix, plastimatch register) timed by its wall time, its own reading and
+// writing included.
 #include <fcntl.h>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -34,6 +39,7 @@
 #include "motion/field_algebra.hpp"
 #include "motion/phantom.hpp"
 #include "registration/registration.hpp"
+#include "volume/io.hpp"
 #include "volume/metaimage.hpp"
 
 extern char** environ;
@@ -55,6 +61,7 @@ constexpr double kPleuraBandMm = 10;  // issue 4: sliding must win within 10 mm 
 constexpr int kLargestPeerGrid = 128;
 constexpr int kQuickGrid = 32;
 constexpr int kQuickPeerIterations = 20;
+constexpr int kDefaultThreads = 2;  // the reference machine's cores
 
 struct Pair {
   int grid = 0;
@@ -84,7 +91,6 @@ Pair make_pair(int n) {
 
 struct Regions {
   Mask lungs, liver, lungs_liver, body, pleura;
-  Mask sliding;  // the sliding regulariser's mask
 };
 
 // The sliding mask of docs/registration.md, its best on this pair: the organs of the pleural
@@ -94,6 +100,25 @@ constexpr Tissue kCavityOrgans[] = {Tissue::lung_left, Tissue::lung_right, Tissu
                                     Tissue::tumour,    Tissue::heart,      Tissue::spleen,
                                     Tissue::stomach,   Tissue::aorta};
 constexpr double kSlidingClosingMm = 20;
+
+// What a row gives its tool besides the two images.
+enum class Labels {
+  none,
+  body,             // the metric counted in the body only
+  body_and_cavity,  // and the cavity's organs slide along the body wall (Tidal's sliding row)
+};
+
+const char* name_of(Labels labels) {
+  switch (labels) {
+    case Labels::none:
+      return "none";
+    case Labels::body:
+      return "body";
+    case Labels::body_and_cavity:
+      return "body+cavity";
+  }
+  return "?";
+}
 
 Regions regions_of(const tidal::volume::Labels& labels) {
   const std::int32_t lungs[] = {std::int32_t(Tissue::lung_left), std::int32_t(Tissue::lung_right)};
@@ -106,20 +131,52 @@ Regions regions_of(const tidal::volume::Labels& labels) {
                   tidal::motion::label_mask(labels, liver),
                   tidal::motion::label_mask(labels, lungs_liver),
                   tidal::motion::label_mask(labels, body),
-                  {},
                   {}};
-  std::vector<std::int32_t> cavity;
-  for (const Tissue tissue : kCavityOrgans) cavity.push_back(std::int32_t(tissue));
-  regions.sliding = tidal::registration::closed_region(tidal::motion::label_mask(labels, cavity),
-                                                       kSlidingClosingMm);
   regions.pleura = tidal::motion::intersection(
       tidal::motion::boundary_band(regions.lungs, kPleuraBandMm), regions.body);
   return regions;
 }
 
+// The inputs every tool reads, written once per grid: uncompressed MetaImage, LPS like Tidal,
+// no orientation to convert.
+struct Scratch {
+  fs::path folder;
+  fs::path fixed, moving;
+  fs::path labels;  // the fixed phase's labels, for Tidal's sliding mask
+  fs::path body;    // 1 in the body, 0 in the air: every tool's body mask
+};
+
+void write_inputs(const Scratch& scratch, const Pair& pair, const Regions& regions) {
+  tidal::volume::write_metaimage_image(scratch.fixed, pair.fixed, false);
+  tidal::volume::write_metaimage_image(scratch.moving, pair.moving, false);
+  tidal::volume::write_metaimage_labels(scratch.labels, pair.labels, false);
+  tidal::volume::Labels body(regions.body.geometry);
+  for (std::size_t n = 0; n < body.voxels.size(); ++n) body.voxels[n] = regions.body.voxels[n];
+  tidal::volume::write_metaimage_labels(scratch.body, body, false);
+}
+
+struct Run {
+  const Pair& pair;
+  const Regions& regions;
+  const Scratch& scratch;
+  Labels labels;
+  unsigned threads;
+  bool quick;
+};
+
+// The row's folder: <tool>-<labels>-<grid>.
+fs::path row_folder(const Run& run, const std::string& tool) {
+  const fs::path out =
+      run.scratch.folder / fmt::format("{}-{}-{}", tool, name_of(run.labels), run.pair.grid);
+  fs::create_directories(out);
+  return out;
+}
+
 struct Row {
   std::string tool;
+  Labels labels = Labels::none;
   int grid = 0;
+  unsigned threads = 0;
   double seconds = 0;
   tidal::motion::ErrorStats lungs_liver, lungs, liver, body, pleura;
   double min_jacobian = 0;
@@ -130,14 +187,17 @@ struct Row {
 
 // Scores a field; also checks, on the data, that it follows Tidal's convention (moving
 // sampled at x + u(x) looks like fixed): a field that does not lower the SSD fails its row.
-Row score(std::string tool, double seconds, const Pair& pair, const Regions& regions,
-          const DisplacementField& field) {
+Row score(std::string tool, const Run& run, double seconds, const DisplacementField& field) {
+  const Pair& pair = run.pair;
+  const Regions& regions = run.regions;
   if (!field.geometry.same_grid(pair.fixed.geometry))
     throw std::runtime_error(fmt::format("{}'s field lies on {}, not on the fixed image's {}", tool,
                                          field.geometry.describe(),
                                          pair.fixed.geometry.describe()));
   Row row;
   row.tool = std::move(tool);
+  row.labels = run.labels;
+  row.threads = run.threads;
   row.grid = pair.grid;
   row.seconds = seconds;
   row.lungs_liver = tidal::motion::field_error(field, pair.truth, regions.lungs_liver);
@@ -166,23 +226,7 @@ Row score(std::string tool, double seconds, const Pair& pair, const Regions& reg
   return row;
 }
 
-// Registration defaults; when asked, the sliding regulariser on the fixed image's cavity with
-// the metric in the body, as measured in docs/registration.md.
-Row run_tidal(const Pair& pair, const Regions& regions, bool sliding) {
-  tidal::registration::Options options;
-  if (sliding) {
-    options.regularizer = tidal::registration::Regularizer::sliding;
-    options.sliding_mask = regions.sliding;
-    options.metric_mask = regions.body;
-  }
-  const auto start = Clock::now();
-  const tidal::registration::Result result =
-      tidal::registration::register_images(pair.fixed, pair.moving, options);
-  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  return score(sliding ? "tidal-sliding" : "tidal-diffusive", seconds, pair, regions, result.field);
-}
-
-// --- Peers: subprocesses in a scratch folder, their output in a log there.
+// --- Every tool: a subprocess in a scratch folder, its output in a log there.
 
 std::optional<fs::path> on_path(const std::string& program) {
   const char* path = std::getenv("PATH");
@@ -255,58 +299,98 @@ std::string replace_lines(const std::string& text, std::string_view prefix,
   return out;
 }
 
-struct Scratch {
-  fs::path folder;
-  fs::path fixed, moving;  // uncompressed MetaImage: LPS like Tidal, no orientation to convert
-};
+// `tidal register` with its defaults; the body as --metric-mask, and for the sliding row the
+// cavity's organs of the fixed labels closed by 20 mm as docs/registration.md recommends.
+Row run_tidal(const Run& run, const fs::path& tidal_exe) {
+  const bool sliding = run.labels == Labels::body_and_cavity;
+  const std::string tool = sliding ? "tidal-sliding" : "tidal-diffusive";
+  const fs::path out = row_folder(run, tool);
+  const fs::path field = out / "field.nii";  // uncompressed, as the peers write theirs
+  std::vector<std::string> argv = {tidal_exe.string(),
+                                   "register",
+                                   "--fixed",
+                                   run.scratch.fixed.string(),
+                                   "--moving",
+                                   run.scratch.moving.string(),
+                                   "--out",
+                                   field.string(),
+                                   "--threads",
+                                   std::to_string(run.threads)};
+  if (run.labels != Labels::none)
+    argv.insert(argv.end(), {"--metric-mask", run.scratch.body.string()});
+  if (sliding) {
+    std::vector<int> cavity;
+    for (const Tissue tissue : kCavityOrgans) cavity.push_back(int(tissue));
+    argv.insert(argv.end(), {"--regularizer", "sliding", "--mask", run.scratch.labels.string(),
+                             "--mask-labels", fmt::format("{}", fmt::join(cavity, ",")),
+                             "--mask-closing", fmt::format("{}", kSlidingClosingMm)});
+  }
+  const auto start = Clock::now();
+  run_program(argv, out / "log.txt");
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  return score(tool, run, seconds, tidal::volume::read_field(field));
+}
 
-Row run_elastix(const Pair& pair, const Regions& regions, const Scratch& scratch,
-                const fs::path& parameters, bool quick) {
-  const fs::path out = scratch.folder / fmt::format("elastix-{}", pair.grid);
+Row run_elastix(const Run& run, const fs::path& parameters) {
+  const fs::path out = row_folder(run, "elastix");
   fs::create_directories(out);
   std::string text = read_text(parameters);
-  if (quick)
+  if (run.quick)
     text = replace_lines(text, "(MaximumNumberOfIterations",
                          fmt::format("(MaximumNumberOfIterations {})", kQuickPeerIterations));
   const fs::path used = out / "parameters.txt";
   write_text(used, text);
   const fs::path log = out / "log.txt";
+  const std::string threads = std::to_string(run.threads);
+  std::vector<std::string> argv = {"elastix",
+                                   "-f",
+                                   run.scratch.fixed.string(),
+                                   "-m",
+                                   run.scratch.moving.string(),
+                                   "-p",
+                                   used.string(),
+                                   "-out",
+                                   out.string(),
+                                   "-threads",
+                                   threads};
+  if (run.labels == Labels::body) argv.insert(argv.end(), {"-fMask", run.scratch.body.string()});
   const auto start = Clock::now();
-  run_program({"elastix", "-f", scratch.fixed.string(), "-m", scratch.moving.string(), "-p",
-               used.string(), "-out", out.string(), "-threads", "2"},
-              log);
+  run_program(argv, log);
   run_program({"transformix", "-def", "all", "-tp", (out / "TransformParameters.0.txt").string(),
-               "-out", out.string(), "-threads", "2"},
+               "-out", out.string(), "-threads", threads},
               log);
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  return score("elastix", seconds, pair, regions,
+  return score("elastix", run, seconds,
                tidal::volume::read_metaimage_field(out / "deformationField.mha"));
 }
 
-Row run_plastimatch(const Pair& pair, const Regions& regions, const Scratch& scratch,
-                    const fs::path& stages, bool quick) {
-  const fs::path out = scratch.folder / fmt::format("plastimatch-{}", pair.grid);
-  fs::create_directories(out);
+// plastimatch takes its threads from OMP_NUM_THREADS, which main() sets.
+Row run_plastimatch(const Run& run, const fs::path& stages) {
+  const fs::path out = row_folder(run, "plastimatch");
   const fs::path field = out / "field.mha";
   std::string text = read_text(stages);
-  if (quick)
+  if (run.quick)
     text = replace_lines(text, "max_its=", fmt::format("max_its={}", kQuickPeerIterations));
+  const std::string roi =
+      run.labels == Labels::body ? fmt::format("fixed_roi={}\n", run.scratch.body.string()) : "";
   const fs::path command = out / "register.txt";
-  write_text(command,
-             fmt::format("[GLOBAL]\nfixed={}\nmoving={}\nvf_out={}\n\n{}", scratch.fixed.string(),
-                         scratch.moving.string(), field.string(), text));
+  write_text(command, fmt::format("[GLOBAL]\nfixed={}\nmoving={}\n{}vf_out={}\n\n{}",
+                                  run.scratch.fixed.string(), run.scratch.moving.string(), roi,
+                                  field.string(), text));
   const auto start = Clock::now();
   run_program({"plastimatch", "register", command.string()}, out / "log.txt");
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  return score("plastimatch", seconds, pair, regions, tidal::volume::read_metaimage_field(field));
+  return score("plastimatch", run, seconds, tidal::volume::read_metaimage_field(field));
 }
 
 // --- Output
 
 void print_header() {
-  fmt::print("{:<16} {:>5} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>8} {:>10} {:>8} {:>7}\n",
-             "tool", "grid", "seconds", "mean_mm", "p95_mm", "lungs_mm", "lungs_p95", "liver_mm",
-             "liver_p95", "body_mm", "pleura_mm", "min_jac", "folded");
+  fmt::print(
+      "{:<16} {:<12} {:>5} {:>7} {:>8} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>8} {:>10} {:>8} "
+      "{:>7}\n",
+      "tool", "labels", "grid", "threads", "seconds", "mean_mm", "p95_mm", "lungs_mm", "lungs_p95",
+      "liver_mm", "liver_p95", "body_mm", "pleura_mm", "min_jac", "folded");
 }
 
 // The band along the pleura holds no voxel centre on grids coarser than kPleuraBandMm.
@@ -319,22 +403,25 @@ std::string pleura_mean(const Row& row, bool json) {
 void print_row(const Row& row, bool json) {
   if (json)
     fmt::print(
-        "{{\"tool\":\"{}\",\"grid\":{},\"seconds\":{:.3f},\"mean_mm\":{:.4f},\"p95_mm\":{:.4f},"
+        "{{\"tool\":\"{}\",\"labels\":\"{}\",\"grid\":{},\"threads\":{},\"seconds\":{:.3f},"
+        "\"mean_mm\":{:.4f},\"p95_mm\":{:.4f},"
         "\"min_jacobian\":{:.4f},\"lungs_mean_mm\":{:.4f},\"lungs_p95_mm\":{:.4f},"
         "\"liver_mean_mm\":{:.4f},\"liver_p95_mm\":{:.4f},\"body_mean_mm\":{:.4f},"
         "\"pleura_mean_mm\":{},\"folded_voxels\":{},\"motion_mm\":{:.4f},"
         "\"ssd_before\":{:.3f},\"ssd_after\":{:.3f}}}\n",
-        row.tool, row.grid, row.seconds, row.lungs_liver.mean_mm, row.lungs_liver.p95_mm,
-        row.min_jacobian, row.lungs.mean_mm, row.lungs.p95_mm, row.liver.mean_mm, row.liver.p95_mm,
-        row.body.mean_mm, pleura_mean(row, json), row.folded_voxels, row.motion_mm, row.ssd_before,
-        row.ssd_after);
+        row.tool, name_of(row.labels), row.grid, row.threads, row.seconds, row.lungs_liver.mean_mm,
+        row.lungs_liver.p95_mm, row.min_jacobian, row.lungs.mean_mm, row.lungs.p95_mm,
+        row.liver.mean_mm, row.liver.p95_mm, row.body.mean_mm, pleura_mean(row, json),
+        row.folded_voxels, row.motion_mm, row.ssd_before, row.ssd_after);
   else
     fmt::print(
-        "{:<16} {:>4}³ {:>8.1f} {:>8.2f} {:>8.2f} {:>9.2f} {:>9.2f} {:>9.2f} {:>9.2f} {:>8.2f} "
+        "{:<16} {:<12} {:>4}³ {:>7} {:>8.1f} {:>8.2f} {:>8.2f} {:>9.2f} {:>9.2f} {:>9.2f} {:>9.2f} "
+        "{:>8.2f} "
         "{:>10} {:>8.3f} {:>7}\n",
-        row.tool, row.grid, row.seconds, row.lungs_liver.mean_mm, row.lungs_liver.p95_mm,
-        row.lungs.mean_mm, row.lungs.p95_mm, row.liver.mean_mm, row.liver.p95_mm, row.body.mean_mm,
-        pleura_mean(row, json), row.min_jacobian, row.folded_voxels);
+        row.tool, name_of(row.labels), row.grid, row.threads, row.seconds, row.lungs_liver.mean_mm,
+        row.lungs_liver.p95_mm, row.lungs.mean_mm, row.lungs.p95_mm, row.liver.mean_mm,
+        row.liver.p95_mm, row.body.mean_mm, pleura_mean(row, json), row.min_jacobian,
+        row.folded_voxels);
   std::fflush(stdout);
 }
 
@@ -342,18 +429,21 @@ void print_row(const Row& row, bool json) {
   std::fprintf(
       code == 0 ? stdout : stderr,
       "usage: registration_bench [--json] [--grids 64,128] [--tools tidal,elastix,plastimatch] "
-      "[--quick]\n"
-      "                          [--elastix-parameters FILE] [--plastimatch-stages FILE]\n"
+      "[--threads N]\n"
+      "                          [--quick] [--elastix-parameters FILE] [--plastimatch-stages "
+      "FILE]\n"
       "  --json    one JSON object per row on stdout, notes on stderr\n"
       "  --grids   phantom grids (voxels per axis over 384 mm; default 64,128); peers only up "
       "to %d\n"
       "  --tools   which rows (default all); tidal gives Tidal's rows\n"
+      "  --threads for every tool (default %d): tidal --threads, elastix -threads, "
+      "OMP_NUM_THREADS\n"
       "  --quick   a %d³ pair, peers at %d iterations per stage (a smoke test, not a "
       "measurement)\n"
       "  --elastix-parameters FILE  instead of bench/registration/elastix-lung-bspline.txt\n"
       "  --plastimatch-stages FILE  instead of bench/registration/plastimatch-bspline.txt\n"
       "                             ([STAGE] sections; the benchmark writes [GLOBAL])\n",
-      kLargestPeerGrid, kQuickGrid, kQuickPeerIterations);
+      kLargestPeerGrid, kDefaultThreads, kQuickGrid, kQuickPeerIterations);
   std::exit(code);
 }
 
@@ -371,6 +461,7 @@ std::vector<std::string> split(std::string_view list) {
 
 int main(int argc, char** argv) {
   bool json = false, quick = false;
+  unsigned threads = kDefaultThreads;
   std::vector<int> grids{64, 128};
   std::vector<std::string> tools{"tidal", "elastix", "plastimatch"};
   fs::path elastix_parameters = fs::path(TIDAL_BENCH_REGISTRATION_DIR) / "elastix-lung-bspline.txt";
@@ -403,6 +494,15 @@ int main(int argc, char** argv) {
                        tool.c_str());
           return 2;
         }
+    } else if (arg == "--threads" && a + 1 < argc) {
+      char* end = nullptr;
+      const long n = std::strtol(argv[++a], &end, 10);
+      if (*argv[a] == '\0' || *end != '\0' || n < 1 || n > 64) {
+        std::fprintf(stderr, "registration_bench: --threads: '%s' is not a count of 1..64\n",
+                     argv[a]);
+        return 2;
+      }
+      threads = unsigned(n);
     } else if (arg == "--elastix-parameters" && a + 1 < argc) {
       elastix_parameters = argv[++a];
     } else if (arg == "--plastimatch-stages" && a + 1 < argc) {
@@ -434,15 +534,18 @@ int main(int argc, char** argv) {
                    flag, file.c_str());
       return 2;
     }
-  // Peers get two threads, as many as Tidal's default on the reference machine.
-  ::setenv("OMP_NUM_THREADS", "2", 1);
+  ::setenv("OMP_NUM_THREADS", std::to_string(threads).c_str(), 1);  // plastimatch's threads
+  // `tidal register` of this build, beside this program in build/bin.
+  const fs::path tidal_exe = fs::read_symlink("/proc/self/exe").parent_path() / "tidal";
 
   char pattern[] = "/tmp/tidal-registration-bench-XXXXXX";
   if (::mkdtemp(pattern) == nullptr) {
     std::perror("registration_bench: cannot create a scratch folder in /tmp");
     return 1;
   }
-  Scratch scratch{pattern, fs::path(pattern) / "fixed.mha", fs::path(pattern) / "moving.mha"};
+  const fs::path folder = pattern;
+  const Scratch scratch{folder, folder / "fixed.mha", folder / "moving.mha", folder / "labels.mha",
+                        folder / "body.mha"};
 
   if (!json) print_header();
   int failures = 0;
@@ -457,26 +560,22 @@ int main(int argc, char** argv) {
   for (int n : grids) {
     const Pair pair = make_pair(n);
     const Regions regions = regions_of(pair.labels);
-    if (wanted("tidal"))
-      for (const bool sliding : {false, true})
-        attempt(fmt::format("tidal-{} at {}³", sliding ? "sliding" : "diffusive", n),
-                [&] { return run_tidal(pair, regions, sliding); });
-    if (n > kLargestPeerGrid) {
-      if (elastix || plastimatch)
-        std::fprintf(stderr, "registration_bench: %d³ is for Tidal alone (peers up to %d³)\n", n,
-                     kLargestPeerGrid);
-      continue;
+    write_inputs(scratch, pair, regions);
+    const bool peers = n <= kLargestPeerGrid;
+    if (!peers && (elastix || plastimatch))
+      std::fprintf(stderr, "registration_bench: %d³ is for Tidal alone (peers up to %d³)\n", n,
+                   kLargestPeerGrid);
+    // The rows without labels first, then those with the body, then Tidal's sliding row.
+    for (const Labels labels : {Labels::none, Labels::body, Labels::body_and_cavity}) {
+      const Run run{pair, regions, scratch, labels, threads, quick};
+      const std::string where = fmt::format("labels {} at {}³", name_of(labels), n);
+      if (wanted("tidal")) attempt("tidal, " + where, [&] { return run_tidal(run, tidal_exe); });
+      if (!peers || labels == Labels::body_and_cavity) continue;
+      if (elastix)
+        attempt("elastix, " + where, [&] { return run_elastix(run, elastix_parameters); });
+      if (plastimatch)
+        attempt("plastimatch, " + where, [&] { return run_plastimatch(run, plastimatch_stages); });
     }
-    if (elastix || plastimatch) {
-      tidal::volume::write_metaimage_image(scratch.fixed, pair.fixed, false);
-      tidal::volume::write_metaimage_image(scratch.moving, pair.moving, false);
-    }
-    if (elastix)
-      attempt(fmt::format("elastix at {}³", n),
-              [&] { return run_elastix(pair, regions, scratch, elastix_parameters, quick); });
-    if (plastimatch)
-      attempt(fmt::format("plastimatch at {}³", n),
-              [&] { return run_plastimatch(pair, regions, scratch, plastimatch_stages, quick); });
   }
   // The peers' logs and fields go with the folder; failures named their logs above.
   if (failures == 0)
