@@ -26,7 +26,7 @@ missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-# Node.js runs the MCAP and CDR conformance tests; any node >= 18 with npm will do.
+# Node.js runs the CDR conformance test; any node >= 18 with npm will do.
 command -v node >/dev/null 2>&1 || missing+=(nodejs npm)
 
 if [ ${#missing[@]} -gt 0 ]; then

@@ -1,5 +1,6 @@
-# Conformance against the npm MCAP / ROS 2 CDR implementations (node_modules comes from
-# scripts/install-deps.sh: `npm ci` here).
+# Conformance of Tidal's CDR encoding against Foxglove's npm ROS 2 implementation (node_modules
+# comes from scripts/install-deps.sh: `npm ci` here). MCAP is not checked: Tidal has no MCAP
+# writer yet (libs/log, ARCHITECTURE §3).
 
 # Test-only messages that use every type and shape the generator knows, since the station's
 # own messages use only some of them. The unit tests use them too.
