@@ -167,7 +167,11 @@ TEST(LeaveOnePhaseOut, SkipsPhasesWhoseOthersCannotBeFitted) {
   std::vector<DisplacementField> fields;
   for (const BreathingState& state : three) fields.push_back(truth.evaluate(state));
   const LeaveOneOut result = leave_one_phase_out(three, fields, summary_regions(volume::Labels(g)));
+  ASSERT_EQ(result.phases.size(), 3u);  // every phase listed, none scored
   for (const LeftOutPhase& phase : result.phases) EXPECT_TRUE(phase.error.empty());
+  ASSERT_FALSE(result.regions.empty());
+  ASSERT_EQ(result.mean_mm.size(), result.regions.size());
+  for (const double mean : result.mean_mm) EXPECT_EQ(mean, 0.0);
 }
 
 TEST(TrainingGrid, SpansTheRangeInNineStates) {
