@@ -20,7 +20,10 @@
 #include <ctime>
 #include <exception>
 #include <new>
+#include <span>
 #include <thread>
+
+#include "common/percentile.hpp"
 
 namespace tidal::bench {
 namespace {
@@ -199,11 +202,8 @@ std::string describe_status(const char* who, int status) {
   return fmt::format("{} ended with wait status {}", who, status);
 }
 
-// Nearest rank: the smallest value with at least `q` of all values at or below it.
 double percentile_us(const std::vector<std::uint64_t>& sorted, double q) {
-  const auto rank = static_cast<std::size_t>(std::ceil(q * static_cast<double>(sorted.size())));
-  const std::size_t index = std::min(sorted.size() - 1, rank == 0 ? 0 : rank - 1);
-  return static_cast<double>(sorted[index]) / 1000.0;
+  return static_cast<double>(nearest_rank(std::span<const std::uint64_t>(sorted), q)) / 1000.0;
 }
 
 // One row's processes and shared block, as the benchmark process sees them.
@@ -313,11 +313,10 @@ Outcome evaluate(Pair& pair) {
     outcome.p99_us = percentile_us(sorted, 0.99);
     outcome.max_us = static_cast<double>(sorted.back()) / 1000.0;
     outcome.cross_cpu_share = static_cast<double>(cross_cpu) / static_cast<double>(run.count);
-    std::vector<std::uint64_t> sends(control.send_ns(run.count),
-                                     control.send_ns(run.count) + run.count);
-    std::sort(sends.begin(), sends.end());
-    outcome.send_p50_ns = 1000 * percentile_us(sends, 0.50);
-    outcome.send_p99_ns = 1000 * percentile_us(sends, 0.99);
+    const std::vector<std::uint64_t> sends(control.send_ns(run.count),
+                                           control.send_ns(run.count) + run.count);
+    outcome.send_p50_ns = static_cast<double>(percentile(sends, 0.50));
+    outcome.send_p99_ns = static_cast<double>(percentile(sends, 0.99));
     outcome.ok = true;
   } else {
     outcome.msgs_per_s =
@@ -343,8 +342,8 @@ std::pair<double, double> timer_cost_ns(std::uint64_t count) {
     const std::uint64_t before = monotonic_ns();
     cost = monotonic_ns() - before;
   }
-  std::sort(costs.begin(), costs.end());
-  return {1000 * percentile_us(costs, 0.50), 1000 * percentile_us(costs, 0.99)};
+  return {static_cast<double>(percentile(costs, 0.50)),
+          static_cast<double>(percentile(costs, 0.99))};
 }
 
 std::uint64_t monotonic_ns() {
