@@ -15,6 +15,7 @@ tidal_add_messages(tidal_test_msgs
 
 # A test helper, so it stays out of build/bin with the tools.
 add_executable(cdr_vectors cdr_vectors.cpp)
+target_include_directories(cdr_vectors PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(cdr_vectors PRIVATE tidal_test_msgs tidal_msg fmt::fmt)
 set_target_properties(cdr_vectors PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 
@@ -25,3 +26,15 @@ endif()
 add_test(NAME conformance.cdr
          COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cdr.mjs $<TARGET_FILE:cdr_vectors>)
 set_tests_properties(conformance.cdr PROPERTIES LABELS conformance)
+
+# MCAP: Tidal's writer and readers driven from the command line for the npm scripts.
+add_executable(mcap_conformance mcap_conformance.cpp)
+target_include_directories(mcap_conformance PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_link_libraries(mcap_conformance PRIVATE tidal_log tidal_test_msgs tidal_msg fmt::fmt)
+set_target_properties(mcap_conformance PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# The specification's 416 conformance variants (copied into mcap/ with their licence).
+add_test(NAME conformance.mcap.spec
+         COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mcap_spec.mjs
+                 $<TARGET_FILE:mcap_conformance> ${CMAKE_CURRENT_SOURCE_DIR}/mcap
+                 ${CMAKE_CURRENT_BINARY_DIR}/mcap_spec)
+set_tests_properties(conformance.mcap.spec PROPERTIES LABELS conformance)
