@@ -17,6 +17,7 @@ packages=(
   socat                          # Modbus RTU pty pairs in tests
   libmodbus-dev libhidapi-dev libv4l-dev   # spirometry backends
   libtomlplusplus-dev                      # service configuration files
+  libzstd-dev liblz4-dev                   # MCAP log chunks (zstd, LZ4 frames)
   libseccomp-dev                           # tests: the publish path makes no system call
   elastix                                  # peer in bench/registration
 )
