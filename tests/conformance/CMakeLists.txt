@@ -37,4 +37,9 @@ add_test(NAME conformance.mcap.spec
          COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mcap_spec.mjs
                  $<TARGET_FILE:mcap_conformance> ${CMAKE_CURRENT_SOURCE_DIR}/mcap
                  ${CMAKE_CURRENT_BINARY_DIR}/mcap_spec)
-set_tests_properties(conformance.mcap.spec PROPERTIES LABELS conformance)
+# Tidal's logs read by @mcap/core and decoded by @foxglove/rosmsg2-serialization, and
+# @mcap/core's logs read by Tidal.
+add_test(NAME conformance.mcap.interop
+         COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mcap_interop.mjs
+                 $<TARGET_FILE:mcap_conformance> ${CMAKE_CURRENT_BINARY_DIR}/mcap_interop)
+set_tests_properties(conformance.mcap.spec conformance.mcap.interop PROPERTIES LABELS conformance)
