@@ -3,7 +3,7 @@
 add_library(tidal_log STATIC records.cpp compression.cpp file.cpp writer.cpp stream.cpp reader.cpp)
 target_include_directories(tidal_log PUBLIC ${PROJECT_SOURCE_DIR}/libs)
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
-pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET GLOBAL libzstd)  # the unit tests too
+pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET GLOBAL liblz4)
 find_package(ZLIB REQUIRED)  # crc32: CRC-32 as MCAP computes it
 target_link_libraries(tidal_log PUBLIC tidal_msg PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)

@@ -166,8 +166,8 @@ std::optional<std::string> Decompressor::lz4(std::span<const std::byte> input, s
   out.clear();
   std::size_t consumed = 0;
   std::size_t produced = 0;
-  std::size_t hint = 1;
-  while (consumed < input.size()) {
+  std::size_t hint = 1;  // 0 once a frame is decoded and flushed
+  while (consumed < input.size() || hint != 0) {
     if (produced == out.size()) {
       if (out.size() > size) return too_much("lz4", size);
       grow(out, size);
@@ -177,25 +177,13 @@ std::optional<std::string> Decompressor::lz4(std::span<const std::byte> input, s
     hint = LZ4F_decompress(context, out.data() + produced, &out_bytes, input.data() + consumed,
                            &in_bytes, nullptr);
     if (LZ4F_isError(hint)) return std::string("lz4: ") + LZ4F_getErrorName(hint);
-    if (in_bytes == 0 && out_bytes == 0 && produced < out.size())
-      return "lz4: the data makes no progress";
     consumed += in_bytes;
     produced += out_bytes;
-  }
-  // The last frame may still hold bytes it decoded but had no room to give.
-  for (;;) {
-    if (produced == out.size()) {
-      if (out.size() > size) return too_much("lz4", size);
-      grow(out, size);
+    if (in_bytes == 0 && out_bytes == 0) {
+      if (consumed == input.size()) return "lz4: the data ends inside a frame";
+      return "lz4: the data makes no progress";
     }
-    std::size_t out_bytes = out.size() - produced;
-    std::size_t in_bytes = 0;
-    hint = LZ4F_decompress(context, out.data() + produced, &out_bytes, nullptr, &in_bytes, nullptr);
-    if (LZ4F_isError(hint)) return std::string("lz4: ") + LZ4F_getErrorName(hint);
-    produced += out_bytes;
-    if (out_bytes == 0) break;
   }
-  if (hint != 0) return "lz4: the data ends inside a frame";
   if (produced > size) return too_much("lz4", size);
   if (produced != size) return too_little("lz4", produced, size);
   out.resize(produced);

@@ -370,6 +370,12 @@ void MessageCursor::read_chunk(std::size_t number) {
   reader_->read_record(index.chunk_start_offset, index.chunk_length, Opcode::Chunk, *raw);
   Chunk chunk;
   if (auto fault = parse(*raw, chunk)) reader_->fail(index.chunk_start_offset, *fault);
+  if (chunk.message_start_time_ns != index.message_start_time_ns ||
+      chunk.message_end_time_ns != index.message_end_time_ns ||
+      chunk.compression != index.compression || chunk.records.size() != index.compressed_size ||
+      chunk.uncompressed_size != index.uncompressed_size)
+    reader_->fail(index.chunk_start_offset,
+                  "the Chunk does not match its Chunk Index (times, compression or sizes)");
   auto decompressed = std::make_shared<std::vector<std::byte>>();
   std::span<const std::byte> records;
   if (auto fault = open_chunk_records(chunk, reader_->options_.max_chunk_bytes, decompressor_,

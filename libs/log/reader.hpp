@@ -43,7 +43,7 @@ struct ReaderOptions {
 struct MessageFilter {
   std::uint64_t start_time_ns = 0;                                        // log times from here ...
   std::uint64_t end_time_ns = std::numeric_limits<std::uint64_t>::max();  // ... to here, inclusive
-  std::vector<std::string> topics;                                        // empty: every topic
+  std::vector<std::string> topics{};                                      // empty: every topic
 };
 
 struct MessageView {

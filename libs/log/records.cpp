@@ -407,7 +407,7 @@ std::optional<std::string> parse(std::span<const std::byte> content, Chunk& out)
       .get(out.uncompressed_size, "uncompressed_size")
       .get(out.uncompressed_crc, "uncompressed_crc")
       .string(out.compression, "the compression")
-      .bytes<std::uint64_t>(out.records, "the records");
+      .bytes<std::uint64_t>(out.records, "the records field");
   return fields.fault();
 }
 
@@ -415,7 +415,7 @@ std::optional<std::string> parse(std::span<const std::byte> content, MessageInde
   Fields fields(content, "Message Index");
   fields.get(out.channel_id, "the channel id");
   out.records.clear();
-  fields.entries("the records", [&](Fields& entry) {
+  fields.entries("the records field", [&](Fields& entry) {
     MessageIndexEntry item;
     if (entry.get(item.log_time_ns, "a log time").get(item.offset, "an offset"))
       out.records.push_back(item);

@@ -136,6 +136,7 @@ const Record* RecordStream::next_in_file() {
                          std::to_string(data_crc_));
       summary_from_ = position_;
     } else if (const auto* footer = std::get_if<Footer>(&record_)) {
+      if (data_crc_open_) fail(offset, "no Data End record before the Footer");
       if (prefix.length != kFooterContentBytes)
         fail(offset, "the Footer has " + std::to_string(prefix.length) + " bytes, not 20");
       std::byte magic[sizeof kMagic];

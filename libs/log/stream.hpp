@@ -32,6 +32,12 @@ using Record = std::variant<Header, Footer, Schema, Channel, Message, Chunk, Mes
                             ChunkIndex, Attachment, AttachmentIndex, Statistics, Metadata,
                             MetadataIndex, SummaryOffset, DataEnd>;
 
+// The opcode of a record: the alternatives of Record are in opcode order.
+inline Opcode opcode_of(const Record& record) {
+  return static_cast<Opcode>(record.index() + 1);
+}
+static_assert(std::variant_size_v<Record> == static_cast<std::size_t>(Opcode::DataEnd));
+
 struct StreamOptions {
   // Also return the records inside each chunk (decompressed, CRC checked).
   bool open_chunks = true;

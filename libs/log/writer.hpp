@@ -59,7 +59,7 @@ struct WriterOptions {
   bool summary_offsets = true;
   // Bytes appended to every record outside chunks whose format may grow, as a later
   // version's fields would be: only for testing readers (the specification's "pad" variants).
-  std::vector<std::byte> record_padding;
+  std::vector<std::byte> record_padding{};
 };
 
 class Writer {
