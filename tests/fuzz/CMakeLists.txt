@@ -1,8 +1,9 @@
-# libFuzzer targets for the volume file parsers. libFuzzer comes with Clang only, so they are
-# built when the project is configured with it:
+# libFuzzer targets for the volume file parsers and the MCAP readers. libFuzzer comes with
+# Clang only, so they are built when the project is configured with it:
 #   cmake -S . -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DTIDAL_BENCH=OFF
-#   ninja -C build-fuzz volume_files_fuzz
+#   ninja -C build-fuzz volume_files_fuzz mcap_reader_fuzz
 #   build-fuzz/bin/volume_files_fuzz -max_total_time=300 CORPUS_DIR
+#   build-fuzz/bin/mcap_reader_fuzz -max_total_time=300 CORPUS_DIR
 # The parsers are compiled into the target itself, so that they carry the coverage flags.
 if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   find_package(ZLIB REQUIRED)
@@ -16,4 +17,12 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   target_link_options(volume_files_fuzz PRIVATE ${fuzz_flags})
   target_link_libraries(volume_files_fuzz PRIVATE fmt::fmt ${NIFTI2_LIBRARY} ${ZNZ_LIBRARY}
                                                   ZLIB::ZLIB)
+
+  set(log ${PROJECT_SOURCE_DIR}/libs/log)
+  add_executable(mcap_reader_fuzz mcap_reader_fuzz.cpp ${log}/records.cpp ${log}/compression.cpp
+                                  ${log}/file.cpp ${log}/stream.cpp ${log}/reader.cpp)
+  target_include_directories(mcap_reader_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/libs)
+  target_compile_options(mcap_reader_fuzz PRIVATE ${fuzz_flags})
+  target_link_options(mcap_reader_fuzz PRIVATE ${fuzz_flags})
+  target_link_libraries(mcap_reader_fuzz PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)
 endif()
