@@ -200,6 +200,16 @@ for (const compression of ["none", "zstd", "lz4"]) {
     await problemsOf(() => readIndexed(bytes, expected)));
   report(`@mcap/core stream reader, Tidal ${compression} log, ${n} messages decoded`,
     await problemsOf(() => readStreamed(bytes, expected)));
+  report(`Tidal's reader, Tidal ${compression} log, ${n} messages`, readWithTidal(file, {
+    messages: expected.messages.map((m) => ({
+      topic: text(m.topic), sequence: Number(text(m.sequence)), log_time: text(m.log_time),
+      publish_time: text(m.publish_time), data_hex: text(m.cdr_hex),
+    })),
+    attachments: expected.attachments.map((a) => Object.fromEntries(Object.entries(a).map(([k, v]) => [k, text(v)]))),
+    metadata: expected.metadata.map((m) => ({
+      name: text(m.name), metadata: Object.fromEntries(Object.entries(m.metadata).map(([k, v]) => [k, text(v)])),
+    })),
+  }));
 }
 
 if (tidalLogs.none && tidalLogs.zstd) {
