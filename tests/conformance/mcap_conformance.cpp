@@ -9,6 +9,7 @@
 //   mcap_conformance write-log OUT.mcap none|zstd|lz4  a log of every message type, filled;
 //                                              prints what it wrote as JSON
 //   mcap_conformance read-log FILE.mcap        messages, attachments, metadata via log::Reader
+//   mcap_conformance batch                     the commands above, one a line on stdin
 //
 // Exit 0, or 1 with the error on stderr (a log::Error: file, byte offset, fault), 2 on usage.
 #include <fmt/format.h>
@@ -17,6 +18,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <sstream>
 #include <string>
 #include <variant>
 
@@ -395,21 +397,47 @@ int read_log(const std::string& path) {
   return 0;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  const std::vector<std::string> args(argv + 1, argv + argc);
+// Runs one command; its exit code, its error in `error`.
+int run(const std::vector<std::string>& args, std::string& error) {
   try {
     if (args.size() == 3 && args[0] == "write-variant") return write_variant(args[1], args[2]);
     if (args.size() == 2 && args[0] == "read-stream") return read_stream(args[1]);
     if (args.size() == 2 && args[0] == "read-indexed") return read_indexed(args[1]);
     if (args.size() == 3 && args[0] == "write-log") return write_log(args[1], args[2]);
     if (args.size() == 2 && args[0] == "read-log") return read_log(args[1]);
-  } catch (const std::exception& error) {  // log::Error, and a variant this tool cannot read
-    std::cerr << error.what() << '\n';
+  } catch (const std::exception& fault) {  // log::Error, and a variant this tool cannot read
+    error = fault.what();
     return 1;
   }
-  std::cerr << "usage: mcap_conformance write-variant VARIANT.json OUT.mcap | read-stream FILE |"
-               " read-indexed FILE | write-log OUT none|zstd|lz4 | read-log FILE\n";
+  error =
+      "usage: mcap_conformance write-variant VARIANT.json OUT.mcap | read-stream FILE |"
+      " read-indexed FILE | write-log OUT none|zstd|lz4 | read-log FILE | batch";
   return 2;
+}
+
+// `batch`: one command a line on stdin, as a JSON array of its arguments; for each, one
+// line {"status", "stdout", "stderr"} on stdout. Saves a process per command.
+int run_batch() {
+  std::string line;
+  while (std::getline(std::cin, line)) {
+    std::ostringstream captured;
+    std::streambuf* const saved = std::cout.rdbuf(captured.rdbuf());
+    std::string error;
+    const int status = run(Json::parse(line).get<std::vector<std::string>>(), error);
+    std::cout.rdbuf(saved);
+    std::cout << Json{{"status", status}, {"stdout", captured.str()}, {"stderr", error}}.dump()
+              << '\n';
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::vector<std::string> args(argv + 1, argv + argc);
+  if (args.size() == 1 && args[0] == "batch") return run_batch();
+  std::string error;
+  const int status = run(args, error);
+  if (status != 0) std::cerr << error << '\n';
+  return status;
 }

@@ -203,14 +203,27 @@ function run(...args) {
   return { ok: result.status === 0, stdout: result.stdout, stderr: result.stderr.trim() };
 }
 
+// Many commands through one process (`mcap_conformance batch`).
+function runBatch(commands) {
+  const input = commands.map((args) => JSON.stringify(args)).join("\n") + "\n";
+  const result = spawnSync(helper, ["batch"], { input, maxBuffer: 1 << 30, encoding: "utf8" });
+  if (result.error) throw result.error;
+  if (result.status !== 0) throw new Error(`mcap_conformance batch failed: ${result.stderr}`);
+  const lines = result.stdout.split("\n").filter((line) => line.length > 0);
+  if (lines.length !== commands.length) throw new Error(`batch gave ${lines.length} answers to ${commands.length} commands`);
+  return lines.map((line) => {
+    const { status, stdout, stderr } = JSON.parse(line);
+    return { ok: status === 0, stdout, stderr };
+  });
+}
+
 function firstDifference(a, b) {
   const n = Math.min(a.length, b.length);
   for (let i = 0; i < n; i++) if (a[i] !== b[i]) return i;
   return a.length === b.length ? -1 : n;
 }
 
-function checkWriter(variantFile, reference, out) {
-  const result = run("write-variant", variantFile, out);
+function checkWriter(result, out, reference) {
   if (!result.ok) return `Tidal's writer failed: ${result.stderr}`;
   const written = fs.readFileSync(out);
   const at = firstDifference(written, reference);
@@ -220,8 +233,7 @@ function checkWriter(variantFile, reference, out) {
     `${reference.subarray(at, at + 12).toString("hex")}`;
 }
 
-function checkStreamReader(file, expected) {
-  const result = run("read-stream", file);
+function checkStreamReader(result, expected) {
   if (!result.ok) return `Tidal's stream reader failed: ${result.stderr}`;
   const got = JSON.parse(result.stdout).records;
   for (let i = 0; i < Math.max(got.length, expected.length); i++) {
@@ -261,8 +273,7 @@ function indexedExpectation(expected) {
   };
 }
 
-function checkIndexedReader(file, expected) {
-  const result = run("read-indexed", file);
+function checkIndexedReader(result, expected) {
   if (!result.ok) return `Tidal's indexed reader failed: ${result.stderr}`;
   const got = JSON.parse(result.stdout);
   const want = indexedExpectation(expected);
@@ -290,30 +301,40 @@ fs.mkdirSync(workDir, { recursive: true });
 const counts = { reference: 0, writer: 0, stream: 0, indexed: 0 };
 const failures = [];
 const references = new Map();
+const cases = [];
 for (const variantFile of variants) {
   const name = path.basename(variantFile, ".json");
   const variant = JSON.parse(fs.readFileSync(variantFile, "utf8"));
   const expected = variant.records;
   const features = new Set(variant.meta.variant.features);
-  const problems = [];
   const reference = buildReference(expected, features);
   const referenceFile = path.join(workDir, `${name}.reference.mcap`);
+  const tidalFile = path.join(workDir, `${name}.tidal.mcap`);
   fs.writeFileSync(referenceFile, reference);
-  references.set(name, { referenceFile, expected, variantFile });
-  const streamed = streamedRecords(reference);
-  if (canonical(streamed) === canonical(expected)) counts.reference++;
+  references.set(name, { referenceFile, expected, variantFile, reference });
+  const referenceOk = canonical(streamedRecords(reference)) === canonical(expected);
+  cases.push({ name, expected, reference, referenceOk, referenceFile, tidalFile, variantFile });
+}
+const results = runBatch(cases.flatMap((c) => [
+  ["write-variant", c.variantFile, c.tidalFile],
+  ["read-stream", c.referenceFile],
+  ["read-indexed", c.referenceFile],
+]));
+cases.forEach((c, i) => {
+  const problems = [];
+  if (c.referenceOk) counts.reference++;
   else problems.push("the reference built with @mcap/core differs from the variant's records");
   const checks = {
-    writer: checkWriter(variantFile, reference, path.join(workDir, `${name}.tidal.mcap`)),
-    stream: checkStreamReader(referenceFile, expected),
-    indexed: checkIndexedReader(referenceFile, expected),
+    writer: checkWriter(results[3 * i], c.tidalFile, c.reference),
+    stream: checkStreamReader(results[3 * i + 1], c.expected),
+    indexed: checkIndexedReader(results[3 * i + 2], c.expected),
   };
   for (const [check, problem] of Object.entries(checks)) {
     if (problem === null) counts[check]++;
     else problems.push(problem);
   }
-  if (problems.length > 0) failures.push(`FAIL ${name}\n  ${problems.join("\n  ")}`);
-}
+  if (problems.length > 0) failures.push(`FAIL ${c.name}\n  ${problems.join("\n  ")}`);
+});
 for (const failure of failures.slice(0, 20)) console.error(failure);
 
 // ---- each check fails on a corrupted byte
@@ -335,10 +356,13 @@ function control(what, check) {
   corrupted[at + 1] ^= 0x40;
   const file = path.join(workDir, "corrupted-chunk.mcap");
   fs.writeFileSync(file, corrupted);
-  control("a flipped message byte in a chunk (stream reader)", () => checkStreamReader(file, expected));
-  control("a flipped message byte in a chunk (indexed reader)", () => checkIndexedReader(file, expected));
+  control("a flipped message byte in a chunk (stream reader)", () =>
+    checkStreamReader(run("read-stream", file), expected));
+  control("a flipped message byte in a chunk (indexed reader)", () =>
+    checkIndexedReader(run("read-indexed", file), expected));
+  const out = path.join(workDir, "control.tidal.mcap");
   control("Tidal's bytes compared with a reference one byte off", () =>
-    checkWriter(variantFile, corrupted, path.join(workDir, "control.tidal.mcap")));
+    checkWriter(run("write-variant", variantFile, out), out, corrupted));
 }
 {
   // The same byte outside chunks with the data section CRC recomputed: the file is valid,
@@ -351,8 +375,10 @@ function control(what, check) {
   bytes.writeUInt32LE(crc32(bytes.subarray(0, dataEnd)), dataEnd + 9);
   const file = path.join(workDir, "corrupted-message.mcap");
   fs.writeFileSync(file, bytes);
-  control("a changed message with a valid CRC (stream reader's records)", () => checkStreamReader(file, expected));
-  control("a changed message with a valid CRC (indexed reader's messages)", () => checkIndexedReader(file, expected));
+  control("a changed message with a valid CRC (stream reader's records)", () =>
+    checkStreamReader(run("read-stream", file), expected));
+  control("a changed message with a valid CRC (indexed reader's messages)", () =>
+    checkIndexedReader(run("read-indexed", file), expected));
 }
 
 const total = variants.length;
