@@ -287,8 +287,9 @@ std::vector<MessageIndex> Reader::read_message_indexes(const ChunkIndex& chunk) 
     std::byte prefix_bytes[kRecordPrefixBytes];
     input_.read_at(offset, prefix_bytes);
     const RecordPrefix prefix = parse_prefix(prefix_bytes);
-    read_record(offset, kRecordPrefixBytes + std::min(prefix.length, input_.size()),
-                Opcode::MessageIndex, content);
+    if (prefix.length > input_.size() - offset - kRecordPrefixBytes)
+      fail(offset, "a Message Index record runs past the end of the file");
+    read_record(offset, kRecordPrefixBytes + prefix.length, Opcode::MessageIndex, content);
     MessageIndex& index = indexes.emplace_back();
     if (auto fault = parse(content, index)) fail(offset, *fault);
     if (index.channel_id != channel)
