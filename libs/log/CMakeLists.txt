@@ -7,3 +7,4 @@ pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET GLOBAL libzstd)  # the unit test
 pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET GLOBAL liblz4)
 find_package(ZLIB REQUIRED)  # crc32: CRC-32 as MCAP computes it
 target_link_libraries(tidal_log PUBLIC tidal_msg PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)
+target_compile_definitions(tidal_log PRIVATE TIDAL_VERSION="${PROJECT_VERSION}")  # Header.library

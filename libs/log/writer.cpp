@@ -9,6 +9,10 @@
 
 namespace tidal::log {
 
+std::string tidal_library() {
+  return "tidal " TIDAL_VERSION;
+}
+
 Writer::Writer(std::filesystem::path file, WriterOptions options)
     : options_(std::move(options)),
       out_(std::move(file)),

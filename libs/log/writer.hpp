@@ -33,9 +33,12 @@
 
 namespace tidal::log {
 
+// "tidal <version>": what a Tidal log's Header names as its writer.
+std::string tidal_library();
+
 struct WriterOptions {
   std::string profile = "ros2";
-  std::string library = "tidal 0.1.0";
+  std::string library = tidal_library();
   Compression compression = Compression::Zstd;
   int zstd_level = 1;  // 1 fastest .. 19 smallest
   // Messages go into chunks; false writes them straight into the data section (unindexed).

@@ -62,6 +62,9 @@ TEST_F(LogWriter, WritesALogItsReaderReadsBack) {
   const Reader reader(file("run.mcap"));
   EXPECT_TRUE(reader.used_summary());
   EXPECT_EQ(reader.header().profile, "ros2");
+  EXPECT_EQ(reader.header().library, tidal_library());
+  EXPECT_TRUE(tidal_library().starts_with("tidal 0."))
+      << tidal_library();  // the CMake project version
   ASSERT_EQ(reader.channels().size(), 2u);
   ASSERT_EQ(reader.schemas().size(), 2u);
   ASSERT_TRUE(reader.statistics().has_value());
