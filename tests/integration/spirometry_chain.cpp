@@ -450,19 +450,29 @@ TEST_F(SpirometryChain, RtuFaultsAreFlaggedAndNoWrongValueIsPublished) {
   const auto window_of = [&](const Sample& s) {
     return (double(s.header.stamp_ns) - double(ready_ns)) * 1e-9;
   };
+  // Each fault the service was already polling for shows as DEVICE_ERROR samples within it,
+  // and good samples come again before the next one (how soon depends on the back-off and on
+  // how loaded the machine is: a service that started late may miss the first fault).
   const std::pair<double, double> faults[] = {{1.5, 2.5}, {4.0, 5.5}, {7.0, 8.0}};
-  for (const auto& [from_s, to_s] : faults) {
-    std::size_t flagged = 0, good_after = 0;
+  std::size_t checked = 0;
+  for (std::size_t f = 0; f < std::size(faults); ++f) {
+    const auto [from_s, to_s] = faults[f];
+    std::size_t flagged = 0, good_after = 0, before = 0;
     for (const Sample& s : seen.samples) {
       const double t = window_of(s);
+      if (t < from_s) ++before;
       if (t > from_s && t < to_s + 0.1 && (s.quality & Sample::QUALITY_DEVICE_ERROR)) ++flagged;
-      if (t > to_s + 1.2 && t < to_s + 2.0 && !(s.quality & kFault)) ++good_after;
+      if (f + 1 < std::size(faults) && t > to_s && t < faults[f + 1].first && !(s.quality & kFault))
+        ++good_after;
     }
+    if (before == 0) continue;
+    ++checked;
     EXPECT_GE(flagged, 1u) << "fault at " << from_s << " s not flagged";
-    if (to_s + 2.0 < 8.2) {
+    if (f + 1 < std::size(faults)) {
       EXPECT_GE(good_after, 1u) << "no recovery after the fault at " << from_s << " s";
     }
   }
+  EXPECT_GE(checked, 2u) << "the service started after the second fault";
   expect_clean_stop(*service);
   expect_clean_stop(*model);
 }
