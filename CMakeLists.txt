@@ -35,6 +35,7 @@ add_subdirectory(libs/bus)       # shared-memory topics
 add_subdirectory(libs/volume)    # grids, fields, sampling, volume files
 add_subdirectory(libs/motion)    # field algebra, regression model, phantom
 add_subdirectory(libs/registration)  # variational registration
+add_subdirectory(libs/program)   # what every executable shares: checked flags, output
 add_subdirectory(tools/tidal)    # the `tidal` command
 add_subdirectory(services/model) # tidal-model: surrogate samples to motion fields
 add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to surrogate samples

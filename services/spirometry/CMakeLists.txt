@@ -14,4 +14,4 @@ target_link_libraries(tidal_spirometry_service
   PRIVATE PkgConfig::MODBUS PkgConfig::TOMLPLUSPLUS PkgConfig::HIDAPI PkgConfig::V4L2)
 
 add_executable(tidal-spirometry main.cpp)
-target_link_libraries(tidal-spirometry PRIVATE tidal_spirometry_service CLI11::CLI11 fmt::fmt)
+target_link_libraries(tidal-spirometry PRIVATE tidal_spirometry_service tidal_program CLI11::CLI11 fmt::fmt)
