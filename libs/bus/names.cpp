@@ -1,6 +1,10 @@
 #include "bus/names.hpp"
 
+#include <fmt/format.h>
+
 #include <cstdlib>
+
+#include "bus/error.hpp"
 
 namespace tidal::bus {
 namespace {
@@ -11,14 +15,24 @@ bool is_word_char(char c) {
 
 }  // namespace
 
+std::string domain_error(std::string_view domain) {
+  constexpr std::size_t kMaxDomain = 64;
+  if (domain.empty()) return "a domain is not empty";
+  if (domain.size() > kMaxDomain) return "a domain has at most 64 characters";
+  for (char c : domain)
+    if (!is_word_char(c) && c != '-') return "a domain has only letters, digits, '_' and '-'";
+  return {};
+}
+
 std::string domain() {
   const char* value = std::getenv("TIDAL_DOMAIN");
   if (value == nullptr || *value == '\0') return "0";
-  std::string d = value;
-  for (char c : d) {
-    if (!is_word_char(c) && c != '-') return "invalid";  // a name no segment will ever have
-  }
-  return d;
+  if (std::string problem = domain_error(value); !problem.empty())
+    throw Error(
+        fmt::format("TIDAL_DOMAIN is '{}': {}; set it to e.g. lab-3, or unset it for "
+                    "domain 0",
+                    value, problem));
+  return value;
 }
 
 std::string topic_error(std::string_view topic) {

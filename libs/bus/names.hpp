@@ -7,8 +7,13 @@
 
 namespace tidal::bus {
 
-// TIDAL_DOMAIN, or "0". Processes see each other's topics only within one domain.
+// TIDAL_DOMAIN, or "0" when it is unset or empty. Processes see each other's topics only
+// within one domain. Throws Error when TIDAL_DOMAIN is not a domain name (domain_error), so
+// that two mistyped domains never meet in one.
 std::string domain();
+
+// Empty when `domain` is valid (1 to 64 of [A-Za-z0-9_-]), otherwise what is wrong with it.
+std::string domain_error(std::string_view domain);
 
 // Empty when `topic` is valid ("/model/field": '/'-separated words of [A-Za-z0-9_]),
 // otherwise what is wrong with it.

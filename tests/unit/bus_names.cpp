@@ -1,5 +1,7 @@
 #include "bus/names.hpp"
 
+#include "bus/error.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -36,9 +38,30 @@ TEST(Domain, ComesFromTheEnvironment) {
   EXPECT_EQ(domain(), "0");
   ::setenv("TIDAL_DOMAIN", "lab-3", 1);
   EXPECT_EQ(domain(), "lab-3");
-  ::setenv("TIDAL_DOMAIN", "../etc", 1);
-  EXPECT_EQ(domain(), "invalid");
+  ::setenv("TIDAL_DOMAIN", "", 1);
+  EXPECT_EQ(domain(), "0");
   ::unsetenv("TIDAL_DOMAIN");
+}
+
+// Each mistyped domain is refused: none maps to a domain that other mistakes share.
+TEST(Domain, RefusesWhatIsNotADomainNameNamingTheVariable) {
+  for (const char* bad : {"../etc", "a/b", "x y", "lab.3", "ä"}) {
+    ::setenv("TIDAL_DOMAIN", bad, 1);
+    try {
+      domain();
+      ADD_FAILURE() << "TIDAL_DOMAIN=" << bad << " was taken";
+    } catch (const Error& error) {
+      EXPECT_NE(std::string(error.what()).find("TIDAL_DOMAIN"), std::string::npos) << error.what();
+      EXPECT_NE(std::string(error.what()).find("letters, digits, '_' and '-'"), std::string::npos)
+          << error.what();
+    }
+    EXPECT_THROW(segment_path("/model/field"), Error) << bad;
+  }
+  ::setenv("TIDAL_DOMAIN", std::string(65, 'a').c_str(), 1);
+  EXPECT_THROW(domain(), Error);
+  ::unsetenv("TIDAL_DOMAIN");
+  EXPECT_EQ(domain_error("lab_3-b"), "");
+  EXPECT_NE(domain_error(""), "");
 }
 
 }  // namespace
