@@ -66,7 +66,7 @@ class ChildProcess {
       }
       const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
           deadline - std::chrono::steady_clock::now());
-      if (left.count() <= 0) return std::nullopt;
+      if (left.count() <= 0 || out_ < 0) return std::nullopt;
       pollfd ready{out_, POLLIN, 0};
       if (::poll(&ready, 1, static_cast<int>(left.count())) <= 0) continue;
       char chunk[4096];
@@ -103,7 +103,27 @@ class ChildProcess {
     return all + std::exchange(buffer_, {});
   }
 
+  // Stops reading its output, as a reader that exits would (`… | head -1`): its next write
+  // there fails with EPIPE (or SIGPIPE).
+  void close_output() {
+    if (out_ >= 0) ::close(out_);
+    out_ = -1;
+  }
+
   void signal(int sig) { ::kill(pid_, sig); }
+  // Its exit code (as wait() gives it) if it ends within `timeout`; nothing while it runs on.
+  std::optional<int> wait_for(std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (true) {
+      int status = 0;
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+      }
+      if (std::chrono::steady_clock::now() >= deadline) return std::nullopt;
+      ::usleep(10'000);
+    }
+  }
   // Waits for the process to end; returns its exit code, or -signal if a signal ended it.
   int wait() {
     int status = 0;
@@ -124,12 +144,16 @@ struct Result {
   std::string output;
 };
 
-// Runs a command to its end, as a user would from a shell.
+// Runs a command to its end, as a user would from a shell. One that is still running when
+// its output has been silent for `timeout` is killed: exit code -SIGKILL.
 inline Result run(std::vector<std::string> argv,
                   std::chrono::milliseconds timeout = std::chrono::seconds(120)) {
   ChildProcess child(std::move(argv), ChildProcess::Stderr::IntoStdout);
   std::string output = child.read_all(timeout);
-  return {child.wait(), output};
+  if (const std::optional<int> code = child.wait_for(std::chrono::seconds(5)))
+    return {*code, output};
+  child.signal(SIGKILL);
+  return {child.wait(), output + "(killed: it ran on)\n"};
 }
 
 #ifdef TIDAL_EXE
