@@ -6,6 +6,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include <fmt/ranges.h>
+
 #include "bus/names.hpp"
 #include "bus/publisher.hpp"
 #include "bus/segment.hpp"
@@ -111,6 +113,170 @@ TEST_F(TidalTool, BadInputGetsAClearErrorAndExitCode) {
 
   Result no_verb = tidal({"topic"});
   EXPECT_EQ(no_verb.exit_code, 2);
+}
+
+// Counts, rates, durations and waits that cannot be right are refused at parsing, the flag
+// named, rather than taken for "forever" (-n 0, -n -3, --duration -1) or NaN.
+TEST_F(TidalTool, NonsenseCountsRatesAndDurationsAreBadUsageNamingTheFlag) {
+  const std::pair<std::vector<std::string>, std::string> cases[] = {
+      {{"topic", "pub", "/a", "Clock", "{}", "-n", "0"}, "--count"},
+      {{"topic", "pub", "/a", "Clock", "{}", "-n", "-3"}, "--count"},
+      {{"topic", "pub", "/a", "Clock", "{}", "--rate", "nan"}, "--rate"},
+      {{"topic", "pub", "/a", "Clock", "{}", "--rate", "0"}, "--rate"},
+      {{"topic", "pub", "/a", "Clock", "{}", "-n", "1", "--wait", "-1"}, "--wait"},
+      {{"topic", "echo", "/a", "-n", "-1"}, "--count"},
+      {{"topic", "echo", "/a", "--wait", "nan"}, "--wait"},
+      {{"topic", "hz", "/a", "--duration", "-1"}, "--duration"},
+      {{"topic", "hz", "/a", "--duration", "nan"}, "--duration"},
+      {{"topic", "hz", "/a", "--window", "1"}, "--window"},
+  };
+  for (const auto& [args, flag] : cases) {
+    const Result result = tidal(args, 5s);
+    EXPECT_EQ(result.exit_code, 2) << fmt::format("{}", fmt::join(args, " ")) << "\n"
+                                   << result.output;
+    EXPECT_TRUE(contains(result.output, flag + ":")) << result.output;
+  }
+}
+
+// A publisher asleep between messages (--rate 1e-9: one in 31 years) still stops at once.
+TEST_F(TidalTool, PubStopsOnSigintOrSigtermWhileItSleeps) {
+  for (const int stop : {SIGINT, SIGTERM}) {
+    bus::Subscriber<msg::Clock> reader{"/slow"};
+    ChildProcess publisher(
+        {kTidal, "topic", "pub", "/slow", "Clock", R"({"time_ns": 9})", "--rate", "1e-9"});
+    ASSERT_EQ(reader.wait(20s), bus::WaitResult::Ready) << reader.error();
+    ASSERT_EQ(reader.latest()->time_ns, 9u);
+    publisher.signal(stop);
+    const std::optional<int> code = publisher.wait_for(5s);
+    ASSERT_TRUE(code) << "tidal topic pub sleeps on through signal " << stop;
+    EXPECT_EQ(*code, 0);
+    EXPECT_FALSE(std::filesystem::exists(bus::segment_path("/slow")));
+  }
+}
+
+// `pub -n 1` keeps its topic until a reader came: a reader started after it gets the sample,
+// every time.
+TEST_F(TidalTool, AOneShotPublishReachesAReaderStartedAfterIt) {
+  for (int attempt = 1; attempt <= 5; ++attempt) {
+    ChildProcess publisher({kTidal, "topic", "pub", "/once", "Clock",
+                            fmt::format(R"({{"time_ns": {}}})", attempt), "-n", "1"});
+    const Result echo = tidal({"topic", "echo", "/once", "-n", "1", "--json", "--wait", "20"});
+    ASSERT_EQ(echo.exit_code, 0) << "attempt " << attempt << ": " << echo.output;
+    EXPECT_EQ(nlohmann::json::parse(echo.output)["time_ns"], attempt) << echo.output;
+    const std::optional<int> code = publisher.wait_for(20s);
+    ASSERT_TRUE(code) << "pub -n 1 did not end after its reader came";
+    EXPECT_EQ(*code, 0);
+    EXPECT_FALSE(std::filesystem::exists(bus::segment_path("/once")));
+  }
+  // Nobody comes: the publisher says so after --wait and ends.
+  const Result alone = tidal({"topic", "pub", "/once", "Clock", "{}", "-n", "1", "--wait", "0.2"});
+  EXPECT_EQ(alone.exit_code, 0) << alone.output;
+  EXPECT_TRUE(contains(alone.output, "no reader came for /once within 0.2 s")) << alone.output;
+}
+
+// A publisher of another type takes the topic over: echo decodes the new samples with the new
+// type, and says so.
+TEST_F(TidalTool, EchoDecodesWithTheTypeOfANewPublisher) {
+  auto surrogate = std::make_unique<ChildProcess>(
+      std::vector<std::string>{kTidal, "topic", "pub", "/taken", "SurrogateSample",
+                               R"({"volume_ml": 250})", "--rate", "50"});
+  ChildProcess echo({kTidal, "topic", "echo", "/taken", "--json", "--wait", "20"},
+                    ChildProcess::Stderr::IntoStdout);
+  const std::optional<std::string> first = echo.read_line();
+  ASSERT_TRUE(first);
+  EXPECT_EQ(nlohmann::json::parse(*first)["volume_ml"], 250.0) << *first;
+  surrogate->signal(SIGINT);
+  EXPECT_EQ(surrogate->wait(), 0);
+  ChildProcess clock(
+      {kTidal, "topic", "pub", "/taken", "Clock", R"({"time_ns": 77})", "--rate", "50"});
+  bool said = false, decoded = false;
+  while (!decoded) {
+    const std::optional<std::string> line = echo.read_line();
+    ASSERT_TRUE(line) << "echo printed no Clock";
+    if (contains(*line, "now carries tidal_msgs/msg/Clock")) {
+      said = true;
+      continue;
+    }
+    const nlohmann::json value = nlohmann::json::parse(*line);
+    if (value.contains("volume_ml")) continue;  // the first publisher's last samples
+    EXPECT_EQ(value["time_ns"], 77) << *line;
+    EXPECT_TRUE(value.contains("rate")) << *line;  // Clock's fields, and only those
+    EXPECT_EQ(value.size(), 2u) << *line;
+    decoded = true;
+  }
+  EXPECT_TRUE(said);
+  echo.signal(SIGINT);
+  EXPECT_EQ(echo.wait(), 0);
+  clock.signal(SIGINT);
+  EXPECT_EQ(clock.wait(), 0);
+}
+
+// Reads lines until one contains `text`; false when none did within 10 s of the last line.
+bool read_until(ChildProcess& process, const std::string& text) {
+  while (auto line = process.read_line(10s))
+    if (contains(*line, text)) return true;
+  return false;
+}
+
+TEST_F(TidalTool, HzSaysWhenTheTopicGoesAwayAndComesBackWithAnotherType) {
+  auto first = std::make_unique<ChildProcess>(std::vector<std::string>{
+      kTidal, "topic", "pub", "/watched", "SurrogateSample", "{}", "--rate", "50"});
+  ChildProcess hz({kTidal, "topic", "hz", "/watched", "--wait", "20"},
+                  ChildProcess::Stderr::IntoStdout);
+  ASSERT_TRUE(read_until(hz, "average rate"));
+  first->signal(SIGINT);
+  EXPECT_EQ(first->wait(), 0);
+  EXPECT_TRUE(read_until(hz, "/watched went away")) << "hz did not say the topic went away";
+  ChildProcess second({kTidal, "topic", "pub", "/watched", "Clock", "{}", "--rate", "50"});
+  EXPECT_TRUE(read_until(hz, "/watched is published again, carrying tidal_msgs/msg/Clock"))
+      << "hz did not say the topic came back";
+  hz.signal(SIGINT);
+  EXPECT_EQ(hz.wait(), 0);
+  second.signal(SIGINT);
+  EXPECT_EQ(second.wait(), 0);
+}
+
+// `tidal topic echo … | head -1`: once the reader of its output is gone, echo (and hz) end
+// with exit 0, not by SIGPIPE, and a publisher whose log reader went away goes on.
+TEST_F(TidalTool, EchoAndHzEndCleanlyWhenTheirReaderGoesAway) {
+  ChildProcess publisher({kTidal, "topic", "pub", "/piped", "Clock", "{}", "--rate", "100"});
+  for (const char* verb : {"echo", "hz"}) {
+    ChildProcess reader({kTidal, "topic", verb, "/piped", "--json", "--wait", "20"});
+    ASSERT_TRUE(reader.read_line()) << verb;
+    reader.close_output();
+    const std::optional<int> code = reader.wait_for(20s);
+    ASSERT_TRUE(code) << verb << " goes on writing to nobody";
+    EXPECT_EQ(*code, 0) << verb;
+  }
+  publisher.signal(SIGINT);
+  EXPECT_EQ(publisher.wait(), 0);
+}
+
+// Each mistyped TIDAL_DOMAIN is refused by name, rather than all of them meeting in one.
+TEST_F(TidalTool, AnInvalidDomainIsRefusedNamingTheVariable) {
+  for (const char* bad : {"a/b", "x y"}) {
+    ::setenv("TIDAL_DOMAIN", bad, 1);
+    const Result list = tidal({"topic", "list"});
+    const Result pub = tidal({"topic", "pub", "/a", "Clock", "{}", "-n", "1", "--wait", "0"});
+    ::setenv("TIDAL_DOMAIN", domain_.c_str(), 1);
+    EXPECT_EQ(list.exit_code, 1) << list.output;
+    EXPECT_TRUE(contains(list.output, fmt::format("TIDAL_DOMAIN is '{}'", bad))) << list.output;
+    EXPECT_TRUE(contains(list.output, "letters, digits, '_' and '-'")) << list.output;
+    EXPECT_EQ(pub.exit_code, 1) << pub.output;
+    EXPECT_TRUE(contains(pub.output, "TIDAL_DOMAIN")) << pub.output;
+  }
+}
+
+TEST_F(TidalTool, HelpOfAVerbThatDoesNotExistIsBadUsage) {
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"UNKNOWN", "--help"}, {"topic", "UNKNOWN", "--help"}}) {
+    const Result result = tidal(args);
+    EXPECT_EQ(result.exit_code, 2) << result.output;
+    EXPECT_TRUE(contains(result.output, "'UNKNOWN' is not a verb")) << result.output;
+  }
+  EXPECT_EQ(tidal({"--help"}).exit_code, 0);
+  EXPECT_EQ(tidal({"topic", "--help"}).exit_code, 0);
+  EXPECT_EQ(tidal({"topic", "echo", "--help"}).exit_code, 0);
 }
 
 TEST_F(TidalTool, AForeignOrTruncatedFileNamedLikeASegmentIsReportedAndCleaned) {

@@ -1,6 +1,10 @@
 // tidal: the one command of the Tidal training station. Verbs are in the files beside this.
+#include <poll.h>
+#include <sys/eventfd.h>
+#include <unistd.h>
 #include <algorithm>
 #include <csignal>
+#include <cstdint>
 #include <cstdio>
 #include <exception>
 #include <string>
@@ -8,6 +12,7 @@
 #include <vector>
 
 #include "cli.hpp"
+#include "program/output.hpp"
 
 namespace tidal::cli {
 
@@ -29,20 +34,62 @@ void add_registered_verbs(CLI::App& app) {
   for (const auto& [name, add] : verbs()) add(app);
 }
 
+namespace {
+// Written by the signal handler, so that a sleep wakes whichever thread the signal went to
+// (libraries start threads of their own).
+int interrupt_fd = -1;
+
+void on_stop_signal(int) {
+  interrupted = true;
+  const std::uint64_t one = 1;
+  [[maybe_unused]] const ssize_t written = ::write(interrupt_fd, &one, sizeof one);
+}
+}  // namespace
+
+bool sleep_unless_interrupted(std::chrono::steady_clock::time_point until) {
+  while (!interrupted) {
+    const auto left = until - std::chrono::steady_clock::now();
+    if (left <= std::chrono::steady_clock::duration::zero()) break;
+    const auto seconds = std::chrono::floor<std::chrono::seconds>(left);
+    const timespec wait{seconds.count(), long((left - seconds) / std::chrono::nanoseconds(1))};
+    pollfd wake{interrupt_fd, POLLIN, 0};
+    ::ppoll(&wake, 1, &wait, nullptr);  // (std::this_thread::sleep_until sleeps on through it)
+  }
+  return !interrupted;
+}
+
+namespace {
+
+// What a parse left over, such as a verb that does not exist: `tidal UNKNOWN --help` must say
+// so rather than print the help of the level above.
+std::string leftover(const CLI::App& app) {
+  const std::vector<std::string> extras = app.remaining(true);
+  return extras.empty() ? std::string{} : extras.front();
+}
+
+}  // namespace
 }  // namespace tidal::cli
 
 int main(int argc, char** argv) {
   using namespace tidal::cli;
+  tidal::program::survive_lost_readers();  // `tidal … | head -1` must not kill long work
   CLI::App app{"Tidal: VR needle-puncture training on a breathing virtual patient", "tidal"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "tidal 0.1.0");
   add_registered_verbs(app);
 
-  std::signal(SIGINT, [](int) { interrupted = true; });
-  std::signal(SIGTERM, [](int) { interrupted = true; });
+  interrupt_fd = ::eventfd(0, EFD_CLOEXEC | EFD_NONBLOCK);
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
+    if (const std::string unknown = leftover(app); !unknown.empty()) {
+      std::fprintf(stderr,
+                   "tidal: '%s' is not a verb or argument here; `tidal --help` lists them\n",
+                   unknown.c_str());
+      return 2;
+    }
     return app.exit(e);
   } catch (const CLI::CallForAllHelp& e) {
     return app.exit(e);

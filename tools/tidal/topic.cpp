@@ -5,7 +5,6 @@
 #include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
-#include <thread>
 #include <vector>
 
 #include "bus/discovery.hpp"
@@ -17,12 +16,16 @@
 #include "msg/descriptor.hpp"
 #include "msg/header.hpp"
 #include "msg/json.hpp"
+#include "program/flags.hpp"
+#include "program/output.hpp"
 
 namespace tidal::cli {
 namespace {
 
 using namespace std::chrono_literals;
 using json = msg::Json;  // keeps fields in declaration order
+
+constexpr double kLongestWaitS = 1e6;  // --wait and --duration: about 11 days at most
 
 // For reading on a terminal: long arrays (a field's voxels) cut to their first `keep` values.
 void shorten_arrays(json& value, std::size_t keep) {
@@ -150,89 +153,160 @@ void wait_for_first(bus::RawSubscriber& subscriber, double wait_s) {
   if (!interrupted) find_topic(subscriber.topic());  // fails with the list hint
 }
 
-void echo(const std::string& topic, long count, bool as_json, double wait_s) {
-  bus::RawSubscriber subscriber{check_topic(topic)};
-  wait_for_first(subscriber, wait_s);
+// The type the topic carries now, as this build knows it; a Failure when it does not.
+const msg::Descriptor& carried_type(const bus::RawSubscriber& subscriber) {
   const msg::Descriptor* type = msg::find_descriptor(subscriber.type_name());
   if (type == nullptr || type->schema_hash != subscriber.schema_hash())
     throw Failure(
         fmt::format("topic {} carries {} (schema {}), which this build of tidal does not "
                     "know; use a tidal built from the same messages/",
-                    topic, subscriber.type_name(), hex(subscriber.schema_hash())));
+                    subscriber.topic(), subscriber.type_name(), hex(subscriber.schema_hash())));
+  return *type;
+}
+
+void print_sample(const msg::Descriptor& type, const bus::RawSample& sample, bool as_json) {
+  json value = msg::to_json(type, sample.data());
+  if (as_json) {
+    fmt::print("{}\n", value.dump(-1, ' ', false, json::error_handler_t::replace));
+  } else {
+    shorten_arrays(value, 8);
+    fmt::print("{}\n---\n", value.dump(2, ' ', false, json::error_handler_t::replace));
+  }
+  std::fflush(stdout);
+}
+
+// Until `count` samples are printed (0: no limit), Ctrl-C, or stdout's reader is gone.
+void echo(const std::string& topic, long count, bool as_json, double wait_s) {
+  bus::RawSubscriber subscriber{check_topic(topic)};
+  wait_for_first(subscriber, wait_s);
+  const msg::Descriptor* type = &carried_type(subscriber);
   long printed = 0;
-  while (!interrupted && (count <= 0 || printed < count)) {
+  while (!interrupted && (count == 0 || printed < count) && !program::stdout_reader_gone()) {
     bus::RawSample sample = subscriber.next();
     if (!sample) {
-      subscriber.wait(200ms);
+      if (subscriber.wait(200ms) == bus::WaitResult::Error) throw Failure(subscriber.error());
       continue;
+    }
+    // The sample is of the segment the subscriber is attached to now: a publisher of another
+    // type may have taken the topic over since the last one.
+    if (subscriber.schema_hash() != type->schema_hash) {
+      type = &carried_type(subscriber);
+      fmt::print(stderr, "tidal: {} now carries {} (a new publisher): decoding that\n", topic,
+                 type->type_name);
     }
     if (sample.missed_before() > 0)
       fmt::print(stderr, "({} samples missed: tidal fell behind)\n", sample.missed_before());
-    json value = msg::to_json(*type, sample.data());
-    if (as_json) {
-      fmt::print("{}\n", value.dump(-1, ' ', false, json::error_handler_t::replace));
-    } else {
-      shorten_arrays(value, 8);
-      fmt::print("{}\n---\n", value.dump(2, ' ', false, json::error_handler_t::replace));
-    }
-    std::fflush(stdout);
+    print_sample(*type, sample, as_json);
     ++printed;
   }
 }
 
+// Rate statistics over the publish stamps of a window of samples.
+struct RateReport {
+  double rate_hz, min_s, max_s, stddev_s;
+  std::size_t periods;
+};
+RateReport rate_of(const std::vector<std::uint64_t>& stamps) {
+  std::vector<double> periods;
+  for (std::size_t i = 1; i < stamps.size(); ++i)
+    periods.push_back((stamps[i] - stamps[i - 1]) * 1e-9);
+  double mean = 0;
+  for (double p : periods) mean += p;
+  mean /= periods.size();
+  double variance = 0;
+  for (double p : periods) variance += (p - mean) * (p - mean);
+  const auto [min, max] = std::minmax_element(periods.begin(), periods.end());
+  return {1.0 / mean, *min, *max, std::sqrt(variance / periods.size()), periods.size()};
+}
+
+void print_rate(const RateReport& r, bool as_json) {
+  if (as_json) {
+    fmt::print("{}\n", json{{"rate_hz", r.rate_hz},
+                            {"min_s", r.min_s},
+                            {"max_s", r.max_s},
+                            {"stddev_s", r.stddev_s},
+                            {"window", r.periods}}
+                           .dump());
+  } else {
+    fmt::print(
+        "average rate: {:.3f} Hz\n  min: {:.6f} s  max: {:.6f} s  std dev: {:.6f} s  window: "
+        "{}\n",
+        r.rate_hz, r.min_s, r.max_s, r.stddev_s, r.periods);
+  }
+  std::fflush(stdout);
+}
+
+// Says on stderr when the topic went away or came back with another type; the statistics
+// start again then, since the stamps are another publisher's.
+class TopicWatch {
+ public:
+  explicit TopicWatch(const bus::RawSubscriber& subscriber)
+      : subscriber_(subscriber), schema_hash_(subscriber.schema_hash()) {}
+  // True when the topic changed since the last look.
+  bool changed() {
+    const bool connected = subscriber_.status() == bus::SubscriberStatus::Connected;
+    if (!connected && !gone_) {
+      fmt::print(stderr, "tidal: {} went away (its publisher stopped); waiting for it\n",
+                 subscriber_.topic());
+      gone_ = true;
+      return true;
+    }
+    if (connected && (gone_ || subscriber_.schema_hash() != schema_hash_)) {
+      fmt::print(stderr, "tidal: {} is published again, carrying {}\n", subscriber_.topic(),
+                 subscriber_.type_name());
+      gone_ = false;
+      schema_hash_ = subscriber_.schema_hash();
+      return true;
+    }
+    return false;
+  }
+
+ private:
+  const bus::RawSubscriber& subscriber_;
+  std::uint64_t schema_hash_;
+  bool gone_ = false;
+};
+
+// Until `duration_s` seconds pass (0: no limit), Ctrl-C, or stdout's reader is gone.
 void hz(const std::string& topic, std::size_t window, double duration_s, bool as_json,
         double wait_s) {
   bus::RawSubscriber subscriber{check_topic(topic)};
   wait_for_first(subscriber, wait_s);
+  TopicWatch watch(subscriber);
   std::vector<std::uint64_t> stamps;  // publish times of the last `window` samples
   const auto start = std::chrono::steady_clock::now();
   auto next_report = start + 1s;
-  while (!interrupted) {
+  while (!interrupted && !program::stdout_reader_gone()) {
     const auto now = std::chrono::steady_clock::now();
     if (duration_s > 0 && now - start >= std::chrono::duration<double>(duration_s)) break;
     while (bus::RawSample sample = subscriber.next()) {
+      if (watch.changed()) stamps.clear();
       stamps.push_back(sample.publish_ns());
       if (stamps.size() > window) stamps.erase(stamps.begin());
     }
+    if (watch.changed()) stamps.clear();
     if (now >= next_report) {
       next_report += 1s;
-      if (stamps.size() < 2) {
-        if (!as_json) fmt::print("no new samples\n");
-        continue;
-      }
-      std::vector<double> periods;
-      for (std::size_t i = 1; i < stamps.size(); ++i)
-        periods.push_back((stamps[i] - stamps[i - 1]) * 1e-9);
-      double mean = 0;
-      for (double p : periods) mean += p;
-      mean /= periods.size();
-      double variance = 0;
-      for (double p : periods) variance += (p - mean) * (p - mean);
-      const double stddev = std::sqrt(variance / periods.size());
-      const auto [min, max] = std::minmax_element(periods.begin(), periods.end());
-      if (as_json) {
-        fmt::print("{}\n", json{{"rate_hz", 1.0 / mean},
-                                {"min_s", *min},
-                                {"max_s", *max},
-                                {"stddev_s", stddev},
-                                {"window", periods.size()}}
-                               .dump());
-      } else {
-        fmt::print(
-            "average rate: {:.3f} Hz\n  min: {:.6f} s  max: {:.6f} s  std dev: {:.6f} s  window: "
-            "{}\n",
-            1.0 / mean, *min, *max, stddev, periods.size());
-      }
-      std::fflush(stdout);
+      if (stamps.size() >= 2)
+        print_rate(rate_of(stamps), as_json);
+      else if (!as_json)
+        fmt::print("no new samples\n");
     }
-    subscriber.wait(
-        std::max<std::chrono::nanoseconds>(next_report - std::chrono::steady_clock::now(), 1ms));
+    if (subscriber.wait(std::max<std::chrono::nanoseconds>(
+            next_report - std::chrono::steady_clock::now(), 1ms)) == bus::WaitResult::Error)
+      throw Failure(subscriber.error());
   }
 }
 
-void pub(const std::string& topic, const std::string& type_name, const std::string& text,
-         double rate_hz, long count) {
-  const msg::Descriptor& type = type_named(type_name);
+// A message given as JSON, with room for exactly the trailing elements given (at least one).
+struct JsonMessage {
+  msg::Buffer buffer;
+  std::size_t trailing;
+  // Like `ros2 topic pub`: a header that the JSON leaves out is stamped at each publish.
+  const msg::Field* header_to_stamp;
+};
+
+JsonMessage message_from_json(const msg::Descriptor& type, const std::string& text) {
   json value;
   try {
     value = json::parse(text);
@@ -242,38 +316,70 @@ void pub(const std::string& topic, const std::string& type_name, const std::stri
                     "tidal topic pub /station/clock Clock '{{\"time_ns\": 5}}'",
                     e.what()));
   }
-  // A topic made here has room for exactly the trailing elements given (at least one).
   std::size_t trailing = 1;
   if (type.trailing != nullptr && value.is_object() && value.contains(type.trailing->name) &&
       value[type.trailing->name].is_array())
     trailing = std::max<std::size_t>(value[type.trailing->name].size(), 1);
-  msg::Buffer message(type, trailing);
-  if (auto problem = msg::from_json(type, value, message.data()))
+  msg::Buffer buffer(type, trailing);
+  if (auto problem = msg::from_json(type, value, buffer.data()))
     throw BadUsage(fmt::format("the message does not fit {}: {}", type.type_name, *problem));
-  if (rate_hz <= 0) throw BadUsage("--rate must be above 0 Hz");
-
-  // Like `ros2 topic pub`: a message with a header that the JSON leaves out is stamped now.
   const msg::Field* header = nullptr;
   if (!type.fields.empty() && type.fields[0].name == "header" && type.fields[0].nested != nullptr &&
       type.fields[0].nested->name == "Header" && !value.contains("header"))
     header = &type.fields[0];
+  return {std::move(buffer), trailing, header};
+}
 
-  bus::RawPublisher publisher{check_topic(topic), type, {.trailing_capacity = trailing}};
-  const auto period = std::chrono::duration<double>(1.0 / rate_hz);
+// How long a one-shot publish keeps its topic once a reader has attached: the reader may have
+// mapped the topic but not read the sample yet.
+constexpr auto kLingerAfterReader = 500ms;
+
+// A publish of -n messages must be seen: the topic stays until a live reader has attached
+// (one that was there before counts) and kLingerAfterReader more, or until `wait_s` passes.
+void wait_for_a_reader(const std::string& topic, double wait_s) {
+  const auto deadline = std::chrono::steady_clock::now() +
+                        std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                            std::chrono::duration<double>(wait_s));
+  const std::string path = bus::segment_path(topic);
+  while (!interrupted) {
+    const bus::TopicInfo info = bus::inspect_segment(path);
+    if (info.readers > info.dead_readers) {
+      sleep_unless_interrupted(std::chrono::steady_clock::now() + kLingerAfterReader);
+      return;
+    }
+    if (std::chrono::steady_clock::now() >= deadline) {
+      if (wait_s > 0)
+        fmt::print(stderr, "tidal: no reader came for {} within {:g} s (--wait); removing it\n",
+                   topic, wait_s);
+      return;
+    }
+    sleep_unless_interrupted(std::min(deadline, std::chrono::steady_clock::now() + 10ms));
+  }
+}
+
+// `count` messages (0: until Ctrl-C), `rate_hz` a second.
+void pub(const std::string& topic, const std::string& type_name, const std::string& text,
+         double rate_hz, long count, double wait_s) {
+  const msg::Descriptor& type = type_named(type_name);
+  const JsonMessage message = message_from_json(type, text);
+  bus::RawPublisher publisher{check_topic(topic), type, {.trailing_capacity = message.trailing}};
+  const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(1.0 / rate_hz));
   auto next = std::chrono::steady_clock::now();
-  for (long i = 0; !interrupted && (count <= 0 || i < count); ++i) {
+  for (long i = 0; !interrupted && (count == 0 || i < count); ++i) {
     bus::RawLoan loan = publisher.loan();
     if (!loan) throw Failure(fmt::format("every slot of {} is borrowed by its readers", topic));
-    std::memcpy(loan.data(), message.data(), message.size());
-    if (header != nullptr) {
-      auto* stamped = reinterpret_cast<msg::Header*>(loan.data() + header->offset);
+    std::memcpy(loan.data(), message.buffer.data(), message.buffer.size());
+    if (message.header_to_stamp != nullptr) {
+      auto* stamped = reinterpret_cast<msg::Header*>(loan.data() + message.header_to_stamp->offset);
       stamped->stamp_ns = bus::realtime_ns();
       stamped->seq = static_cast<std::uint64_t>(i) + 1;
     }
     publisher.publish(std::move(loan));
-    next += std::chrono::duration_cast<std::chrono::steady_clock::duration>(period);
-    if (count <= 0 || i + 1 < count) std::this_thread::sleep_until(next);
+    next += period;
+    if (count == 0 || i + 1 < count) sleep_unless_interrupted(next);
   }
+  if (count > 0 && !interrupted) wait_for_a_reader(topic, wait_s);
 }
 
 void add_topic_commands(CLI::App& app) {
@@ -298,9 +404,11 @@ void add_topic_commands(CLI::App& app) {
   static bool echo_json = false;
   static double echo_wait = 0;
   echo_cmd->add_option("TOPIC", echo_topic, "e.g. /breathing/surrogate")->required();
-  echo_cmd->add_option("-n,--count", echo_count, "Stop after N samples (default: until Ctrl-C)");
+  echo_cmd->add_option("-n,--count", echo_count, "Stop after N samples (default: until Ctrl-C)")
+      ->check(program::integer_in(1, program::kNoLimit));
   echo_cmd->add_flag("--json", echo_json, "One JSON object per line, arrays in full");
-  echo_cmd->add_option("--wait", echo_wait, "Seconds to wait for the topic to appear (default 0)");
+  echo_cmd->add_option("--wait", echo_wait, "Seconds to wait for the topic to appear (default 0)")
+      ->check(program::number_in(0, kLongestWaitS));
   echo_cmd->callback([] { echo(echo_topic, echo_count, echo_json, echo_wait); });
 
   auto* hz_cmd = topic->add_subcommand("hz", "Publishing rate of a topic, every second");
@@ -311,9 +419,11 @@ void add_topic_commands(CLI::App& app) {
   static bool hz_json = false;
   hz_cmd->add_option("TOPIC", hz_topic)->required();
   hz_cmd->add_option("--window", hz_window, "Samples the statistics cover (default 1000)")
-      ->check(CLI::Range(2, 1000000));
-  hz_cmd->add_option("--duration", hz_duration, "Stop after this many seconds (default: Ctrl-C)");
-  hz_cmd->add_option("--wait", hz_wait, "Seconds to wait for the topic to appear (default 0)");
+      ->check(program::integer_in(2, 1000000));
+  hz_cmd->add_option("--duration", hz_duration, "Stop after this many seconds (default: Ctrl-C)")
+      ->check(program::number_above(0, kLongestWaitS));
+  hz_cmd->add_option("--wait", hz_wait, "Seconds to wait for the topic to appear (default 0)")
+      ->check(program::number_in(0, kLongestWaitS));
   hz_cmd->add_flag("--json", hz_json, "One JSON object per report");
   hz_cmd->callback([] { hz(hz_topic, hz_window, hz_duration, hz_json, hz_wait); });
 
@@ -321,13 +431,21 @@ void add_topic_commands(CLI::App& app) {
   static std::string pub_topic, pub_type, pub_json;
   static double pub_rate = 1.0;
   static long pub_count = 0;
+  static double pub_wait = 10;
   pub_cmd->add_option("TOPIC", pub_topic)->required();
   pub_cmd->add_option("TYPE", pub_type, "Message type, e.g. SurrogateSample")->required();
   pub_cmd->add_option("JSON", pub_json, "Field values; missing fields keep their defaults")
       ->required();
-  pub_cmd->add_option("-r,--rate", pub_rate, "Messages per second (default 1)");
-  pub_cmd->add_option("-n,--count", pub_count, "Stop after N messages (default: until Ctrl-C)");
-  pub_cmd->callback([] { pub(pub_topic, pub_type, pub_json, pub_rate, pub_count); });
+  pub_cmd->add_option("-r,--rate", pub_rate, "Messages per second (default 1)")
+      ->check(program::number_in(1e-9, 1e6));
+  pub_cmd->add_option("-n,--count", pub_count, "Stop after N messages (default: until Ctrl-C)")
+      ->check(program::integer_in(1, program::kNoLimit));
+  pub_cmd
+      ->add_option("--wait", pub_wait,
+                   "With -n: seconds to keep the topic after the last message until a reader "
+                   "has attached (then 0.5 s more; default 10; 0: remove it at once)")
+      ->check(program::number_in(0, kLongestWaitS));
+  pub_cmd->callback([] { pub(pub_topic, pub_type, pub_json, pub_rate, pub_count, pub_wait); });
 }
 
 const Verb topic_verb{"topic", add_topic_commands};
