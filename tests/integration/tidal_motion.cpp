@@ -303,6 +303,44 @@ TEST_F(TidalMotionTool, ComposeAgreesWithPlastimatchCompose) {
   EXPECT_GT(compared, g.voxel_count() * 9 / 10);
 }
 
+// Values that cannot be right are refused before any file is read, the flag named: a package
+// named .nii (it would be a VDB file), NaN breathing states and tolerances, images named .vdb.
+TEST_F(TidalMotionTool, NonsenseFlagsAreBadUsageNamingTheFlag) {
+  const std::string in = path("in.nii.gz"), model = path("m.vdb");
+  const std::pair<std::vector<std::string>, std::string> cases[] = {
+      {{"model", "fit", "--fields", in, in, in, "--surrogate", path("s.csv"), "--reference", in,
+        "--labels", in, "--out", path("x.nii")},
+       "--out"},
+      {{"model", "build", "--study", folder_.string(), "--out", path("x.nii")}, "--out"},
+      {{"model", "build", "--study", folder_.string(), "--out", model, "--alpha", "nan"},
+       "--alpha"},
+      {{"model", "build", "--study", folder_.string(), "--out", model, "--reference", "-1"},
+       "--reference"},
+      {{"model", "transfer", "--model", model, "--target", in, "--out", path("x.mha")}, "--out"},
+      {{"model", "transfer", "--model", model, "--target", in, "--out", model, "--levels", "0"},
+       "--levels"},
+      {{"model", "eval", "--model", model, "--landmark-volume", "nan"}, "--landmark-volume"},
+      {{"model", "eval", "--model", model, "--picture", path("x.nii")}, "--picture"},
+      {{"warp", "--model", model, "--volume", "nan", "--out", in}, "--volume"},
+      {{"warp", "--model", model, "--volume", "1e39", "--out", in}, "--volume"},
+      {{"warp", "--model", model, "--volume", "100", "--out", path("ct.vdb")}, "--out"},
+      {{"field", "invert", in, "--out", in, "--tolerance", "nan"}, "--tolerance"},
+      {{"field", "invert", in, "--out", in, "--iterations", "0"}, "--iterations"},
+      {{"field", "apply", "--field", in, "--input", in, "--output", in, "--default-value", "nan"},
+       "--default-value"},
+      {{"field", "compose", in, in, "--out", path("c.png")}, "--out"},
+      {{"register", "--fixed", in, "--moving", in, "--out", in, "--alpha", "nan"}, "--alpha"},
+      {{"register", "--fixed", in, "--moving", in, "--out", in, "--mask-closing", "-inf"},
+       "--mask-closing"},
+  };
+  for (const auto& [args, flag] : cases) {
+    const Result result = tidal(args, std::chrono::seconds(20));
+    EXPECT_EQ(result.exit_code, 2)
+        << args[0] << " " << args[1] << " (" << flag << "): " << result.output;
+    EXPECT_TRUE(contains(result.output, flag + ":")) << result.output;
+  }
+}
+
 TEST_F(TidalMotionTool, FieldVerbsNameTheMissingFile) {
   const Result result = tidal({"field", "jacobian", path("missing.nii.gz")});
   EXPECT_EQ(result.exit_code, 1);

@@ -80,6 +80,24 @@ TEST_F(TidalPhantom, RefusesSizesAndPhasesThatCannotWork) {
   EXPECT_EQ(tidal({"phantom"}).exit_code, 2);  // --out is required
 }
 
+// Values that were ignored (--spacing 0 or nan: the default spacing) or wrapped (--seed -1:
+// 18446744073709551615) are refused, the flag named.
+TEST_F(TidalPhantom, RefusesNonsenseFlagsNamingThem) {
+  const std::pair<std::vector<std::string>, std::string> cases[] = {
+      {{"--spacing", "0"}, "--spacing"},      {{"--spacing", "nan"}, "--spacing"},
+      {{"--spacing", "-2"}, "--spacing"},     {{"--seed", "-1"}, "--seed"},
+      {{"--seed", "1.5"}, "--seed"},          {{"--phases", "nan"}, "--phases"},
+      {{"--threads", "100000"}, "--threads"},
+  };
+  for (const auto& [flags, flag] : cases) {
+    std::vector<std::string> args = {"phantom", "--out", folder_.string(), "--size", "16"};
+    args.insert(args.end(), flags.begin(), flags.end());
+    const Result result = tidal(args, std::chrono::seconds(60));
+    EXPECT_EQ(result.exit_code, 2) << flags[0] << " " << flags[1] << ": " << result.output;
+    EXPECT_TRUE(contains(result.output, flag + ":")) << result.output;
+  }
+}
+
 TEST_F(TidalPhantom, SaysWhatToDoWhenTheFolderCannotBeWritten) {
   const Result run = tidal({"phantom", "--out", "/proc/tidal-phantom", "--size", "16"});
   EXPECT_EQ(run.exit_code, 1);

@@ -74,6 +74,23 @@ TEST_F(TidalRegisterTool, WritesTheFieldAReportAndAPicture) {
   EXPECT_EQ(report["metric"], "nssd");
 }
 
+// `tidal register … 2>&1 | head -1`: its progress lines go to a reader that left; the work is
+// done all the same, and the command says so by its exit code.
+TEST_F(TidalRegisterTool, FinishesWhenTheReaderOfItsOutputGoesAway) {
+  write_blob("fixed.nii.gz", glm::dvec3(0.0));
+  write_blob("moving.nii.gz", glm::dvec3(2.0, 0.0, -1.0));
+  testing::ChildProcess registering(
+      {TIDAL_EXE, "register", "--fixed", path("fixed.nii.gz"), "--moving", path("moving.nii.gz"),
+       "--out", path("field.nii.gz"), "--levels", "2"},
+      testing::ChildProcess::Stderr::IntoStdout);
+  registering.close_output();
+  const std::optional<int> code = registering.wait_for(std::chrono::seconds(120));
+  ASSERT_TRUE(code);
+  EXPECT_EQ(*code, 0) << "killed by signal " << -*code;
+  EXPECT_TRUE(fs::exists(path("field.nii.gz")));
+  EXPECT_TRUE(fs::exists(path("field.json")));
+}
+
 TEST_F(TidalRegisterTool, SlidesAlongTheBoundaryOfTheLabelsGiven) {
   write_blob("fixed.nii.gz", glm::dvec3(0.0));
   write_blob("moving.nii.gz", glm::dvec3(0.0, 1.5, 0.0));

@@ -110,7 +110,9 @@ void add_field_commands(CLI::App& app) {
   static std::string compose_a, compose_b, compose_out;
   compose_cmd->add_option("A", compose_a, "Field applied first")->required();
   compose_cmd->add_option("B", compose_b, "Field applied second")->required();
-  compose_cmd->add_option("--out", compose_out, "Composed field (.nii.gz, .mha, …)")->required();
+  compose_cmd->add_option("--out", compose_out, "Composed field (.nii.gz, .mha, …)")
+      ->required()
+      ->check(volume_file());
   compose_cmd->callback([] { compose_files(compose_a, compose_b, compose_out); });
 
   auto* invert_cmd = field->add_subcommand(
@@ -119,13 +121,13 @@ void add_field_commands(CLI::App& app) {
   static int invert_iterations = 100;
   static double invert_tolerance = 1e-3;
   invert_cmd->add_option("FIELD", invert_in)->required();
-  invert_cmd->add_option("--out", invert_out, "Inverse field")->required();
+  invert_cmd->add_option("--out", invert_out, "Inverse field")->required()->check(volume_file());
   invert_cmd->add_option("--iterations", invert_iterations, "At most this many (default 100)")
-      ->check(CLI::Range(1, 100000));
+      ->check(program::integer_in(1, 100000));
   invert_cmd
       ->add_option("--tolerance", invert_tolerance,
                    "Stop when no voxel moves by more, mm (default 0.001)")
-      ->check(CLI::PositiveNumber);
+      ->check(program::number_above(0, 1000));
   invert_cmd->callback(
       [] { invert_file(invert_in, invert_out, invert_iterations, invert_tolerance); });
 
@@ -134,7 +136,8 @@ void add_field_commands(CLI::App& app) {
   static std::string jacobian_in, jacobian_out;
   static bool jacobian_json = false;
   jacobian_cmd->add_option("FIELD", jacobian_in)->required();
-  jacobian_cmd->add_option("--out", jacobian_out, "Also write the determinant as an image");
+  jacobian_cmd->add_option("--out", jacobian_out, "Also write the determinant as an image")
+      ->check(volume_file());
   jacobian_cmd->add_flag("--json", jacobian_json, "Statistics as one JSON object");
   jacobian_cmd->callback([] { jacobian_file(jacobian_in, jacobian_out, jacobian_json); });
 
@@ -145,10 +148,12 @@ void add_field_commands(CLI::App& app) {
   static float apply_outside = 0.0f;
   apply_cmd->add_option("--field", apply_field, "Displacement field")->required();
   apply_cmd->add_option("--input", apply_in, "Image or label map to warp")->required();
-  apply_cmd->add_option("--output", apply_out, "Warped result")->required();
+  apply_cmd->add_option("--output", apply_out, "Warped result")->required()->check(volume_file());
   apply_cmd->add_flag("--labels", apply_labels, "The input is a label map: nearest voxel");
-  apply_cmd->add_option("--default-value", apply_outside,
-                        "Value where x + F(x) leaves the input (default 0; labels: 0)");
+  apply_cmd
+      ->add_option("--default-value", apply_outside,
+                   "Value where x + F(x) leaves the input (default 0; labels: 0)")
+      ->check(program::number_in(-1e9, 1e9));
   apply_cmd->callback(
       [] { apply_file(apply_field, apply_in, apply_out, apply_labels, apply_outside); });
 }

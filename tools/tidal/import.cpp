@@ -17,16 +17,7 @@
 namespace tidal::cli {
 namespace {
 
-bool is_volume_name(const std::string& name) {
-  for (const char* extension : {".nii", ".nii.gz", ".mha", ".mhd"})
-    if (name.ends_with(extension)) return true;
-  return false;
-}
-
 void import_dicom(const std::string& folder, const std::string& out) {
-  if (!is_volume_name(out))
-    throw BadUsage(
-        fmt::format("--out {}: name a volume file ending in .nii.gz, .nii, .mha or .mhd", out));
   run_reporting_failures([&] {
     std::optional<Progress> progress;  // the number of files is known only once listed
     const volume::DicomSeries series =
@@ -61,7 +52,9 @@ void add_import_commands(CLI::App& app) {
   dicom->add_option("DIR", folder, "Folder holding the series' slices (subfolders are not read)")
       ->required()
       ->check(CLI::ExistingDirectory);
-  dicom->add_option("-o,--out", out, "Volume to write: .nii.gz, .nii, .mha or .mhd")->required();
+  dicom->add_option("-o,--out", out, "Volume to write: .nii.gz, .nii, .mha or .mhd")
+      ->required()
+      ->check(volume_file());
   dicom->callback([] { import_dicom(folder, out); });
 }
 

@@ -264,7 +264,9 @@ void add_model_commands(CLI::App& app) {
       ->required();
   fit_cmd->add_option("--reference", fit_args.reference, "The reference phase's CT")->required();
   fit_cmd->add_option("--labels", fit_args.labels, "Labels of the reference CT")->required();
-  fit_cmd->add_option("--out", fit_args.out, "Patient package to write (.vdb)")->required();
+  fit_cmd->add_option("--out", fit_args.out, "Patient package to write (.vdb)")
+      ->required()
+      ->check(package_file());
   fit_cmd->add_option("--provenance", fit_args.provenance,
                       "Where the data came from (default: the input files)");
   fit_cmd->add_flag("--residual", fit_args.residual,

@@ -144,12 +144,13 @@ void add_model_transfer_command(CLI::App& model) {
   cmd->add_option("--target-labels", args.target_labels,
                   "The new patient's own labels, to score the carried ones by DICE");
   cmd->add_option("--out", args.out, "Patient package to write (.vdb); its report goes beside it")
-      ->required();
+      ->required()
+      ->check(package_file());
   cmd->add_option("--alpha", args.alpha,
                   "Smoothing per iteration of the registration, in voxels² (default 1)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(kAlphaRange);
   cmd->add_option("--levels", args.levels, "Pyramid levels, at most (default 5)")
-      ->check(CLI::Range(1, 8));
+      ->check(program::integer_in(1, 8));
   cmd->callback([] { transfer(args); });
 }
 

@@ -15,6 +15,7 @@
 
 #include "cli.hpp"
 #include "motion/phantom.hpp"
+#include "program/flags.hpp"
 #include "volume/io.hpp"
 #include "volume/picture.hpp"
 
@@ -259,12 +260,6 @@ struct PatientRun {
 
 void phantom(const Options& options) {
   if (options.out.empty()) throw BadUsage("--out DIR is required");
-  if (options.size < 16 || options.size > 512)
-    throw BadUsage(fmt::format("--size {} is outside 16..512", options.size));
-  if (options.spacing_mm < 0) throw BadUsage("--spacing must be positive (mm)");
-  if (options.phases < 3 || options.phases > 100)
-    throw BadUsage(fmt::format("--phases {} is outside 3..100 (a motion model needs at least 3)",
-                               options.phases));
   const volume::Geometry grid = phantom_grid(options);
   const fs::path out = options.out;
   std::error_code error;
@@ -362,12 +357,18 @@ void add_phantom_command(CLI::App& app) {
       "Write a breathing 4D CT phantom and a breath-hold 3D CT phantom with their true "
       "motion (docs/phantom.md)");
   cmd->add_option("--out", options.out, "Folder to write (created if missing)")->required();
-  cmd->add_option("--seed", options.seed, "Patient-a's seed; patient-b gets seed + 1 (default 1)");
-  cmd->add_option("--size", options.size, "Voxels along each axis (default 128)");
+  cmd->add_option("--seed", options.seed, "Patient-a's seed; patient-b gets seed + 1 (default 1)")
+      ->check(program::integer_in(0, program::kNoLimit));
+  cmd->add_option("--size", options.size, "Voxels along each axis (default 128)")
+      ->check(program::integer_in(16, 512));
   cmd->add_option("--spacing", options.spacing_mm,
-                  "Voxel size in mm (default: 384 mm field of view / size)");
-  cmd->add_option("--phases", options.phases, "Phases of the 4D CT (default 14, as in the paper)");
-  cmd->add_option("--threads", options.threads, "Threads (default 2)")->check(CLI::Range(1, 64));
+                  "Voxel size in mm (default: 384 mm field of view / size)")
+      ->check(program::number_above(0, 100));
+  cmd->add_option("--phases", options.phases,
+                  "Phases of the 4D CT (default 14, as in the paper; a model needs at least 3)")
+      ->check(program::integer_in(3, 100));
+  cmd->add_option("--threads", options.threads, "Threads (default 2)")
+      ->check(program::integer_in(1, 64));
   cmd->callback([] { phantom(options); });
 }
 

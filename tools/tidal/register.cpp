@@ -173,7 +173,9 @@ void add_register_command(CLI::App& app) {
       "register", "Dense variational registration: the field u with MOVING(x + u(x)) ≈ FIXED(x)");
   cmd->add_option("--fixed", args.fixed, "Image the result is on (the phase)")->required();
   cmd->add_option("--moving", args.moving, "Image that is warped (the reference)")->required();
-  cmd->add_option("--out", args.out, "Displacement field to write (.nii.gz, .mha)")->required();
+  cmd->add_option("--out", args.out, "Displacement field to write (.nii.gz, .mha)")
+      ->required()
+      ->check(volume_file());
   cmd->add_option("--metric", args.metric, "ssd (demons force) or nssd (default ssd)");
   cmd->add_option("--regularizer", args.regularizer,
                   "diffusive, gaussian or sliding (default diffusive)");
@@ -186,17 +188,17 @@ void add_register_command(CLI::App& app) {
   cmd->add_option("--mask-closing", args.mask_closing_mm,
                   "Close the mask by this many mm first, so that layers between its organs "
                   "(diaphragm, mediastinum) slide with them (default 0)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(program::number_in(0, 1000));
   cmd->add_option("--metric-mask", args.metric_mask,
                   "Label image on the fixed grid; the metric counts where it is > 0 (the body)");
   cmd->add_option("--alpha", args.alpha,
                   "Smoothing of the field per iteration, a diffusion time in voxels² (default "
                   "0.5; the update's own smoothing stays at its default, 2)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(kAlphaRange);
   cmd->add_option("--levels", args.levels, "Pyramid levels, at most (default 5)")
-      ->check(CLI::Range(1, 8));
+      ->check(program::integer_in(1, 8));
   cmd->add_option("--iterations", args.iterations, "At most this many per level (default 500)")
-      ->check(CLI::Range(0, 100000));
+      ->check(program::integer_in(0, 100000));
   cmd->callback([] { register_files(args); });
 }
 

@@ -55,11 +55,18 @@ void add_warp_command(CLI::App& app) {
       app.add_subcommand("warp", "The patient's CT at one breathing state, from its motion model");
   static WarpArguments args;
   cmd->add_option("--model", args.model, "Patient package with a fitted model (.vdb)")->required();
-  cmd->add_option("--volume", args.volume_ml, "Breathing volume v, ml")->required();
-  cmd->add_option("--flow", args.flow_ml_s, "Flow v', ml/s (positive: inhaling; default 0)");
-  cmd->add_option("--out", args.out, "CT at that state (.nii.gz, .mha, …)")->required();
-  cmd->add_option("--labels-out", args.labels_out, "Also the labels at that state");
-  cmd->add_option("--field-out", args.field_out, "Also the displacement field φ used");
+  cmd->add_option("--volume", args.volume_ml, "Breathing volume v, ml")
+      ->required()
+      ->check(kBreathingRange);
+  cmd->add_option("--flow", args.flow_ml_s, "Flow v', ml/s (positive: inhaling; default 0)")
+      ->check(kBreathingRange);
+  cmd->add_option("--out", args.out, "CT at that state (.nii.gz, .mha, …)")
+      ->required()
+      ->check(volume_file());
+  cmd->add_option("--labels-out", args.labels_out, "Also the labels at that state")
+      ->check(volume_file());
+  cmd->add_option("--field-out", args.field_out, "Also the displacement field φ used")
+      ->check(volume_file());
   cmd->callback([] { warp(args); });
 }
 
