@@ -7,6 +7,9 @@
 #include <cstdio>
 #include <exception>
 
+#include "motion/parallel.hpp"
+#include "program/flags.hpp"
+#include "program/output.hpp"
 #include "services/model/model_service.hpp"
 
 namespace {
@@ -16,6 +19,8 @@ std::atomic<bool> stop_requested{false};
 int main(int argc, char** argv) {
   using tidal::services::model::ModelService;
   using tidal::services::model::ModelServiceOptions;
+  namespace program = tidal::program;
+  program::survive_lost_readers();  // a launcher or `| head` that goes away must not stop us
 
   ModelServiceOptions options;
   CLI::App app{"tidal-model: turns /breathing/surrogate samples into /model/field motion fields",
@@ -24,19 +29,24 @@ int main(int argc, char** argv) {
       ->required();
   app.add_option("--grid", options.grid,
                  "voxels per axis of the published field, coarser than the model's (default: "
-                 "the model's grid)");
+                 "the model's grid)")
+      ->check(program::integer_in(2, 65536));
   app.add_option("--surrogate-topic", options.surrogate_topic, "SurrogateSample topic to read")
+      ->check(program::topic_name())
       ->capture_default_str();
   app.add_option("--field-topic", options.field_topic, "MotionField topic to publish")
+      ->check(program::topic_name())
       ->capture_default_str();
   app.add_option("--info-topic", options.info_topic, "ModelInfo topic to publish (latched)")
+      ->check(program::topic_name())
       ->capture_default_str();
   app.add_option("--threads", options.threads, "evaluation threads (0: one per core)")
+      ->check(program::integer_in(0, tidal::motion::kMaxThreads))
       ->capture_default_str();
   app.add_option("--realtime-priority", options.realtime_priority,
                  "SCHED_FIFO priority 1..99 for the service and its evaluation threads, so that "
                  "other work on the machine does not delay a field (default 0: normal)")
-      ->check(CLI::Range(0, 99));
+      ->check(program::integer_in(0, 99));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& error) {
@@ -65,8 +75,8 @@ int main(int argc, char** argv) {
     const auto& counters = service.counters();
     fmt::print(stderr,
                "tidal-model: stopped after {} fields ({} extrapolated, {} on held surrogate "
-               "values); skipped {} non-finite "
-               "samples and {} for want of a free slot; {} samples missed\n",
+               "values); skipped {} samples whose field would not be finite and {} for want of "
+               "a free slot; {} samples missed\n",
                counters.fields_published, counters.extrapolated, counters.surrogate_held,
                counters.skipped_not_finite, counters.skipped_no_slot, counters.missed);
     return 0;

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <ctime>
+#include <limits>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -117,6 +118,27 @@ std::uint64_t model_hash(const motion::RegressionModel& model) {
   return hash.value();
 }
 
+CoefficientBounds coefficient_bounds(const motion::RegressionModel& model) {
+  double largest[3] = {};
+  for (int k = 1; k <= 3; ++k)
+    for (const float value : model.coefficient_values(k)) {
+      if (!std::isfinite(value))
+        throw ModelServiceError(
+            fmt::format("the model's a{} holds {}: no field of it would be finite; fit the "
+                        "model again (tidal model fit)",
+                        k, value));
+      largest[k - 1] = std::max(largest[k - 1], double(std::abs(value)));
+    }
+  return {largest[0], largest[1], largest[2]};
+}
+
+bool CoefficientBounds::finite_field(const motion::BreathingState& state) const {
+  constexpr double kFloatMax = std::numeric_limits<float>::max();
+  const double v = std::abs(state.volume_ml), flow = std::abs(state.flow_ml_s);
+  // Written so that NaN fails every comparison.
+  return v <= kFloatMax && flow <= kFloatMax && a1 * v + a2 * flow + a3 <= kFloatMax / 2;
+}
+
 MessageGeometry message_geometry(const volume::Geometry& grid) {
   MessageGeometry m;
   for (int axis = 0; axis < 3; ++axis) {
@@ -134,6 +156,7 @@ ModelService::ModelService(const ModelServiceOptions& options)
     : options_(options),
       loaded_(load_model(options.patient, options.grid)),
       hash_(model_hash(loaded_.model)),
+      bounds_(coefficient_bounds(loaded_.model)),
       geometry_(message_geometry(loaded_.model.grid())),
       info_(options.info_topic),
       fields_(options.field_topic,
@@ -176,13 +199,14 @@ void ModelService::publish_info() {
 
 void ModelService::evaluate(const msg::SurrogateSample& sample, std::uint64_t surrogate_seq) {
   const motion::BreathingState state{sample.volume_ml, sample.flow_ml_s};
-  if (!std::isfinite(state.volume_ml) || !std::isfinite(state.flow_ml_s)) {
+  if (!bounds_.finite_field(state)) {
     ++counters_.skipped_not_finite;
     // A failing device can send nothing but NaN at 100 Hz: log the first few, then every 1000th.
     const std::uint64_t skipped = counters_.skipped_not_finite;
     if (skipped <= 10 || skipped % 1000 == 0)
       fmt::print(stderr,
-                 "tidal-model: surrogate sample {} has v = {}, v' = {}: skipped ({} so far)\n",
+                 "tidal-model: surrogate sample {} has v = {}, v' = {}, whose field would not be "
+                 "finite: skipped ({} so far)\n",
                  surrogate_seq, state.volume_ml, state.flow_ml_s, skipped);
     return;
   }
@@ -193,7 +217,7 @@ void ModelService::evaluate(const msg::SurrogateSample& sample, std::uint64_t su
   }
   const std::size_t values = 3 * loaded_.model.voxel_count();
   field->displacement_mm.resize(values);  // the capacity is exactly this (constructor)
-  // Straight into shared memory: the field is never copied. A finite state cannot fail here.
+  // Straight into shared memory: the field is never copied. A checked state cannot fail here.
   if (loaded_.model.evaluate_into(state, {field->displacement_mm.data(), values}, team_) !=
       motion::EvaluateStatus::ok)
     return;  // the unpublished loan goes back to the topic

@@ -71,12 +71,24 @@ struct MessageGeometry {
 };
 MessageGeometry message_geometry(const volume::Geometry& grid);
 
+// The largest |component| of a1, a2 and a3, found once per model: they bound every value of a
+// field, |u| ≤ a1·|v| + a2·|v'| + a3, so that a sample whose field would overflow float is
+// known without evaluating (or scanning) the field.
+struct CoefficientBounds {
+  double a1 = 0, a2 = 0, a3 = 0;
+  // Whether every value of the field at `state` is a finite float: v and v' finite and within
+  // float's range, and the bound within half of it (room for float rounding).
+  bool finite_field(const motion::BreathingState& state) const;
+};
+// Throws ModelServiceError when a coefficient is not finite (no field of it would be).
+CoefficientBounds coefficient_bounds(const motion::RegressionModel& model);
+
 // What happened to the surrogate samples so far.
 struct ServiceCounters {
   std::uint64_t fields_published = 0;
   std::uint64_t extrapolated = 0;        // published with FLAG_EXTRAPOLATED
   std::uint64_t surrogate_held = 0;      // published with FLAG_SURROGATE_HELD
-  std::uint64_t skipped_not_finite = 0;  // v or v' NaN or infinite: nothing published
+  std::uint64_t skipped_not_finite = 0;  // v, v' or their field not finite: nothing published
   std::uint64_t skipped_no_slot = 0;     // readers held every slot of /model/field
   std::uint64_t missed = 0;              // surrogate samples the bus overwrote before we read them
 };
@@ -108,6 +120,7 @@ class ModelService {
   ModelServiceOptions options_;
   LoadedModel loaded_;
   std::uint64_t hash_ = 0;
+  CoefficientBounds bounds_;
   MessageGeometry geometry_;
   bus::Publisher<msg::ModelInfo> info_;
   bus::Publisher<msg::MotionField> fields_;

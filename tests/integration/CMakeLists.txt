@@ -39,7 +39,7 @@ tidal_integration_test(motion_tool_tests tidal_motion.cpp
 tidal_integration_test(volume_peer_tests volume_peers.cpp LIBS tidal_volume RUNS TIDAL_EXE=tidal)
 # tidal-model (services/model) as a real process, and its library.
 tidal_integration_test(model_service_tests model_service.cpp
-  LIBS tidal_model_service RUNS TIDAL_MODEL_EXE=tidal-model)
+  LIBS tidal_model_service RUNS TIDAL_MODEL_EXE=tidal-model TIDAL_EXE=tidal)
 # `tidal register` on two small images.
 tidal_integration_test(register_tool_tests tidal_register.cpp
   LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)

@@ -4,6 +4,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -217,17 +218,98 @@ TEST_F(ModelServiceProcess, NeverPublishesAFieldForANonFiniteSample) {
   bus::Publisher<msg::SurrogateSample> surrogate{"/breathing/surrogate"};
   publish(surrogate, 1, std::numeric_limits<double>::quiet_NaN(), 0);
   publish(surrogate, 2, 100, std::numeric_limits<double>::infinity());
-  publish(surrogate, 3, 250, 40);
+  // Finite, but not as a float: every value of its field would be infinite or NaN.
+  publish(surrogate, 3, 1e39, 0);
+  publish(surrogate, 4, 250, 40);
 
   const auto field = next_field(fields);
   ASSERT_TRUE(field);
-  EXPECT_EQ(field->surrogate_seq, 3u);
+  EXPECT_EQ(field->surrogate_seq, 4u);
   EXPECT_EQ(field->header.seq, 1u);
   expect_matches(*field, load_model(patient).model, 250, 40);
   EXPECT_FALSE(next_field(fields, 300ms)) << "a field for a non-finite sample";
 
   service->signal(SIGTERM);
   EXPECT_EQ(service->wait(), 0);
+}
+
+// The launcher or `tidal-model … 2>&1 | head -1` goes away: the service logs on into nothing,
+// and goes on making fields.
+TEST_F(ModelServiceProcess, GoesOnWhenTheReaderOfItsLogGoesAway) {
+  const std::string patient = write_package("patient.vdb");
+  bus::Subscriber<msg::MotionField> fields{"/model/field"};
+  auto service = std::make_unique<ChildProcess>(
+      std::vector<std::string>{kModelExe, "--patient", patient}, ChildProcess::Stderr::IntoStdout);
+  ASSERT_TRUE(service->read_line());  // "ready": its topics exist
+  service->close_output();
+  bus::Publisher<msg::SurrogateSample> surrogate{"/breathing/surrogate"};
+  for (std::uint64_t seq = 1; seq <= 20; ++seq)  // each logs a line
+    publish(surrogate, seq, std::numeric_limits<double>::quiet_NaN(), 0);
+  publish(surrogate, 21, 250, 40);
+  const auto field = next_field(fields);
+  ASSERT_TRUE(field) << "tidal-model died with its log's reader";
+  EXPECT_EQ(field->surrogate_seq, 21u);
+  service->signal(SIGINT);
+  EXPECT_EQ(service->wait(), 0);  // its summary line, too, goes nowhere without harm
+}
+
+// `tidal topic pub … -n 1` before the service has started: the service still gets the sample
+// (the publisher keeps the topic until a reader came), every time.
+TEST_F(ModelServiceProcess, ASurrogatePublishedOnceBeforeTheServiceStartsMakesAField) {
+  const std::string patient = write_package("patient.vdb");
+  for (int attempt = 1; attempt <= 3; ++attempt) {
+    bus::Subscriber<msg::MotionField> fields{"/model/field"};
+    const double volume_ml = 100.0 * attempt;
+    ChildProcess once({TIDAL_EXE, "topic", "pub", "/breathing/surrogate", "SurrogateSample",
+                       fmt::format(R"({{"volume_ml": {}, "flow_ml_s": 5}})", volume_ml), "-n",
+                       "1"});
+    auto service = start_service({"--patient", patient});
+    const auto field = next_field(fields, 20s);
+    ASSERT_TRUE(field) << "attempt " << attempt << ": the one-shot sample was missed";
+    EXPECT_EQ(field->volume_ml, volume_ml);
+    EXPECT_EQ(once.wait(), 0);
+    service->signal(SIGINT);
+    EXPECT_EQ(service->wait(), 0);
+  }
+}
+
+// Every value of a field is at most a1·|v| + a2·|v'| + a3 (largest components): a sample is
+// refused when that bound overflows float, and only then, at no cost per voxel.
+TEST(CoefficientBounds, AreTheLargestComponentsAndBoundEveryField) {
+  const volume::PatientPackage package = package_on(test_grid(), true);
+  const motion::RegressionModel model =
+      motion::RegressionModel::from_fields(*package.a1, *package.a2, *package.a3, {});
+  const CoefficientBounds bounds = coefficient_bounds(model);
+  const glm::ivec3 n = test_grid().size;
+  EXPECT_FLOAT_EQ(bounds.a1, std::max({0.01f * (n.x - 1), 0.02f * (n.y - 1), 0.005f * n.z}));
+  EXPECT_FLOAT_EQ(bounds.a2,
+                  std::max({0.001f * (n.y + n.z - 2), 0.002f * (n.x - 1), 0.003f * (n.z - 1)}));
+  EXPECT_FLOAT_EQ(bounds.a3,
+                  std::max({0.5f * (n.z - 1) - 1, 0.25f * (n.x - 1), 0.125f * (n.x + n.y - 2)}));
+  EXPECT_TRUE(bounds.finite_field({800, 900}));
+  EXPECT_TRUE(bounds.finite_field({-3e38, 3e38}));
+  EXPECT_FALSE(bounds.finite_field({1e39, 0}));
+  EXPECT_FALSE(bounds.finite_field({0, -1e39}));
+  EXPECT_FALSE(bounds.finite_field({std::numeric_limits<double>::quiet_NaN(), 0}));
+
+  // Coefficients of 100 mm/ml: 1e37 ml is a float, but its field is not.
+  volume::DisplacementField big(test_grid());
+  for (glm::vec3& a : big.voxels) a = glm::vec3(100);
+  const volume::DisplacementField zero(test_grid());
+  const motion::RegressionModel steep = motion::RegressionModel::from_fields(big, zero, zero, {});
+  EXPECT_FALSE(coefficient_bounds(steep).finite_field({1e37, 0}));
+  EXPECT_TRUE(coefficient_bounds(steep).finite_field({1e35, 0}));
+  std::vector<float> out(3 * steep.voxel_count());
+  motion::ThreadTeam one(1);
+  ASSERT_EQ(steep.evaluate_into({1e37, 0}, out, one), motion::EvaluateStatus::ok);
+  EXPECT_TRUE(std::isinf(out[0])) << "the bound refuses a field that would be finite";
+  ASSERT_EQ(steep.evaluate_into({1e35, 0}, out, one), motion::EvaluateStatus::ok);
+  EXPECT_TRUE(std::all_of(out.begin(), out.end(), [](float x) { return std::isfinite(x); }));
+
+  volume::DisplacementField broken = zero;
+  broken.voxels[5].y = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(coefficient_bounds(motion::RegressionModel::from_fields(big, broken, zero, {})),
+               ModelServiceError);
 }
 
 TEST_F(ModelServiceProcess, KeepsTheLastFieldAndFollowsARestartedSurrogate) {
@@ -322,6 +404,33 @@ TEST_F(ModelServiceProcess, RefusesAGridThatIsNotCoarserWithExit1) {
 TEST_F(ModelServiceProcess, BadUsageExits2) {
   EXPECT_EQ(testing::run({kModelExe}).exit_code, 2);
   EXPECT_EQ(testing::run({kModelExe, "--patient", "x.vdb", "--grid", "many"}).exit_code, 2);
+  // Values that were changed silently (0: the model's grid; 100000 threads: 64) or refused
+  // only once the package was read.
+  const std::pair<std::vector<std::string>, std::string> cases[] = {
+      {{"--grid", "0"}, "--grid"},
+      {{"--grid", "1"}, "--grid"},
+      {{"--threads", "100000"}, "--threads"},
+      {{"--threads", "-1"}, "--threads"},
+      {{"--realtime-priority", "100"}, "--realtime-priority"},
+      {{"--field-topic", "model/field"}, "--field-topic"},
+  };
+  const std::string patient = write_package("patient.vdb");
+  for (const auto& [flags, flag] : cases) {
+    std::vector<std::string> args = {kModelExe, "--patient", patient};
+    args.insert(args.end(), flags.begin(), flags.end());
+    const testing::Result result = testing::run(args, 5s);
+    EXPECT_EQ(result.exit_code, 2) << flags[0] << " " << flags[1] << ": " << result.output;
+    EXPECT_TRUE(testing::contains(result.output, flag + ":")) << result.output;
+  }
+}
+
+TEST_F(ModelServiceProcess, AnInvalidDomainIsRefusedNamingTheVariable) {
+  const std::string patient = write_package("patient.vdb");
+  ::setenv("TIDAL_DOMAIN", "a/b", 1);
+  const testing::Result result = testing::run({kModelExe, "--patient", patient}, 10s);
+  ::setenv("TIDAL_DOMAIN", domain_.c_str(), 1);
+  EXPECT_EQ(result.exit_code, 1) << result.output;
+  EXPECT_TRUE(testing::contains(result.output, "TIDAL_DOMAIN is 'a/b'")) << result.output;
 }
 
 // The library on its own: the coarser grid keeps the box.
