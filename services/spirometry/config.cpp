@@ -17,6 +17,11 @@ namespace tidal::services::spirometry {
 
 namespace {
 
+// The folder relative paths in `file` start from, for messages: "." rather than nothing.
+std::string folder_of(const std::filesystem::path& file) {
+  return file.has_parent_path() ? file.parent_path().string() : ".";
+}
+
 std::string where(const std::filesystem::path& file, const toml::source_region& region) {
   if (region.begin.line == 0) return fmt::format("{}", file.string());
   return fmt::format("{}:{}:{}", file.string(), region.begin.line, region.begin.column);
@@ -55,9 +60,15 @@ class Section {
     if (!node->is_string()) fail(key, fmt::format("must be a string, not {}", type_name(*node)));
     return std::string(*node->value<std::string_view>());
   }
+  // A name that must not be empty (a host, a port, a device path).
+  std::string name(std::string_view key, std::string fallback, std::string_view example) const {
+    std::string value = text(key, std::move(fallback));
+    if (value.empty()) fail(key, fmt::format("is empty: give e.g. {} = {}", key, example));
+    return value;
+  }
   std::string required_text(std::string_view key, std::string_view example) const {
     if (!has(key)) fail(key, fmt::format("is missing: add e.g. {} = {}", key, example));
-    return text(key, {});
+    return name(key, {}, example);
   }
   std::string choice(std::string_view key, std::string fallback,
                      const std::vector<std::string>& choices) const {
@@ -186,7 +197,7 @@ ModbusSettings parse_modbus(const std::filesystem::path& file, const Section& de
   ModbusSettings m;
   m.tcp = tcp;
   if (tcp) {
-    m.host = device.text("host", m.host);
+    m.host = device.name("host", m.host, "\"127.0.0.1\"");
     m.tcp_port = int(device.integer("port", m.tcp_port, 1, 65535));
   } else {
     m.port = device.required_text("port", "\"/dev/ttyUSB0\"");
@@ -248,7 +259,7 @@ FileSettings parse_file(const std::filesystem::path& file, const Section& device
   if (!std::filesystem::is_regular_file(settings.path, error))
     device.fail("path", fmt::format("names {}, which is not a file: give the CSV trace's path "
                                     "(relative to {})",
-                                    settings.path.string(), file.parent_path().string()));
+                                    settings.path.string(), folder_of(file)));
   settings.loop = device.boolean("loop", settings.loop);
   return settings;
 }
@@ -277,7 +288,7 @@ HidSettings parse_hid(const std::filesystem::path& file, const Section& device) 
     if (!std::filesystem::is_regular_file(hid.recording, error))
       device.fail("recording", fmt::format("names {}, which is not a file: give a recorded "
                                            "report file (relative to {})",
-                                           hid.recording.string(), file.parent_path().string()));
+                                           hid.recording.string(), folder_of(file)));
   }
   if (hid.path.empty() && hid.recording.empty() && (hid.vendor_id == 0 || hid.product_id == 0))
     device.fail_table(
@@ -303,7 +314,7 @@ HidSettings parse_hid(const std::filesystem::path& file, const Section& device) 
 
 CameraSettings parse_v4l2(const Section& device) {
   CameraSettings camera;
-  camera.device = device.text("device", camera.device);
+  camera.device = device.name("device", camera.device, "\"/dev/video0\"");
   camera.width = int(device.integer("width", camera.width, 1, 16384));
   camera.height = int(device.integer("height", camera.height, 1, 16384));
   camera.pixel_format =

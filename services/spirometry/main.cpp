@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <exception>
 
+#include "program/flags.hpp"
+#include "program/output.hpp"
 #include "services/spirometry/config.hpp"
 #include "services/spirometry/devices/hid.hpp"
 #include "services/spirometry/spirometry.hpp"
@@ -18,6 +20,7 @@ std::atomic<bool> stop_requested{false};
 
 int main(int argc, char** argv) {
   using namespace tidal::services::spirometry;
+  tidal::program::survive_lost_readers();  // `… 2>&1 | head -1` must not stop the service
 
   std::string config_path;
   std::string topic = "/breathing/surrogate";
@@ -25,7 +28,9 @@ int main(int argc, char** argv) {
                "tidal-spirometry"};
   auto* config_option =
       app.add_option("--config", config_path, "the device's TOML file (docs/spirometry.md)");
-  app.add_option("--topic", topic, "SurrogateSample topic to publish")->capture_default_str();
+  app.add_option("--topic", topic, "SurrogateSample topic to publish")
+      ->check(tidal::program::topic_name())
+      ->capture_default_str();
   bool list_hid = false;
   app.add_flag("--list-hid", list_hid, "list the HID devices hidapi sees (for [device] path)")
       ->excludes(config_option);

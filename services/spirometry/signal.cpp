@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "msg/surrogate_sample.hpp"
 
@@ -37,6 +38,10 @@ Line fit_line(std::size_t n, X x_of, Y y_of) {
 }
 
 }  // namespace
+
+bool finite_as_float(double value) {
+  return std::abs(value) <= std::numeric_limits<float>::max();  // false for NaN too
+}
 
 double FlowIntegrator::add(double flow_ml_s, std::uint64_t stamp_ns) {
   if (started_ && stamp_ns > last_stamp_ns_)
@@ -119,7 +124,7 @@ SignalChain::SignalChain(const SignalSettings& settings, Quantity quantity, Cali
 
 Processed SignalChain::add(double raw, std::uint64_t stamp_ns) {
   const double calibrated = calibration_.apply(raw);
-  if (!std::isfinite(calibrated)) return {0, 0, msg::SurrogateSample::QUALITY_OUT_OF_RANGE};
+  if (!finite_as_float(calibrated)) return {0, 0, msg::SurrogateSample::QUALITY_OUT_OF_RANGE};
   const double volume_ml =
       quantity_ == Quantity::flow ? integrator_.add(calibrated, stamp_ns) : calibrated;
   // A flow device measures v' itself: no derivative and no delay.
@@ -133,7 +138,7 @@ Processed SignalChain::add(double raw, std::uint64_t stamp_ns) {
     if (baseline.moved) out.quality |= msg::SurrogateSample::QUALITY_DRIFT_CORRECTED;
   }
   if (!(out.volume_ml >= settings_.volume_min_ml && out.volume_ml <= settings_.volume_max_ml) ||
-      !std::isfinite(out.flow_ml_s))
+      !finite_as_float(out.volume_ml) || !finite_as_float(out.flow_ml_s))
     out.quality |= msg::SurrogateSample::QUALITY_OUT_OF_RANGE;
   return out;
 }

@@ -12,6 +12,10 @@
 
 namespace tidal::services::spirometry {
 
+// Whether `value` is finite and within float's range: what a reader computing in float (the
+// model service) can take.
+bool finite_as_float(double value);
+
 // raw · scale + offset: device units to ml (a volume) or ml/s (a flow).
 struct Calibration {
   double scale = 1.0;
@@ -114,7 +118,8 @@ struct Processed {
 class SignalChain {
  public:
   SignalChain(const SignalSettings& settings, Quantity quantity, Calibration calibration);
-  // A calibrated, finite value; a non-finite one is flagged OUT_OF_RANGE and changes no state.
+  // A calibrated value that is not finite as float is flagged OUT_OF_RANGE and changes no
+  // state; so is a v outside the range or a v' that is not finite as float.
   Processed add(double raw, std::uint64_t stamp_ns);
   // After a gap in the readings (a device fault): the derivative and a flow's trapezoid start
   // again, so the next window − 1 values are not settled; the integrated volume and the

@@ -41,12 +41,14 @@ void SpirometryService::publish(double volume_ml, double flow_ml_s, double raw,
   sample->header.stamp_ns = stamp_ns;
   sample->volume_ml = volume_ml;
   sample->flow_ml_s = flow_ml_s;
-  sample->raw = std::isfinite(raw) ? raw : 0;
+  sample->raw = finite_as_float(raw) ? raw : 0;
   sample->quality = quality;
   sample->source = source_;
   surrogate_.publish(std::move(sample));
   ++counters_.published;
   if ((quality & ~Sample::QUALITY_DRIFT_CORRECTED) == 0) ++counters_.good;
+  if (quality & Sample::QUALITY_STALE) ++counters_.stale;
+  if (quality & Sample::QUALITY_OUT_OF_RANGE) ++counters_.out_of_range;
 }
 
 void SpirometryService::publish_held(std::uint32_t quality) {
@@ -69,7 +71,6 @@ void SpirometryService::reconnect_wait(const std::atomic<bool>& stop) {
 void SpirometryService::step() {
   std::optional<Reading> reading = device_->read(read_timeout_);
   if (!reading) {
-    ++counters_.stale;
     if (enter(State::stale))
       fmt::print(stderr, "tidal-spirometry: {}: no value for {} ms: samples flagged stale\n",
                  device_->describe(), read_timeout_.count());
@@ -79,7 +80,6 @@ void SpirometryService::step() {
   if (reading->quality & kRejected) {
     // The device says the value is no good (a lost marker, a sensor fault): it goes nowhere
     // near the filters, whose stamps bridge the gap.
-    ++counters_.out_of_range;
     if (enter(State::out_of_range))
       fmt::print(stderr,
                  "tidal-spirometry: {}: the device flags its values (raw {}): samples hold the "
@@ -92,7 +92,6 @@ void SpirometryService::step() {
   const Processed out = chain_.add(reading->raw, reading->stamp_ns);
   const std::uint32_t quality = reading->quality | out.quality;
   if (quality & kRejected) {
-    ++counters_.out_of_range;
     if (enter(State::out_of_range))
       fmt::print(stderr,
                  "tidal-spirometry: {}: value {} ml (raw {}) outside range_ml: samples hold the "

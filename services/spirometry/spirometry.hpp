@@ -9,7 +9,8 @@
 // device flagged it itself; raw is then the rejected value). After a start or a reconnect the
 // derivative's window must fill before a value counts as good (STALE until then). Downstream a
 // held value keeps the last field. Nothing is published before the first good value, and no
-// value is ever NaN.
+// value is ever NaN, infinite or beyond float's range (readers such as the model compute in
+// float: a volume of 1e39 ml is out of range whatever range_ml says).
 //
 // A SpirometryService belongs to one thread. Construction throws (bus::Error); run does not.
 #pragma once
@@ -28,13 +29,15 @@
 
 namespace tidal::services::spirometry {
 
+// The published samples by their quality flags (a sample may count in several), and the
+// device's faults.
 struct SpirometryCounters {
   std::uint64_t published = 0;
-  std::uint64_t good = 0;           // published with quality 0 or only DRIFT_CORRECTED
-  std::uint64_t stale = 0;          // read() gave nothing in time
+  std::uint64_t good = 0;           // quality 0 or only DRIFT_CORRECTED
+  std::uint64_t stale = 0;          // flagged STALE: no value in time, reconnecting, or settling
+  std::uint64_t out_of_range = 0;   // flagged OUT_OF_RANGE
   std::uint64_t device_errors = 0;  // DeviceErrors from open() or read()
-  std::uint64_t out_of_range = 0;
-  std::uint64_t reconnects = 0;  // successful opens after the first
+  std::uint64_t reconnects = 0;     // successful opens after the first
 };
 
 class SpirometryService {

@@ -676,6 +676,121 @@ offset = 1245.83
   expect_clean_stop(*model);
 }
 
+// `tidal-spirometry … 2>&1 | head -1`: the reader of its log goes away after the first line,
+// then a device fault makes it log more. It goes on publishing, then stops cleanly.
+TEST_F(SpirometryChain, GoesOnWhenTheReaderOfItsLogGoesAway) {
+  auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
+      TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "7", "--function", "3", "--type",
+      "float32", "--word-order", "little", "--scale", "0.1", "--trace", path("trace.csv"),
+      "--fault", "disconnect@1s+1s"});
+  const auto port = emulator->value_of("port", 20s);
+  ASSERT_TRUE(port);
+  ASSERT_TRUE(emulator->wait_for_line("ready"));
+  write("station.toml", tcp_config(std::stoi(*port)));
+  bus::Subscriber<Sample> surrogates{"/breathing/surrogate"};
+  ChildProcess service({TIDAL_SPIROMETRY_EXE, "--config", path("station.toml")},
+                       ChildProcess::Stderr::IntoStdout);
+  ASSERT_TRUE(service.read_line());
+  service.close_output();
+  // Faults from 1 s to 2 s log lines to nobody; good samples after them show it lives.
+  std::size_t flagged = 0, good_after = 0;
+  const auto until = std::chrono::steady_clock::now() + 4s;
+  while (std::chrono::steady_clock::now() < until) {
+    while (auto sample = surrogates.next()) {
+      if (sample->quality & Sample::QUALITY_DEVICE_ERROR)
+        ++flagged;
+      else if (flagged > 0 && !(sample->quality & kFault))
+        ++good_after;
+    }
+    surrogates.wait(50ms);
+  }
+  EXPECT_GT(flagged, 0u) << "no fault was flagged";
+  EXPECT_GT(good_after, 20u) << "tidal-spirometry stopped with its log's reader";
+  expect_clean_stop(service);
+}
+
+// The stop line counts the published samples by their flags: as many STALE and good ones as a
+// reader saw from the first sample on.
+TEST_F(SpirometryChain, StopLineCountsThePublishedSamplesByTheirFlags) {
+  auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
+      TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "7", "--function", "3", "--type",
+      "float32", "--word-order", "little", "--scale", "0.1", "--trace", path("trace.csv"),
+      "--fault", "disconnect@1s+1s"});
+  const auto port = emulator->value_of("port", 20s);
+  ASSERT_TRUE(port);
+  ASSERT_TRUE(emulator->wait_for_line("ready"));
+  write("station.toml", tcp_config(std::stoi(*port)));
+  bus::Subscriber<Sample> surrogates{"/breathing/surrogate"};
+  ChildProcess service({TIDAL_SPIROMETRY_EXE, "--config", path("station.toml")},
+                       ChildProcess::Stderr::IntoStdout);
+  std::uint64_t published = 0, good = 0, stale = 0, out_of_range = 0;
+  const auto count = [&] {
+    while (auto sample = surrogates.next()) {
+      ++published;
+      if ((sample->quality & ~Sample::QUALITY_DRIFT_CORRECTED) == 0) ++good;
+      if (sample->quality & Sample::QUALITY_STALE) ++stale;
+      if (sample->quality & Sample::QUALITY_OUT_OF_RANGE) ++out_of_range;
+    }
+  };
+  const auto until = std::chrono::steady_clock::now() + 3500ms;
+  while (std::chrono::steady_clock::now() < until) {
+    count();
+    surrogates.wait(50ms);
+  }
+  service.signal(SIGINT);
+  const std::string output = service.read_all(20s);
+  EXPECT_EQ(service.wait(), 0);
+  count();
+  EXPECT_EQ(surrogates.missed(), 0u);
+  EXPECT_GT(stale, 10u) << "the fault made no STALE samples";
+  EXPECT_TRUE(testing::contains(
+      output, fmt::format("stopped after {} samples ({} good, {} stale, {} out of range)",
+                          published, good, stale, out_of_range)))
+      << output;
+}
+
+// Flags that were served as something else (--tcp 70000 as port 4464) or taken as NaN.
+TEST_F(SpirometryChain, EmulatorRefusesNonsenseFlagsNamingThem) {
+  const std::pair<std::vector<std::string>, std::string> cases[] = {
+      {{"--tcp", "70000"}, "--tcp"},
+      {{"--tcp", "-1"}, "--tcp"},
+      {{"--tcp", "0", "--slave", "300"}, "--slave"},
+      {{"--rtu", path("a"), "--slave", "0"}, "--slave"},
+      {{"--tcp", "0", "--scale", "nan"}, "--scale"},
+      {{"--tcp", "0", "--scale", "0"}, "--scale"},
+      {{"--tcp", "0", "--offset", "inf"}, "--offset"},
+      {{"--tcp", "0", "--function", "5"}, "--function"},
+      {{"--tcp", "0", "--address", "70000"}, "--address"},
+      {{"--rtu", path("a"), "--baud", "0"}, "--baud"},
+  };
+  for (const auto& [flags, flag] : cases) {
+    std::vector<std::string> args = {TIDAL_EMULATOR_EXE, "modbus", "--trace", path("trace.csv")};
+    args.insert(args.end(), flags.begin(), flags.end());
+    const testing::Result result = testing::run(args, 5s);
+    EXPECT_EQ(result.exit_code, 2) << flags[0] << " " << flags[1] << ": " << result.output;
+    EXPECT_TRUE(testing::contains(result.output, flag + ":")) << result.output;
+  }
+}
+
+// An emulator whose output nobody reads any more (its launcher went away) still serves.
+TEST_F(SpirometryChain, EmulatorGoesOnWhenTheReaderOfItsOutputGoesAway) {
+  ChildProcess emulator({TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--trace", path("trace.csv")});
+  emulator.close_output();  // before it prints port= and ready
+  EXPECT_FALSE(emulator.wait_for(1s)) << "tidal-device-emulator died writing to nobody";
+  emulator.signal(SIGINT);
+  EXPECT_EQ(emulator.wait(), 0);
+}
+
+TEST_F(SpirometryChain, AnInvalidDomainIsRefusedNamingTheVariable) {
+  write("sim.toml", "[device]\nbackend = \"sim\"\n");
+  ::setenv("TIDAL_DOMAIN", "x y", 1);
+  const testing::Result result =
+      testing::run({TIDAL_SPIROMETRY_EXE, "--config", path("sim.toml")}, 10s);
+  ::setenv("TIDAL_DOMAIN", domain_.c_str(), 1);
+  EXPECT_EQ(result.exit_code, 1) << result.output;
+  EXPECT_TRUE(testing::contains(result.output, "TIDAL_DOMAIN is 'x y'")) << result.output;
+}
+
 TEST_F(SpirometryChain, BadConfigurationExits1NamingFileLineAndKey) {
   write("bad.toml", "[device]\nbackend = \"modbus-tcp\"\n[device.registers.volume]\nadress = 3\n");
   const testing::Result result = testing::run({TIDAL_SPIROMETRY_EXE, "--config", path("bad.toml")});

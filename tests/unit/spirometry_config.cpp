@@ -146,6 +146,34 @@ TEST_F(SpirometryConfig_, MissingTraceFileIsNamed) {
       << message;
 }
 
+// An empty host would be dialled forever; an empty port or camera device opened in vain.
+TEST_F(SpirometryConfig_, EmptyHostPortOrDeviceIsRefusedNamingTheKey) {
+  EXPECT_EQ(error_of("[device]\nbackend = \"modbus-tcp\"\nhost = \"\"\n"
+                     "[device.registers.volume]\naddress = 0\n"),
+            at(3, 8) + "[device] key \"host\" is empty: give e.g. host = \"127.0.0.1\"");
+  EXPECT_EQ(error_of("[device]\nbackend = \"modbus-rtu\"\nport = \"\"\n"
+                     "[device.registers.volume]\naddress = 0\n"),
+            at(3, 8) + "[device] key \"port\" is empty: give e.g. port = \"/dev/ttyUSB0\"");
+  EXPECT_EQ(error_of("[device]\nbackend = \"v4l2\"\ndevice = \"\"\n"),
+            at(3, 10) + "[device] key \"device\" is empty: give e.g. device = \"/dev/video0\"");
+}
+
+// A configuration named by a bare file name: its folder is the working folder, said as ".".
+TEST_F(SpirometryConfig_, ARelativeConfigPathNamesItsFolder) {
+  write("[device]\nbackend = \"file\"\npath = \"gone.csv\"\n");
+  const std::filesystem::path before = std::filesystem::current_path();
+  std::filesystem::current_path(folder_);
+  std::string message;
+  try {
+    load_config("station.toml");
+  } catch (const ConfigError& error) {
+    message = error.what();
+  }
+  std::filesystem::current_path(before);
+  EXPECT_NE(message.find("(relative to .)"), std::string::npos) << message;
+  EXPECT_EQ(message.find("(relative to )"), std::string::npos) << message;
+}
+
 TEST_F(SpirometryConfig_, OverlappingRegistersAreCaught) {
   const std::string message = error_of(R"([device]
 backend = "modbus-tcp"

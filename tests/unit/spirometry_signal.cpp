@@ -147,5 +147,24 @@ TEST(SignalChain, FlagsValuesOutsideTheRangeAndNonFiniteOnes) {
   EXPECT_TRUE(std::isfinite(nan.volume_ml) && std::isfinite(nan.flow_ml_s));
 }
 
+// Readers compute in float (the model's a1·v + a2·v' + a3): 1e39 ml is finite as a double but
+// not as a float, so it is out of range whatever range_ml allows.
+TEST(SignalChain, FlagsValuesBeyondFloatsRangeWhateverTheRange) {
+  SignalSettings settings;
+  settings.volume_min_ml = -1e300;
+  settings.volume_max_ml = 1e300;
+  SignalChain chain(settings, Quantity::volume, Calibration{1, 0});
+  EXPECT_EQ(chain.add(3e38, stamp_of(0)).quality, 0u);
+  EXPECT_EQ(chain.add(1e39, stamp_of(1)).quality, msg::SurrogateSample::QUALITY_OUT_OF_RANGE);
+  EXPECT_EQ(chain.add(-1e39, stamp_of(2)).quality, msg::SurrogateSample::QUALITY_OUT_OF_RANGE);
+  // From 3e38 to -3e38 in 20 ms: v' of -3e40 ml/s cannot be a float either.
+  SignalChain steep(settings, Quantity::volume, Calibration{1, 0});
+  steep.add(3e38, stamp_of(0));
+  EXPECT_EQ(steep.add(-3e38, stamp_of(1)).quality, msg::SurrogateSample::QUALITY_OUT_OF_RANGE);
+  EXPECT_TRUE(finite_as_float(3.4e38));
+  EXPECT_FALSE(finite_as_float(3.5e38));
+  EXPECT_FALSE(finite_as_float(std::numeric_limits<double>::quiet_NaN()));
+}
+
 }  // namespace
 }  // namespace tidal::services::spirometry

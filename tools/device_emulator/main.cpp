@@ -28,6 +28,8 @@
 #include <thread>
 #include <vector>
 
+#include "program/flags.hpp"
+#include "program/output.hpp"
 #include "services/spirometry/config.hpp"
 #include "services/spirometry/devices/file.hpp"
 #include "services/spirometry/devices/modbus.hpp"
@@ -234,78 +236,112 @@ class Emulator {
   std::minstd_rand noise_{12345};
 };
 
+// The modbus verb's flags, and the Options they make once parsed.
+class ModbusFlags {
+ public:
+  explicit ModbusFlags(CLI::App& modbus);
+  // The checks that need several flags, and the register map from --map or the flags. Throws
+  // CLI::ValidationError (bad usage), FaultSpecError, ConfigError.
+  Options options() const;
+
+ private:
+  Options given_;
+  std::string parity_ = "N", type_ = "int16", word_order_ = "big", quantity_ = "volume";
+  std::filesystem::path map_;
+  std::vector<std::string> faults_;
+  CLI::Option *rtu_, *tcp_, *slave_;
+};
+
+ModbusFlags::ModbusFlags(CLI::App& modbus) {
+  namespace program = tidal::program;
+  rtu_ = modbus.add_option("--rtu", given_.rtu, "serve on this serial port or pty");
+  tcp_ = modbus
+             .add_option("--tcp", given_.tcp_port,
+                         "serve on 127.0.0.1:PORT (0: any free port, printed as port=N)")
+             ->check(program::integer_in(0, 65535));
+  rtu_->excludes(tcp_);
+  modbus.add_option("--baud", given_.baud, "RTU baud rate, also the simulated line timing")
+      ->check(program::integer_in(50, 4'000'000))
+      ->capture_default_str();
+  modbus.add_option("--parity", parity_, "RTU parity")
+      ->check(CLI::IsMember({"N", "E", "O"}))
+      ->capture_default_str();
+  // The ranges tidal-spirometry's configuration allows: RTU slave ids 1 … 247, TCP unit ids
+  // 0 … 255 (checked against the transport in options()).
+  slave_ = modbus.add_option("--slave", given_.slave, "slave id (unit id over TCP)")
+               ->check(program::integer_in(0, 255))
+               ->capture_default_str();
+  modbus.add_option("--trace", given_.trace, "CSV trace: time_s,volume_ml[,flow_ml_s]")->required();
+  CLI::Option* map = modbus.add_option(
+      "--map", map_, "a tidal-spirometry TOML whose [device.registers] to serve (and its slave)");
+  RegisterSpec& reg = given_.map.value;
+  const auto flag = [&](const char* name, auto& value, const char* help,
+                        const CLI::Validator& check) {
+    modbus.add_option(name, value, help)->excludes(map)->check(check)->capture_default_str();
+  };
+  flag("--address", reg.address, "register address (without --map)", program::integer_in(0, 65535));
+  flag("--function", reg.function, "3: holding, 4: input registers (without --map)",
+       CLI::IsMember({3, 4}));
+  flag("--type", type_, "int16, uint16, int32, uint32 or float32 (without --map)",
+       CLI::IsMember({"int16", "uint16", "int32", "uint32", "float32"}));
+  flag("--word-order", word_order_, "big or little, for 32-bit types (without --map)",
+       CLI::IsMember({"big", "little"}));
+  flag("--scale", reg.calibration.scale, "ml (or ml/s) per device unit, not 0 (without --map)",
+       program::number_in(-1e12, 1e12));
+  flag("--offset", reg.calibration.offset, "ml (or ml/s) at device value 0 (without --map)",
+       program::number_in(-1e12, 1e12));
+  flag("--quantity", quantity_, "volume or flow (without --map)",
+       CLI::IsMember({"volume", "flow"}));
+  modbus.add_option("--fault", faults_,
+                    "KIND[=DELAY]@START+DURATION: silent, delay=300ms, garbage, disconnect");
+}
+
+Options ModbusFlags::options() const {
+  Options options = given_;
+  if (rtu_->count() == 0 && tcp_->count() == 0)
+    throw CLI::ValidationError("give --rtu PTY or --tcp PORT");
+  if (rtu_->count() > 0 && slave_->count() > 0 && (options.slave < 1 || options.slave > 247))
+    throw CLI::ValidationError("--slave",
+                               fmt::format("is {}: give an RTU slave id 1 … 247", options.slave));
+  options.parity = parity_[0];
+  for (const std::string& spec : faults_) options.faults.push_back(parse_fault(spec));
+  if (!map_.empty()) {
+    const SpirometryConfig config = load_config(map_);
+    const auto* settings = std::get_if<ModbusSettings>(&config.device);
+    if (!settings)
+      throw CLI::ValidationError(fmt::format(
+          "--map {}: backend is {}, not modbus-rtu or modbus-tcp", map_.string(), config.backend));
+    options.map = *settings;
+    options.slave = settings->slave;
+    return options;
+  }
+  RegisterSpec& reg = options.map.value;
+  if (reg.calibration.scale == 0)
+    throw CLI::ValidationError("--scale", "is 0: every value would read 0 ml");
+  const std::map<std::string, RegisterType> types = {{"int16", RegisterType::int16},
+                                                     {"uint16", RegisterType::uint16},
+                                                     {"int32", RegisterType::int32},
+                                                     {"uint32", RegisterType::uint32},
+                                                     {"float32", RegisterType::float32}};
+  reg.type = types.at(type_);
+  reg.word_order = word_order_ == "big" ? WordOrder::big : WordOrder::little;
+  reg.name = quantity_;
+  options.map.quantity = quantity_ == "volume" ? Quantity::volume : Quantity::flow;
+  return options;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  Options options;
+  tidal::program::survive_lost_readers();  // ignores SIGPIPE too: a client gone mid-answer
   CLI::App app{"tidal-device-emulator: a breathing device for testing tidal-spirometry",
                "tidal-device-emulator"};
   app.require_subcommand(1);
-  CLI::App* modbus = app.add_subcommand("modbus", "a Modbus RTU or TCP slave serving a trace");
-  auto* rtu = modbus->add_option("--rtu", options.rtu, "serve on this serial port or pty");
-  auto* tcp = modbus->add_option("--tcp", options.tcp_port,
-                                 "serve on 127.0.0.1:PORT (0: any free port, printed as port=N)");
-  rtu->excludes(tcp);
-  modbus->add_option("--baud", options.baud, "RTU baud rate, also the simulated line timing")
-      ->capture_default_str();
-  std::string parity = "N";
-  modbus->add_option("--parity", parity, "RTU parity")
-      ->check(CLI::IsMember({"N", "E", "O"}))
-      ->capture_default_str();
-  modbus->add_option("--slave", options.slave, "slave id (unit id over TCP)")
-      ->capture_default_str();
-  modbus->add_option("--trace", options.trace, "CSV trace: time_s,volume_ml[,flow_ml_s]")
-      ->required();
-  std::filesystem::path map;
-  auto* map_option = modbus->add_option(
-      "--map", map, "a tidal-spirometry TOML whose [device.registers] to serve (and its slave)");
-  RegisterSpec& reg = options.map.value;
-  std::string type = "int16", word_order = "big", quantity = "volume";
-  const auto flag = [&](const char* name, auto& value, const char* help) {
-    modbus->add_option(name, value, help)->excludes(map_option)->capture_default_str();
-  };
-  flag("--address", reg.address, "register address (without --map)");
-  flag("--function", reg.function, "3: holding, 4: input registers (without --map)");
-  flag("--type", type, "int16, uint16, int32, uint32 or float32 (without --map)");
-  flag("--word-order", word_order, "big or little, for 32-bit types (without --map)");
-  flag("--scale", reg.calibration.scale, "ml (or ml/s) per device unit (without --map)");
-  flag("--offset", reg.calibration.offset, "ml (or ml/s) at device value 0 (without --map)");
-  flag("--quantity", quantity, "volume or flow (without --map)");
-  std::vector<std::string> faults;
-  modbus->add_option("--fault", faults,
-                     "KIND[=DELAY]@START+DURATION: silent, delay=300ms, garbage, disconnect");
+  ModbusFlags flags(*app.add_subcommand("modbus", "a Modbus RTU or TCP slave serving a trace"));
+  Options options;
   try {
     app.parse(argc, argv);
-    if (rtu->count() == 0 && tcp->count() == 0)
-      throw CLI::ValidationError("give --rtu PTY or --tcp PORT");
-    options.parity = parity[0];
-    for (const std::string& spec : faults) options.faults.push_back(parse_fault(spec));
-    if (!map.empty()) {
-      const SpirometryConfig config = load_config(map);
-      const auto* settings = std::get_if<ModbusSettings>(&config.device);
-      if (!settings)
-        throw CLI::ValidationError(
-            fmt::format("--map {}: backend is {}, not modbus-rtu or "
-                        "modbus-tcp",
-                        map.string(), config.backend));
-      options.map = *settings;
-      options.slave = settings->slave;
-    } else {
-      const std::map<std::string, RegisterType> types = {{"int16", RegisterType::int16},
-                                                         {"uint16", RegisterType::uint16},
-                                                         {"int32", RegisterType::int32},
-                                                         {"uint32", RegisterType::uint32},
-                                                         {"float32", RegisterType::float32}};
-      if (!types.contains(type) || (word_order != "big" && word_order != "little") ||
-          (quantity != "volume" && quantity != "flow") ||
-          (reg.function != 3 && reg.function != 4) || reg.calibration.scale == 0)
-        throw CLI::ValidationError(
-            "--type, --word-order, --quantity, --function or --scale: see --help for the values");
-      reg.type = types.at(type);
-      reg.word_order = word_order == "big" ? WordOrder::big : WordOrder::little;
-      reg.name = quantity;
-      options.map.quantity = quantity == "volume" ? Quantity::volume : Quantity::flow;
-    }
+    options = flags.options();
   } catch (const CLI::ParseError& error) {
     const int code = app.exit(error);
     return code == 0 ? 0 : 2;
@@ -318,7 +354,6 @@ int main(int argc, char** argv) {
   }
   std::signal(SIGINT, [](int) { stop_requested = true; });
   std::signal(SIGTERM, [](int) { stop_requested = true; });
-  std::signal(SIGPIPE, SIG_IGN);  // a client gone mid-answer is an error return, not a death
   try {
     Emulator emulator(options);
     return emulator.run();
