@@ -190,9 +190,9 @@ TEST_F(TidalTool, EchoDecodesWithTheTypeOfANewPublisher) {
   ChildProcess clock(
       {kTidal, "topic", "pub", "/taken", "Clock", R"({"time_ns": 77})", "--rate", "50"});
   bool said = false, decoded = false;
-  while (!decoded) {
+  for (int lines = 0; !decoded; ++lines) {
     const std::optional<std::string> line = echo.read_line();
-    ASSERT_TRUE(line) << "echo printed no Clock";
+    ASSERT_TRUE(line && lines < 500) << "echo printed no Clock";
     if (contains(*line, "now carries tidal_msgs/msg/Clock")) {
       said = true;
       continue;
@@ -211,9 +211,11 @@ TEST_F(TidalTool, EchoDecodesWithTheTypeOfANewPublisher) {
   EXPECT_EQ(clock.wait(), 0);
 }
 
-// Reads lines until one contains `text`; false when none did within 10 s of the last line.
+// Reads lines until one contains `text`; false when none did within 10 s.
 bool read_until(ChildProcess& process, const std::string& text) {
-  while (auto line = process.read_line(10s))
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  while (auto line = process.read_line(std::chrono::duration_cast<std::chrono::milliseconds>(
+             deadline - std::chrono::steady_clock::now())))
     if (contains(*line, text)) return true;
   return false;
 }
