@@ -1,10 +1,13 @@
 // tidal topic list | info | echo | hz | pub
 #include <fmt/format.h>
+#include <sys/inotify.h>
+#include <unistd.h>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <vector>
 
 #include "bus/discovery.hpp"
@@ -330,23 +333,52 @@ JsonMessage message_from_json(const msg::Descriptor& type, const std::string& te
   return {std::move(buffer), trailing, header};
 }
 
-// How long a one-shot publish keeps its topic once a reader has attached: the reader may have
+// How long a one-shot publish keeps its topic once a reader has come: the reader may have
 // mapped the topic but not read the sample yet.
 constexpr auto kLingerAfterReader = 500ms;
 
-// A publish of -n messages must be seen: the topic stays until a live reader has attached
-// (one that was there before counts) and kLingerAfterReader more, or until `wait_s` passes.
-void wait_for_a_reader(const std::string& topic, double wait_s) {
+// Who opens a topic's file after the publisher made it: a reader attaching (or a look by
+// `tidal topic list`). inotify queues every open, so a reader that attaches, reads and leaves
+// between two looks at the reader entries is not missed.
+class OpenWatch {
+ public:
+  explicit OpenWatch(const std::string& path) : fd_(::inotify_init1(IN_CLOEXEC | IN_NONBLOCK)) {
+    if (fd_ >= 0 && ::inotify_add_watch(fd_, path.c_str(), IN_OPEN) < 0) {
+      ::close(fd_);
+      fd_ = -1;
+    }
+  }
+  ~OpenWatch() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  OpenWatch(const OpenWatch&) = delete;
+  OpenWatch& operator=(const OpenWatch&) = delete;
+  // Whether the file was opened since the last call (always false without inotify).
+  bool opened() {
+    alignas(inotify_event) char events[4096];
+    bool any = false;
+    while (fd_ >= 0 && ::read(fd_, events, sizeof events) > 0) any = true;
+    return any;
+  }
+
+ private:
+  int fd_;
+};
+
+// A publish of -n messages must be seen: the topic stays until a reader has come (one that was
+// there before counts) and kLingerAfterReader more, or until `wait_s` passes.
+void wait_for_a_reader(const std::string& topic, OpenWatch& watch, double wait_s) {
   const auto deadline = std::chrono::steady_clock::now() +
                         std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                             std::chrono::duration<double>(wait_s));
-  const std::string path = bus::segment_path(topic);
-  while (!interrupted) {
-    const bus::TopicInfo info = bus::inspect_segment(path);
-    if (info.readers > info.dead_readers) {
-      sleep_unless_interrupted(std::chrono::steady_clock::now() + kLingerAfterReader);
-      return;
-    }
+  if (wait_s == 0) return;
+  bool came = watch.opened();
+  if (!came) {
+    const bus::TopicInfo info = bus::inspect_segment(bus::segment_path(topic));
+    came = info.readers > info.dead_readers;
+    watch.opened();  // that look was ours
+  }
+  while (!came && !interrupted) {
     if (std::chrono::steady_clock::now() >= deadline) {
       if (wait_s > 0)
         fmt::print(stderr, "tidal: no reader came for {} within {:g} s (--wait); removing it\n",
@@ -354,7 +386,9 @@ void wait_for_a_reader(const std::string& topic, double wait_s) {
       return;
     }
     sleep_unless_interrupted(std::min(deadline, std::chrono::steady_clock::now() + 10ms));
+    came = watch.opened();
   }
+  sleep_unless_interrupted(std::chrono::steady_clock::now() + kLingerAfterReader);
 }
 
 // `count` messages (0: until Ctrl-C), `rate_hz` a second.
@@ -363,6 +397,8 @@ void pub(const std::string& topic, const std::string& type_name, const std::stri
   const msg::Descriptor& type = type_named(type_name);
   const JsonMessage message = message_from_json(type, text);
   bus::RawPublisher publisher{check_topic(topic), type, {.trailing_capacity = message.trailing}};
+  std::optional<OpenWatch> watch;  // set before the first publish, so that no reader is missed
+  if (count > 0) watch.emplace(bus::segment_path(topic));
   const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(1.0 / rate_hz));
   auto next = std::chrono::steady_clock::now();
@@ -379,7 +415,7 @@ void pub(const std::string& topic, const std::string& type_name, const std::stri
     next += period;
     if (count == 0 || i + 1 < count) sleep_unless_interrupted(next);
   }
-  if (count > 0 && !interrupted) wait_for_a_reader(topic, wait_s);
+  if (count > 0 && !interrupted) wait_for_a_reader(topic, *watch, wait_s);
 }
 
 void add_topic_commands(CLI::App& app) {
