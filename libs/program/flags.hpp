@@ -77,8 +77,9 @@ inline CLI::Validator topic_name() {
 
 // A file name that ends in one of `endings`, e.g. {".vdb"} for a patient package.
 inline CLI::Validator file_ending(std::vector<std::string> endings) {
-  std::string listed;
-  for (const std::string& ending : endings) listed += (listed.empty() ? "" : ", ") + ending;
+  std::string listed;  // ".nii.gz, .nii, .mha or .mhd"
+  for (std::size_t n = 0; n < endings.size(); ++n)
+    listed += (n == 0 ? "" : n + 1 == endings.size() ? " or " : ", ") + endings[n];
   return CLI::Validator(
       [endings, listed](std::string& text) -> std::string {
         for (const std::string& ending : endings)
