@@ -72,6 +72,7 @@ TEST_F(TidalTool, PubThenEchoDecodesWhatWasPublished) {
   EXPECT_EQ(topics[0]["type"], "tidal_msgs/msg/SurrogateSample");
   EXPECT_EQ(topics[0]["publisher_pid"], publisher.pid());
   EXPECT_EQ(topics[0]["publisher_alive"], true);
+  EXPECT_EQ(topics[0]["publisher"], fmt::format("process {}", publisher.pid()));
   EXPECT_GE(topics[0]["readers"].get<int>(), 1);
 
   publisher.signal(SIGINT);

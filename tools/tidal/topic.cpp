@@ -74,6 +74,7 @@ json topic_json(const bus::TopicInfo& info) {
               {"schema_hash", hex(info.schema_hash)},
               {"publisher_pid", info.publisher_pid},
               {"publisher_alive", info.publisher_alive},
+              {"publisher", info.publisher},
               {"published", info.published},
               {"readers", info.readers},
               {"dead_readers", info.dead_readers},
@@ -128,8 +129,8 @@ void info(const std::string& topic, bool as_json) {
              type == nullptr                         ? ""
              : type->schema_hash == info.schema_hash ? ""
                                                      : " (differs from this build's)");
-  fmt::print("publisher:   pid {} ({})\n", info.publisher_pid,
-             info.publisher_alive ? "running" : "dead: `tidal doctor`");
+  fmt::print("publisher:   {} ({})\n", info.publisher,
+             info.publisher_alive ? "running" : "gone: `tidal doctor --clean` removes the topic");
   fmt::print("published:   {}\n", info.published);
   fmt::print("readers:     {}{}\n", info.readers,
              info.dead_readers ? fmt::format(" ({} of them dead)", info.dead_readers) : "");
