@@ -219,7 +219,7 @@ TEST(Figure, GreyBarCarriesItsValuesAndUnit) {
   EXPECT_GT(ink(drawn, under), 40);
   EXPECT_GT(ink(drawn, right), 10);
   figure.panels[0].key.unit.clear();
-  const Box& plain = layout(figure).bars[0];
+  const Box plain = layout(figure).bars[0];
   EXPECT_EQ(ink(drawn_as_laid_out(figure),
                 {plain.x + plain.width + 1, plain.y - 2,
                  key.x + key.width - plain.x - plain.width - 1, plain.height + 4}),
