@@ -8,15 +8,14 @@ add_executable(bus_latency
   bus_latency/uds_transport.cpp)
 target_link_libraries(bus_latency PRIVATE tidal_bus tidal_msg fmt::fmt)
 
-find_package(iceoryx_posh CONFIG QUIET)
-if(iceoryx_posh_FOUND)
+if(TIDAL_HAVE_ICEORYX)  # TIDAL_PEERS
   message(STATUS "bus_latency: with iceoryx ${iceoryx_posh_VERSION}")
   target_sources(bus_latency PRIVATE bus_latency/iceoryx_transport.cpp)
   target_link_libraries(bus_latency PRIVATE iceoryx_posh::iceoryx_posh)
   target_compile_definitions(bus_latency PRIVATE TIDAL_BENCH_ICEORYX=1)
   set(bus_latency_iceoryx ON)
 else()
-  message(STATUS "bus_latency: iceoryx_posh not found; it will have no iceoryx rows")
+  message(STATUS "bus_latency: without iceoryx (TIDAL_PEERS); it will have no iceoryx rows")
   set(bus_latency_iceoryx OFF)
 endif()
 
@@ -52,24 +51,21 @@ target_link_libraries(registration_bench PRIVATE tidal_registration tidal_motion
 # The peers' parameter files are read from the source tree, where a lab edits them.
 target_compile_definitions(registration_bench PRIVATE
   TIDAL_BENCH_REGISTRATION_DIR="${CMAKE_CURRENT_SOURCE_DIR}/registration")
-find_program(registration_bench_elastix elastix)
-find_program(registration_bench_transformix transformix)
-find_program(registration_bench_plastimatch plastimatch)
-if(registration_bench_elastix AND registration_bench_transformix)
-  set(registration_bench_expect_elastix ON)
-else()
-  set(registration_bench_expect_elastix OFF)
+# The peers the configuration found (TIDAL_PEERS) are the ones the smoke test runs.
+set(registration_bench_tools tidal)
+if(TIDAL_HAVE_ELASTIX)
+  list(APPEND registration_bench_tools elastix)
 endif()
-if(registration_bench_plastimatch)
-  set(registration_bench_expect_plastimatch ON)
-else()
-  set(registration_bench_expect_plastimatch OFF)
+if(TIDAL_HAVE_PLASTIMATCH)
+  list(APPEND registration_bench_tools plastimatch)
 endif()
+list(JOIN registration_bench_tools "," registration_bench_tools)
 # Smoke test: `--quick --json` (a 32³ pair, peers at few iterations) prints every row with the
 # documented keys and finite numbers; values and timings are not checked.
 add_test(NAME bench.registration.rows
          COMMAND ${CMAKE_COMMAND} -DBENCH=$<TARGET_FILE:registration_bench>
-                 -DEXPECT_ELASTIX=${registration_bench_expect_elastix}
-                 -DEXPECT_PLASTIMATCH=${registration_bench_expect_plastimatch}
+                 -DTOOLS=${registration_bench_tools}
+                 -DEXPECT_ELASTIX=${TIDAL_HAVE_ELASTIX}
+                 -DEXPECT_PLASTIMATCH=${TIDAL_HAVE_PLASTIMATCH}
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/registration/check_rows.cmake)
 set_tests_properties(bench.registration.rows PROPERTIES LABELS bench RUN_SERIAL TRUE TIMEOUT 120)

@@ -27,7 +27,7 @@ while [ $# -gt 0 ]; do
 done
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
-cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DTIDAL_WERROR=ON >/dev/null
 cmake --build build
 
 out=out

@@ -1,13 +1,29 @@
 include(GoogleTest)
 
-# Unit tests: one gtest binary over tests/unit/*.cpp (one file per library file tested).
+# Unit tests: one gtest binary over tests/unit/*.cpp (one file per library file tested). The
+# files of parts this build leaves out are not built (docs/getting-started.md "Build options").
 file(GLOB unit_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
+set(unit_part_files
+  DICOM volume_dicom.cpp
+  HID spirometry_hidapi.cpp
+  V4L2 spirometry_v4l2_camera.cpp)
+while(unit_part_files)
+  list(POP_FRONT unit_part_files part source)
+  if(NOT TIDAL_HAVE_${part})
+    list(REMOVE_ITEM unit_sources ${CMAKE_CURRENT_SOURCE_DIR}/unit/${source})
+    message(STATUS "unit_tests: without tests/unit/${source} (TIDAL_${part} is not built)")
+  endif()
+endwhile()
 add_executable(unit_tests ${unit_sources})
 target_include_directories(unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(unit_tests PRIVATE tidal_bus tidal_msg tidal_volume tidal_motion tidal_registration tidal_spirometry_service tidal_msggen_core tidal_test_msgs
+target_link_libraries(unit_tests PRIVATE tidal_base tidal_bus tidal_msg tidal_volume tidal_motion
+                                         tidal_registration tidal_config tidal_spirometer
+                                         tidal_spirometry_service tidal_msggen_core tidal_test_msgs
                                          GTest::gtest_main GTest::gmock)
+tidal_part_definitions(unit_tests MODBUS HID V4L2 DICOM)  # for the tests of what a build lacks
 gtest_discover_tests(unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 
 add_subdirectory(integration)
 add_subdirectory(conformance)
+add_subdirectory(layering)       # a library or tool that includes what it must not fails
 add_subdirectory(fuzz)           # libFuzzer targets, built with Clang only

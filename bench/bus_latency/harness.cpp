@@ -329,13 +329,6 @@ std::string_view name_of(Mode mode) {
   return mode == Mode::Event ? "event" : "poll";
 }
 
-std::uint64_t monotonic_ns() {
-  timespec now{};
-  ::clock_gettime(CLOCK_MONOTONIC, &now);
-  return static_cast<std::uint64_t>(now.tv_sec) * 1'000'000'000u +
-         static_cast<std::uint64_t>(now.tv_nsec);
-}
-
 void Control::fail(std::string_view what) {
   std::uint32_t none = 0;
   if (!failed.compare_exchange_strong(none, 1)) return;

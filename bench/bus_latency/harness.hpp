@@ -27,15 +27,14 @@
 #include <string_view>
 #include <vector>
 
+#include "base/clock.hpp"  // monotonic_ns: the same clock in every process of the machine
+
 namespace tidal::bench {
 
 enum class Mode { Event, Poll };  // the reader sleeps until notified / spins
 enum class Measure { Latency, Throughput };
 
 std::string_view name_of(Mode mode);
-
-// CLOCK_MONOTONIC in ns: the same clock in every process of the machine.
-std::uint64_t monotonic_ns();
 
 struct Run {
   std::string name;  // unique within the benchmark; topics and services derive from it

@@ -1,10 +1,11 @@
-# Runs `registration_bench --quick --json` and checks its rows: every stdout line is one JSON
-# object with the documented keys, every number finite (pleura_mean_mm may be null), each tool once at 32³, and the peers
-# there when they are installed. It asserts nothing on accuracy or timings.
-#   cmake -DBENCH=<registration_bench> -DEXPECT_ELASTIX=ON|OFF -DEXPECT_PLASTIMATCH=ON|OFF
-#         -P check_rows.cmake
+# Runs `registration_bench --quick --json --tools TOOLS` and checks its rows: every stdout line
+# is one JSON object with the documented keys, every number finite (pleura_mean_mm may be null),
+# each tool once at 32³, and the peers there when the configuration found them (TIDAL_PEERS).
+# It asserts nothing on accuracy or timings.
+#   cmake -DBENCH=<registration_bench> -DTOOLS=tidal,elastix,plastimatch
+#         -DEXPECT_ELASTIX=ON|OFF -DEXPECT_PLASTIMATCH=ON|OFF -P check_rows.cmake
 cmake_minimum_required(VERSION 3.25)
-execute_process(COMMAND ${BENCH} --quick --json
+execute_process(COMMAND ${BENCH} --quick --json --tools ${TOOLS}
                 OUTPUT_VARIABLE out ERROR_VARIABLE err RESULT_VARIABLE rc)
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "registration_bench --quick --json exited with ${rc}:\n${err}")

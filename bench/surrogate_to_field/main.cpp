@@ -27,7 +27,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <ctime>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
@@ -35,6 +34,7 @@
 #include <thread>
 #include <vector>
 
+#include "base/clock.hpp"
 #include "bus/publisher.hpp"
 #include "bus/subscriber.hpp"
 #include "motion/regression_model.hpp"
@@ -48,16 +48,11 @@ extern char** environ;
 namespace {
 
 using namespace std::chrono_literals;
+using tidal::realtime_ns;
 namespace fs = std::filesystem;
 
 constexpr int kWarmUp = 5;  // first samples (page faults, thread start-up) are not counted
 constexpr int kMaxSamples = 4096;
-
-std::uint64_t realtime_ns() {
-  timespec now{};
-  ::clock_gettime(CLOCK_REALTIME, &now);
-  return std::uint64_t(now.tv_sec) * 1'000'000'000u + std::uint64_t(now.tv_nsec);
-}
 
 // Shared with the forked reader (MAP_SHARED, anonymous).
 struct Shared {

@@ -7,5 +7,5 @@ add_library(tidal_bus STATIC
   subscriber.cpp
   discovery.cpp
 )
-target_include_directories(tidal_bus PUBLIC ${PROJECT_SOURCE_DIR}/libs)
-target_link_libraries(tidal_bus PUBLIC tidal_msg fmt::fmt Threads::Threads)
+tidal_include_root(tidal_bus bus)
+target_link_libraries(tidal_bus PUBLIC tidal_base tidal_msg fmt::fmt Threads::Threads)

@@ -1,7 +1,7 @@
 # The message types generated from messages/*.msg, and the code that walks their descriptors
 # (CDR, JSON, an owning Buffer), written once for every message.
 add_library(tidal_msg STATIC descriptor.cpp buffer.cpp cdr.cpp json.cpp)
-target_include_directories(tidal_msg PUBLIC ${PROJECT_SOURCE_DIR}/libs)
+tidal_include_root(tidal_msg msg)
 target_link_libraries(tidal_msg PUBLIC nlohmann_json::nlohmann_json PRIVATE fmt::fmt)
 
 file(GLOB msg_files CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/messages/*.msg)

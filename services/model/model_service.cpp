@@ -6,22 +6,16 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <ctime>
 #include <thread>
 #include <utility>
 #include <vector>
 
+#include "base/clock.hpp"
 #include "volume/sampling.hpp"
 
 namespace tidal::services::model {
 
 namespace {
-
-std::uint64_t realtime_ns() {
-  timespec now{};
-  ::clock_gettime(CLOCK_REALTIME, &now);
-  return std::uint64_t(now.tv_sec) * 1'000'000'000u + std::uint64_t(now.tv_nsec);
-}
 
 // FNV-1a, 64 bit.
 class Fnv1a {

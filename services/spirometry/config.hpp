@@ -6,56 +6,28 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
-#include <stdexcept>
 #include <string>
 #include <variant>
 
+#include "config/toml_section.hpp"
 #include "services/spirometry/device.hpp"
 #include "services/spirometry/devices/hid.hpp"
 #include "services/spirometry/devices/v4l2.hpp"
 #include "services/spirometry/signal.hpp"
+#include "spirometer/modbus_map.hpp"
 
 namespace tidal::services::spirometry {
 
 // A configuration the service cannot run with: "FILE:LINE:COLUMN: [table] key ...: what to do".
-struct ConfigError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
+using config::ConfigError;
 
-enum class RegisterType { int16, uint16, int32, uint32, float32 };
-enum class WordOrder { big, little };  // of a 32-bit value: big puts the high word first
-
-// One value in a Modbus device's register map.
-struct RegisterSpec {
-  std::string name;  // volume, flow or status
-  int address = 0;   // 0-based register address (protocol address, not 3xxxx/4xxxx numbering)
-  int function = 4;  // 3: holding registers, 4: input registers
-  RegisterType type = RegisterType::int16;
-  WordOrder word_order = WordOrder::big;
-  Calibration calibration;
-  int words() const;  // registers it spans: 1 or 2
-};
-
-struct ModbusSettings {
-  bool tcp = false;  // modbus-tcp, else modbus-rtu
-  // modbus-rtu
-  std::string port = "/dev/ttyUSB0";
-  int baud = 115200;
-  char parity = 'N';  // N, E or O
-  int data_bits = 8;
-  int stop_bits = 1;
-  // modbus-tcp
-  std::string host = "127.0.0.1";
-  int tcp_port = 502;
-  int slave = 1;  // RTU slave id, TCP unit id
-  double poll_hz = 50;
-  int timeout_ms = 50;  // response timeout of one transaction
-  // The breathing value: registers.volume or registers.flow (exactly one), and an optional
-  // status register whose non-zero value means the device reports its own fault.
-  RegisterSpec value;
-  Quantity quantity = Quantity::volume;
-  std::optional<RegisterSpec> status;
-};
+// The Modbus backends' settings and register map (spirometer/modbus_map.hpp).
+using spirometer::decode_register;
+using spirometer::encode_register;
+using spirometer::ModbusSettings;
+using spirometer::RegisterSpec;
+using spirometer::RegisterType;
+using spirometer::WordOrder;
 
 struct SimSettings {
   std::uint64_t seed = 1;

@@ -8,6 +8,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "spirometer/calibration.hpp"
+
 namespace tidal::services::spirometry {
 
 // The device failed: not there, no answer, an answer that makes no sense. The message names
@@ -16,8 +18,7 @@ struct DeviceError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// What a device's calibrated value is: a volume, or a flow the service integrates.
-enum class Quantity { volume, flow };
+using spirometer::Quantity;  // a volume, or a flow the service integrates
 
 struct Reading {
   double raw = 0;              // the device's value in its own units, before calibration

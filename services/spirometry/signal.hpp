@@ -12,12 +12,7 @@
 
 namespace tidal::services::spirometry {
 
-// raw · scale + offset: device units to ml (a volume) or ml/s (a flow).
-struct Calibration {
-  double scale = 1.0;
-  double offset = 0.0;
-  double apply(double raw) const { return raw * scale + offset; }
-};
+using spirometer::Calibration;  // raw · scale + offset: device units to ml or ml/s
 
 // A flow integrated to a volume by the trapezoidal rule over the samples' own stamps.
 class FlowIntegrator {

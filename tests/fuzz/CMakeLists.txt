@@ -9,7 +9,9 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   set(volume ${PROJECT_SOURCE_DIR}/libs/volume)
   add_executable(volume_files_fuzz volume_files_fuzz.cpp ${volume}/nifti.cpp
                                    ${volume}/metaimage.cpp ${volume}/geometry.cpp)
-  target_include_directories(volume_files_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/libs
+  tidal_include_root_of(volume volume_root)
+  tidal_include_root_of(base base_root)
+  target_include_directories(volume_files_fuzz PRIVATE ${volume_root} ${base_root}
                                                        ${NIFTI_INCLUDE_DIR})
   set(fuzz_flags -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all)
   target_compile_options(volume_files_fuzz PRIVATE ${fuzz_flags})

@@ -32,11 +32,18 @@ tidal_integration_test(tool_tests tidal_topic.cpp
 # `tidal phantom`: the folder layout, read back with Tidal's readers.
 tidal_integration_test(phantom_tool_tests tidal_phantom.cpp
   LIBS tidal_motion tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
-# The motion verbs (model, warp, field) on small volumes.
+# The motion verbs (model, warp, field) on small volumes, and against plastimatch (TIDAL_PEERS).
 tidal_integration_test(motion_tool_tests tidal_motion.cpp
   LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
+if(TIDAL_HAVE_PLASTIMATCH)
+  target_compile_definitions(motion_tool_tests PRIVATE TIDAL_HAVE_PLASTIMATCH=1)
+endif()
 # Volume files against plastimatch and DCMTK, and `tidal import dicom`.
-tidal_integration_test(volume_peer_tests volume_peers.cpp LIBS tidal_volume RUNS TIDAL_EXE=tidal)
+if(TIDAL_HAVE_DICOM AND TIDAL_HAVE_PLASTIMATCH AND TIDAL_HAVE_DCMTK)
+  tidal_integration_test(volume_peer_tests volume_peers.cpp LIBS tidal_volume RUNS TIDAL_EXE=tidal)
+else()
+  message(STATUS "volume_peer_tests: not built (needs TIDAL_DICOM, plastimatch and DCMTK)")
+endif()
 # tidal-model (services/model) as a real process, and its library.
 tidal_integration_test(model_service_tests model_service.cpp
   LIBS tidal_model_service RUNS TIDAL_MODEL_EXE=tidal-model)
@@ -44,10 +51,13 @@ tidal_integration_test(model_service_tests model_service.cpp
 tidal_integration_test(register_tool_tests tidal_register.cpp
   LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
 # tidal-device-emulator → tidal-spirometry → tidal-model → a reader, over Modbus RTU and TCP,
-# with faults, and with the sim and file backends.
+# with faults (TIDAL_MODBUS: the emulator), and with the sim and file backends.
+set(spirometry_runs TIDAL_SPIROMETRY_EXE=tidal-spirometry TIDAL_MODEL_EXE=tidal-model)
+if(TIDAL_HAVE_MODBUS)
+  list(APPEND spirometry_runs TIDAL_EMULATOR_EXE=tidal-device-emulator)
+endif()
 tidal_integration_test(spirometry_tests spirometry_chain.cpp
-  LIBS tidal_spirometry_service tidal_volume
-  RUNS TIDAL_SPIROMETRY_EXE=tidal-spirometry TIDAL_EMULATOR_EXE=tidal-device-emulator TIDAL_MODEL_EXE=tidal-model)
+  LIBS tidal_spirometry_service tidal_volume RUNS ${spirometry_runs})
 # `tidal model build | transfer | eval` on small phantoms.
 tidal_integration_test(model_tool_tests tidal_model.cpp
   LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)

@@ -11,7 +11,6 @@
 #include <cmath>
 #include <csignal>
 #include <cstring>
-#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -21,6 +20,7 @@
 #include <thread>
 #include <vector>
 
+#include "base/clock.hpp"
 #include "bus/subscriber.hpp"
 #include "msg/motion_field.hpp"
 #include "msg/surrogate_sample.hpp"
@@ -30,6 +30,17 @@
 #include "support/domain.hpp"
 #include "support/known_model.hpp"
 #include "volume/patient.hpp"
+
+// Built without TIDAL_MODBUS there is no emulator: the Modbus tests say so and skip.
+#ifdef TIDAL_EMULATOR_EXE
+constexpr bool kModbusBuilt = true;
+#else
+constexpr bool kModbusBuilt = false;
+#define TIDAL_EMULATOR_EXE ""
+#endif
+constexpr const char* kNoModbus = "built without TIDAL_MODBUS: there is no tidal-device-emulator";
+#define SKIP_WITHOUT_MODBUS() \
+  if (!kModbusBuilt) GTEST_SKIP() << kNoModbus
 
 namespace tidal::services::spirometry {
 namespace {
@@ -44,12 +55,6 @@ constexpr int kUnsettled = 8;
 
 constexpr std::uint32_t kFault =
     Sample::QUALITY_STALE | Sample::QUALITY_DEVICE_ERROR | Sample::QUALITY_OUT_OF_RANGE;
-
-std::uint64_t realtime_ns() {
-  timespec now{};
-  ::clock_gettime(CLOCK_REALTIME, &now);
-  return std::uint64_t(now.tv_sec) * 1'000'000'000u + std::uint64_t(now.tv_nsec);
-}
 
 // A small model whose coefficients differ in every voxel and component.
 volume::Geometry small_grid() {
@@ -288,6 +293,7 @@ max_ms = 500
 }
 
 TEST_F(SpirometryChain, ModbusRtuOnAPtyPairReachesTheModelsFields) {
+  SKIP_WITHOUT_MODBUS();
   if (!std::filesystem::exists("/usr/bin/socat"))
     GTEST_SKIP() << "needs socat for a pty pair (scripts/install-deps.sh installs it)";
   auto socat = start_pty_pair();
@@ -308,6 +314,7 @@ TEST_F(SpirometryChain, ModbusRtuOnAPtyPairReachesTheModelsFields) {
 }
 
 TEST_F(SpirometryChain, ModbusTcpReachesTheModelsFields) {
+  SKIP_WITHOUT_MODBUS();
   auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
       TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "7", "--function", "3", "--type",
       "float32", "--word-order", "little", "--scale", "0.1", "--trace", path("trace.csv")});
@@ -331,6 +338,7 @@ TEST_F(SpirometryChain, ModbusTcpReachesTheModelsFields) {
 // it as v'. v' is the emulated flow (the trace's backward difference, 0.01 ml/s resolution);
 // v follows the trace's volume up to the constant it started at.
 TEST_F(SpirometryChain, ModbusFlowRegisterIsIntegratedIntoTheVolume) {
+  SKIP_WITHOUT_MODBUS();
   auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
       TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "20", "--function", "4", "--type",
       "int32", "--scale", "0.01", "--quantity", "flow", "--trace", path("trace.csv")});
@@ -396,6 +404,7 @@ scale = 0.01
 // back-off starts at 500 ms, above the delay: Modbus RTU has no transaction ids, so a late
 // answer must have come and gone before the next request (docs/spirometry.md).
 TEST_F(SpirometryChain, RtuFaultsAreFlaggedAndNoWrongValueIsPublished) {
+  SKIP_WITHOUT_MODBUS();
   if (!std::filesystem::exists("/usr/bin/socat"))
     GTEST_SKIP() << "needs socat for a pty pair (scripts/install-deps.sh installs it)";
   auto socat = start_pty_pair();
@@ -432,6 +441,7 @@ TEST_F(SpirometryChain, RtuFaultsAreFlaggedAndNoWrongValueIsPublished) {
 }
 
 TEST_F(SpirometryChain, TcpEmulatorKilledAndRestartedIsReconnected) {
+  SKIP_WITHOUT_MODBUS();
   auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
       TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "7", "--function", "3", "--type",
       "float32", "--word-order", "little", "--scale", "0.1", "--trace", path("trace.csv"),
@@ -481,6 +491,7 @@ TEST_F(SpirometryChain, TcpEmulatorKilledAndRestartedIsReconnected) {
 }
 
 TEST_F(SpirometryChain, RtuEmulatorKilledAndRestartedIsReconnected) {
+  SKIP_WITHOUT_MODBUS();
   if (!std::filesystem::exists("/usr/bin/socat"))
     GTEST_SKIP() << "needs socat for a pty pair (scripts/install-deps.sh installs it)";
   auto socat = start_pty_pair();
@@ -529,6 +540,7 @@ TEST_F(SpirometryChain, RtuEmulatorKilledAndRestartedIsReconnected) {
 
 // The TCP device unplugged: the emulator closes the connection and nobody listens for 1.5 s.
 TEST_F(SpirometryChain, TcpDisconnectIsFlaggedAndReconnected) {
+  SKIP_WITHOUT_MODBUS();
   auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
       TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "7", "--function", "3", "--type",
       "float32", "--word-order", "little", "--scale", "0.1", "--trace", path("trace.csv"),
@@ -683,6 +695,7 @@ TEST_F(SpirometryChain, BadConfigurationExits1NamingFileLineAndKey) {
   EXPECT_TRUE(testing::contains(result.output, path("bad.toml") + ":4:1: [device.registers.volume] "
                                                                   "key \"adress\" is unknown"))
       << result.output;
+  SKIP_WITHOUT_MODBUS();
   const testing::Result usage = testing::run({TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--trace",
                                               path("trace.csv"), "--fault", "loud@1s+1s"});
   EXPECT_EQ(usage.exit_code, 2);

@@ -220,11 +220,17 @@ TEST_F(TidalMotionTool, FieldVerbsOnConstantFields) {
       }
 }
 
+// plastimatch when configured (TIDAL_PEERS found it), else the tests that compare with it skip.
+#ifdef TIDAL_HAVE_PLASTIMATCH
+constexpr bool kPlastimatchBuilt = true;
+#else
+constexpr bool kPlastimatchBuilt = false;
+#endif
+
 // plastimatch, the peer whose verbs these are, warps the same image by the same field to the
 // same values: the field's direction (x maps to x + u(x)) and its units agree.
 TEST_F(TidalMotionTool, ApplyAgreesWithPlastimatchConvertXf) {
-  if (std::system("plastimatch --version > /dev/null 2>&1") != 0)
-    GTEST_SKIP() << "plastimatch is not installed (Debian package plastimatch)";
+  if (!kPlastimatchBuilt) GTEST_SKIP() << "built without plastimatch (TIDAL_PEERS)";
   const Geometry g = small_grid();
   volume::Image image(g);
   for (int k = 0; k < g.size.z; ++k)
@@ -264,8 +270,7 @@ TEST_F(TidalMotionTool, ApplyAgreesWithPlastimatchConvertXf) {
 // Where x + A(x) leaves B's grid, plastimatch writes 0; Tidal keeps A(x) (B is 0 there, as in
 // ITK's displacement-field transform).
 TEST_F(TidalMotionTool, ComposeAgreesWithPlastimatchCompose) {
-  if (std::system("plastimatch --version > /dev/null 2>&1") != 0)
-    GTEST_SKIP() << "plastimatch is not installed (Debian package plastimatch)";
+  if (!kPlastimatchBuilt) GTEST_SKIP() << "built without plastimatch (TIDAL_PEERS)";
   volume::write_image(path("image.nii.gz"), volume::Image(small_grid()));
   for (const auto& [name, centre, magnitude] :
        {std::tuple{"a", "-1 0 12", "3 -2 4"}, std::tuple{"b", "4 -3 10", "0 0 5"}}) {

@@ -1,16 +1,13 @@
 // The v4l2 backend: marker tracking on synthetic discs (sub-pixel accuracy, noise, two blobs,
 // region, edges, every frame format), the device over synthetic frames including a marker that
-// leaves the image and comes back, settings checks, and libv4l2 without a camera (this machine
-// has no /dev/video*: the real path is exercised up to its failing open).
+// leaves the image and comes back, settings checks (libv4l2 itself: spirometry_v4l2_camera.cpp).
 #include "services/spirometry/devices/v4l2.hpp"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
-#include <filesystem>
 #include <fstream>
-#include <iterator>
 #include <string>
 #include <vector>
 
@@ -359,57 +356,6 @@ TEST(CameraSettings, FormatNames) {
   EXPECT_EQ(pixel_format_from_name("mjpeg"), PixelFormat::mjpeg);
   EXPECT_EQ(pixel_format_from_name("grey"), PixelFormat::grey);
   EXPECT_EQ(pixel_format_from_name("gray"), std::nullopt);
-}
-
-TEST(V4l2Device, WithoutTheCameraOpenSaysWhatToCheck) {
-  CameraSettings settings;
-  settings.device = "/dev/video-tidal-test-absent";
-  auto device = make_v4l2_device(settings);
-  EXPECT_EQ(device->describe(), "v4l2 /dev/video-tidal-test-absent 640x480 yuyv");
-  try {
-    device->open();
-    FAIL() << "opened " << settings.device;
-  } catch (const DeviceError& error) {
-    const std::string what = error.what();
-    EXPECT_NE(what.find("v4l2 /dev/video-tidal-test-absent: cannot open (No such file"),
-              std::string::npos)
-        << what;
-    EXPECT_NE(what.find("v4l2-ctl --list-devices"), std::string::npos) << what;
-    EXPECT_NE(what.find("group video"), std::string::npos) << what;
-  }
-}
-
-std::size_t open_descriptors() {
-  return static_cast<std::size_t>(std::distance(
-      std::filesystem::directory_iterator("/proc/self/fd"), std::filesystem::directory_iterator{}));
-}
-
-TEST(V4l2Device, FileThatIsNoCameraSaysSoAndLeavesNothingOpen) {
-  CameraSettings settings;
-  settings.device = "/dev/null";
-  auto device = make_v4l2_device(settings);
-  const std::size_t before = open_descriptors();
-  try {
-    device->open();
-    FAIL() << "opened /dev/null as a camera";
-  } catch (const DeviceError& error) {
-    const std::string what = error.what();
-    EXPECT_NE(what.find("v4l2 /dev/null: is not a V4L2 device"), std::string::npos) << what;
-    EXPECT_NE(what.find("v4l2-ctl --list-devices"), std::string::npos) << what;
-  }
-  EXPECT_EQ(open_descriptors(), before);
-}
-
-// Needs a camera at /dev/video0 (none on the build machines): streams a few frames through
-// libv4l2 and tracks whatever is brightest.
-TEST(V4l2Device, RealCameraStreams) {
-  if (!std::filesystem::exists("/dev/video0")) GTEST_SKIP() << "no camera at /dev/video0";
-  auto device = make_v4l2_device(CameraSettings{});
-  device->open();
-  int frames = 0;
-  for (int i = 0; i < 10; ++i) frames += device->read(1s).has_value();
-  device->close();
-  EXPECT_GT(frames, 0);
 }
 
 }  // namespace

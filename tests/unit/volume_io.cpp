@@ -54,7 +54,9 @@ TEST_F(VolumeFiles, RefuseNamesOfUnknownFormats) {
 }
 
 TEST_F(VolumeFiles, ReadAFolderAsADicomSeries) {
-  EXPECT_IO_ERROR(read_image(folder_), folder_, "no DICOM images");
+  // Without GDCM (TIDAL_DICOM) the folder is refused for want of DICOM import.
+  EXPECT_IO_ERROR(read_image(folder_), folder_,
+                  TIDAL_HAVE_DICOM ? "no DICOM images" : "has no DICOM import");
 }
 
 }  // namespace

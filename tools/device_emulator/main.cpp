@@ -28,14 +28,13 @@
 #include <thread>
 #include <vector>
 
-#include "services/spirometry/config.hpp"
-#include "services/spirometry/devices/file.hpp"
-#include "services/spirometry/devices/modbus.hpp"
+#include "spirometer/modbus_map.hpp"
+#include "spirometer/trace.hpp"
 #include "tools/device_emulator/faults.hpp"
 
 namespace {
 
-using namespace tidal::services::spirometry;
+using namespace tidal::spirometer;
 using namespace tidal::tools::device_emulator;
 using Clock = std::chrono::steady_clock;
 
@@ -281,15 +280,8 @@ int main(int argc, char** argv) {
     options.parity = parity[0];
     for (const std::string& spec : faults) options.faults.push_back(parse_fault(spec));
     if (!map.empty()) {
-      const SpirometryConfig config = load_config(map);
-      const auto* settings = std::get_if<ModbusSettings>(&config.device);
-      if (!settings)
-        throw CLI::ValidationError(
-            fmt::format("--map {}: backend is {}, not modbus-rtu or "
-                        "modbus-tcp",
-                        map.string(), config.backend));
-      options.map = *settings;
-      options.slave = settings->slave;
+      options.map = read_modbus_device(map);
+      options.slave = options.map.slave;
     } else {
       const std::map<std::string, RegisterType> types = {{"int16", RegisterType::int16},
                                                          {"uint16", RegisterType::uint16},
@@ -312,7 +304,7 @@ int main(int argc, char** argv) {
   } catch (const FaultSpecError& error) {
     fmt::print(stderr, "tidal-device-emulator: {}\n", error.what());
     return 2;
-  } catch (const ConfigError& error) {
+  } catch (const tidal::config::ConfigError& error) {
     fmt::print(stderr, "tidal-device-emulator: {}\n", error.what());
     return 1;
   }

@@ -1,8 +1,9 @@
 # The message generator: a parser and emitter library (unit-tested directly) and the
 # tidal-msggen executable that the build runs on messages/*.msg.
 add_library(tidal_msggen_core STATIC parse.cpp emit.cpp)
-target_include_directories(tidal_msggen_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
-                                                    ${PROJECT_SOURCE_DIR}/libs)
+# It reads msg/descriptor.hpp, whose library it builds the messages of: that one root only.
+tidal_include_root_of(msg msg_root)
+target_include_directories(tidal_msggen_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${msg_root})
 target_link_libraries(tidal_msggen_core PUBLIC fmt::fmt)
 
 add_executable(tidal-msggen main.cpp)

@@ -35,7 +35,7 @@ int main(int argc, char** argv) {
   using namespace tidal::cli;
   CLI::App app{"Tidal: VR needle-puncture training on a breathing virtual patient", "tidal"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "tidal 0.1.0");
+  app.set_version_flag("--version", "tidal " TIDAL_VERSION);
   add_registered_verbs(app);
 
   std::signal(SIGINT, [](int) { interrupted = true; });

@@ -1,7 +1,6 @@
 #include "services/spirometry/devices/hid.hpp"
 
 #include <fmt/format.h>
-#include <hidapi/hidapi.h>
 
 #include <bit>
 #include <cctype>
@@ -10,7 +9,7 @@
 #include <thread>
 #include <utility>
 
-#include "bus/segment.hpp"
+#include "base/clock.hpp"
 #include "msg/surrogate_sample.hpp"
 
 namespace tidal::services::spirometry {
@@ -19,77 +18,6 @@ namespace {
 
 constexpr std::string_view kTypeNames[] = {"int8",  "uint8",  "int16",  "uint16",
                                            "int32", "uint32", "float32"};
-
-std::string device_name(const HidSettings& settings) {
-  if (!settings.path.empty()) return settings.path;
-  return fmt::format("{:04x}:{:04x}", settings.vendor_id, settings.product_id);
-}
-
-// hidapi reports in wide strings; its messages and names are ASCII in practice.
-std::string narrow(const wchar_t* text) {
-  std::string out;
-  if (text == nullptr) return out;
-  for (; *text != L'\0'; ++text) out.push_back(*text < 128 ? static_cast<char>(*text) : '?');
-  return out;
-}
-
-// hidapi's message without its closing full stop, to sit inside ours.
-std::string hidapi_error(hid_device* device) {
-  std::string text = narrow(hid_error(device));
-  while (!text.empty() && (text.back() == '.' || text.back() == ' ')) text.pop_back();
-  return text.empty() ? "no reason given" : text;
-}
-
-void start_hidapi() {
-  if (hid_init() != 0)
-    throw DeviceError(fmt::format("hid: hidapi cannot start: {}", hidapi_error(nullptr)));
-}
-
-class HidapiTransport final : public HidTransport {
- public:
-  explicit HidapiTransport(const HidSettings& settings) : settings_(settings) {}
-  ~HidapiTransport() override { close(); }
-
-  void open() override {
-    close();
-    start_hidapi();
-    device_ = settings_.path.empty() ? hid_open(settings_.vendor_id, settings_.product_id, nullptr)
-                                     : hid_open_path(settings_.path.c_str());
-    if (device_ == nullptr) {
-      const std::string rule =
-          settings_.vendor_id != 0
-              ? fmt::format(
-                    "SUBSYSTEM==\"hidraw\", ATTRS{{idVendor}}==\"{:04x}\", "
-                    "ATTRS{{idProduct}}==\"{:04x}\", MODE=\"0660\", GROUP=\"plugdev\"",
-                    settings_.vendor_id, settings_.product_id)
-              : std::string("SUBSYSTEM==\"hidraw\", MODE=\"0660\", GROUP=\"plugdev\"");
-      throw DeviceError(fmt::format(
-          "hid {}: cannot open ({}). Check that it is plugged in (hidapi sees {} HID devices "
-          "now; `tidal-spirometry --list-hid` lists them) and that this user may open its "
-          "/dev/hidraw* node (a udev rule in /etc/udev/rules.d/: {})",
-          device_name(settings_), hidapi_error(nullptr), list_hid_devices().size(), rule));
-    }
-  }
-
-  std::size_t read_report(std::span<std::uint8_t> report,
-                          std::chrono::milliseconds timeout) override {
-    const int count =
-        hid_read_timeout(device_, report.data(), report.size(), static_cast<int>(timeout.count()));
-    if (count < 0)
-      throw DeviceError(fmt::format("hid {}: read failed ({}); reconnecting",
-                                    device_name(settings_), hidapi_error(device_)));
-    return static_cast<std::size_t>(count);
-  }
-
-  void close() noexcept override {
-    if (device_ != nullptr) hid_close(device_);
-    device_ = nullptr;
-  }
-
- private:
-  HidSettings settings_;
-  hid_device* device_ = nullptr;
-};
 
 struct RecordedReport {
   std::chrono::nanoseconds offset;
@@ -294,7 +222,7 @@ std::optional<Reading> HidDevice::read(std::chrono::milliseconds timeout) {
           "type and report_id against the device's report descriptor",
           describe(), count, settings_.byte_offset, value_end - 1));
     Reading reading;
-    reading.stamp_ns = bus::realtime_ns();
+    reading.stamp_ns = realtime_ns();
     const double value = decode_hid_value(std::span(report_).subspan(settings_.byte_offset),
                                           settings_.type, settings_.byte_order);
     if (std::isfinite(value)) {
@@ -314,16 +242,18 @@ void HidDevice::close() noexcept {
 std::string HidDevice::describe() const {
   const bool named =
       !settings_.path.empty() || settings_.vendor_id != 0 || settings_.product_id != 0;
-  std::string text =
-      named || settings_.recording.empty() ? fmt::format("hid {}", device_name(settings_)) : "hid";
+  std::string text = named || settings_.recording.empty()
+                         ? fmt::format("hid {}", hid_device_name(settings_))
+                         : "hid";
   if (settings_.report_id != 0) text += fmt::format(" report {}", settings_.report_id);
   if (!settings_.recording.empty())
     text += fmt::format(" (recording {})", settings_.recording.string());
   return text;
 }
 
-std::unique_ptr<HidTransport> make_hidapi_transport(const HidSettings& settings) {
-  return std::make_unique<HidapiTransport>(settings);
+std::string hid_device_name(const HidSettings& settings) {
+  if (!settings.path.empty()) return settings.path;
+  return fmt::format("{:04x}:{:04x}", settings.vendor_id, settings.product_id);
 }
 
 std::unique_ptr<HidTransport> make_recorded_hid_transport(std::filesystem::path recording) {
@@ -334,19 +264,6 @@ std::unique_ptr<Device> make_hid_device(const HidSettings& settings) {
   auto transport = settings.recording.empty() ? make_hidapi_transport(settings)
                                               : make_recorded_hid_transport(settings.recording);
   return std::make_unique<HidDevice>(settings, std::move(transport));
-}
-
-std::vector<HidDeviceInfo> list_hid_devices() {
-  start_hidapi();
-  std::vector<HidDeviceInfo> devices;
-  hid_device_info* first = hid_enumerate(0, 0);
-  for (const hid_device_info* info = first; info != nullptr; info = info->next) {
-    devices.push_back({info->path != nullptr ? info->path : "", info->vendor_id, info->product_id,
-                       narrow(info->manufacturer_string), narrow(info->product_string),
-                       info->interface_number});
-  }
-  hid_free_enumeration(first);
-  return devices;
 }
 
 }  // namespace tidal::services::spirometry

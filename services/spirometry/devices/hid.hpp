@@ -55,6 +55,8 @@ std::optional<HidValueType> hid_value_type_from_name(std::string_view name);
 std::size_t hid_value_bytes(HidValueType type);
 // The value in the first hid_value_bytes(type) bytes of `bytes` (which must hold that many).
 double decode_hid_value(std::span<const std::uint8_t> bytes, HidValueType type, ByteOrder order);
+// "/dev/hidraw3" or "16c0:0486": the device the settings name, for messages.
+std::string hid_device_name(const HidSettings& settings);
 // What is wrong with settings that no device could satisfy (the value does not fit in the
 // report, a rate that is not positive), in words naming the setting; nullopt when none is.
 std::optional<std::string> hid_settings_problem(const HidSettings& settings);

@@ -5,77 +5,11 @@
 
 #include <algorithm>
 #include <cerrno>
-#include <cmath>
-#include <cstring>
-#include <limits>
 
 #include "msg/surrogate_sample.hpp"
 #include "services/spirometry/devices/paced.hpp"
 
 namespace tidal::services::spirometry {
-
-namespace {
-
-// The 32 bits of a two-register value, high word first whatever the device's order.
-std::uint32_t join(const RegisterSpec& reg, const std::uint16_t* words) {
-  const bool big = reg.word_order == WordOrder::big;
-  return std::uint32_t(words[big ? 0 : 1]) << 16 | words[big ? 1 : 0];
-}
-
-template <typename T>
-T clamp_round(double value) {
-  const double rounded = std::round(value);
-  return T(std::clamp(rounded, double(std::numeric_limits<T>::lowest()),
-                      double(std::numeric_limits<T>::max())));
-}
-
-}  // namespace
-
-double decode_register(const RegisterSpec& reg, const std::uint16_t* words) {
-  switch (reg.type) {
-    case RegisterType::int16:
-      return double(std::int16_t(words[0]));
-    case RegisterType::uint16:
-      return double(words[0]);
-    case RegisterType::int32:
-      return double(std::int32_t(join(reg, words)));
-    case RegisterType::uint32:
-      return double(join(reg, words));
-    case RegisterType::float32: {
-      const std::uint32_t bits = join(reg, words);
-      float value;
-      std::memcpy(&value, &bits, sizeof value);
-      return double(value);
-    }
-  }
-  return 0;
-}
-
-void encode_register(const RegisterSpec& reg, double raw, std::uint16_t* words) {
-  std::uint32_t bits = 0;
-  switch (reg.type) {
-    case RegisterType::int16:
-      words[0] = std::uint16_t(clamp_round<std::int16_t>(raw));
-      return;
-    case RegisterType::uint16:
-      words[0] = clamp_round<std::uint16_t>(raw);
-      return;
-    case RegisterType::int32:
-      bits = std::uint32_t(clamp_round<std::int32_t>(raw));
-      break;
-    case RegisterType::uint32:
-      bits = clamp_round<std::uint32_t>(raw);
-      break;
-    case RegisterType::float32: {
-      const float value = float(raw);
-      std::memcpy(&bits, &value, sizeof bits);
-      break;
-    }
-  }
-  const bool big = reg.word_order == WordOrder::big;
-  words[big ? 0 : 1] = std::uint16_t(bits >> 16);
-  words[big ? 1 : 0] = std::uint16_t(bits & 0xffff);
-}
 
 ModbusDevice::ModbusDevice(const ModbusSettings& settings) : settings_(settings) {}
 

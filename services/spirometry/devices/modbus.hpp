@@ -1,6 +1,6 @@
 // `modbus-rtu` and `modbus-tcp`: a spirometer read as a Modbus slave through libmodbus, one
-// read per poll (docs/spirometry.md). The register codec is shared with tidal-device-emulator,
-// so the emulator serves exactly what the service decodes.
+// read per poll (docs/spirometry.md). The register map and its codec are spirometer/modbus_map.hpp,
+// shared with tidal-device-emulator, so the emulator serves exactly what the service decodes.
 #pragma once
 
 #include <chrono>
@@ -12,11 +12,6 @@
 struct _modbus;
 
 namespace tidal::services::spirometry {
-
-// The register words of a value, as they are on the wire (words() of them).
-double decode_register(const RegisterSpec& reg, const std::uint16_t* words);
-// The words that hold `raw` (rounded and clamped to an integer type's range).
-void encode_register(const RegisterSpec& reg, double raw, std::uint16_t* words);
 
 class ModbusDevice : public Device {
  public:

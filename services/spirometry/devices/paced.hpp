@@ -4,8 +4,9 @@
 
 #include <chrono>
 #include <cstdint>
-#include <ctime>
 #include <thread>
+
+#include "base/clock.hpp"
 
 namespace tidal::services::spirometry {
 
@@ -20,12 +21,6 @@ inline bool wait_until_due(std::chrono::steady_clock::time_point due,
   }
   std::this_thread::sleep_until(due);
   return true;
-}
-
-inline std::uint64_t realtime_ns() {
-  timespec now{};
-  ::clock_gettime(CLOCK_REALTIME, &now);
-  return std::uint64_t(now.tv_sec) * 1'000'000'000u + std::uint64_t(now.tv_nsec);
 }
 
 inline std::chrono::steady_clock::duration period_of(double rate_hz) {

@@ -57,6 +57,7 @@ struct CameraSettings {
 
 // "yuyv", "mjpeg", "grey"; nullopt for any other name.
 std::optional<PixelFormat> pixel_format_from_name(std::string_view name);
+std::string_view pixel_format_name(PixelFormat format);
 // What is wrong with settings no camera could satisfy (region outside the image, threshold
 // outside 0..254, ...), in words naming the setting; nullopt when none is.
 std::optional<std::string> camera_settings_problem(const CameraSettings& settings);
@@ -64,6 +65,9 @@ std::optional<std::string> camera_settings_problem(const CameraSettings& setting
 // The layout of the pixels a FrameSource hands over: grey (1 byte a pixel), yuyv (Y U Y V,
 // luma in every other byte), yuv420 (planar: the Y plane first, what libv4l2 makes of MJPEG).
 enum class FrameFormat { grey, yuyv, yuv420 };
+
+// What a camera set to `format` hands over (MJPEG: YUV420, as libv4l2 decodes it).
+FrameFormat frame_format_of(PixelFormat format);
 
 struct Frame {
   int width = 0;
@@ -87,6 +91,7 @@ class FrameSource {
 
 // The camera through libv4l2: v4l2_open, VIDIOC_S_FMT (YUYV / GREY as asked, YUV420 for MJPEG),
 // VIDIOC_S_PARM, mmap buffers, STREAMON, poll + DQBUF. Errors name the device and errno text.
+// In a build without TIDAL_V4L2 its open() says the build lacks it.
 std::unique_ptr<FrameSource> make_v4l2_frame_source(const CameraSettings& settings);
 
 // A bright anti-aliased disc on a dark noisy background. It rests at (rest_x_px, rest_y_px)

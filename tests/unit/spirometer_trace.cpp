@@ -1,14 +1,14 @@
-// The `file` backend's CSV traces (services/spirometry/devices/file.cpp): what is read, and
-// what a bad line is told.
+// Breathing traces (libs/spirometer/trace.cpp), which the `file` backend replays and the device
+// emulator serves: what is read, and what a bad line is told.
 #include <gtest/gtest.h>
 
 #include <fstream>
 #include <string>
 
-#include "services/spirometry/devices/file.hpp"
+#include "spirometer/trace.hpp"
 #include "support/scratch_folder.hpp"
 
-namespace tidal::services::spirometry {
+namespace tidal::spirometer {
 namespace {
 
 class TraceFile : public testing::ScratchFolder {
@@ -59,4 +59,4 @@ TEST_F(TraceFile, BadLinesAreNamedByFileAndLine) {
 }
 
 }  // namespace
-}  // namespace tidal::services::spirometry
+}  // namespace tidal::spirometer
