@@ -62,7 +62,7 @@ Row measure(const RegressionModel& model, int n, unsigned threads, int rounds) {
   const std::size_t floats = 3 * model.voxel_count();
   std::vector<float> out(floats, 0.0f);  // touched: no page faults
   std::vector<char> source(2 * floats * sizeof(float), 1), target(source.size(), 0);
-  tidal::motion::ThreadTeam team(threads);  // as the model service: started once
+  tidal::ThreadTeam team(threads);  // as the model service: started once
   auto evaluate = [&](int round) {
     const tidal::motion::BreathingState state{100.0 + round, 50.0 - round};
     if (model.evaluate_into(state, out, team) != tidal::motion::EvaluateStatus::ok)

@@ -35,10 +35,10 @@
 #include <vector>
 
 #include "base/clock.hpp"
+#include "base/thread_team.hpp"
 #include "bus/publisher.hpp"
 #include "bus/subscriber.hpp"
 #include "motion/regression_model.hpp"
-#include "motion/thread_team.hpp"
 #include "msg/motion_field.hpp"
 #include "msg/surrogate_sample.hpp"
 #include "volume/patient.hpp"
@@ -95,7 +95,7 @@ constexpr int kPublisherPriority = 40, kServicePriority = 50, kReaderPriority = 
 
 // The reader process: holds every field once, records when, then lets it go.
 [[noreturn]] void run_reader(Shared& shared, int samples, bool realtime) {
-  if (realtime && !tidal::motion::set_realtime_priority(kReaderPriority).empty()) _exit(3);
+  if (realtime && !tidal::set_realtime_priority(kReaderPriority).empty()) _exit(3);
   tidal::bus::Subscriber<tidal::msg::MotionField> fields{"/model/field"};
   shared.reader_ready = 1;
   int got = 0;
@@ -189,7 +189,7 @@ Row measure(int n, bool realtime, int samples, const fs::path& model_exe, const 
 
   tidal::bus::Publisher<tidal::msg::SurrogateSample> surrogate{"/breathing/surrogate"};
   // Between its stamp and its publish the sample must not wait for a core either.
-  if (realtime) tidal::motion::set_realtime_priority(kPublisherPriority);
+  if (realtime) tidal::set_realtime_priority(kPublisherPriority);
   for (int s = 0; s < total; ++s) {
     tidal::msg::SurrogateSample sample;
     sample.header.seq = std::uint64_t(s + 1);
@@ -240,8 +240,8 @@ Row measure_alone(int n, bool realtime, int samples) {
        package.meta.flow_max_ml_s});
   std::vector<double> evaluate_ms;
   std::thread run([&] {
-    if (realtime) tidal::motion::set_realtime_priority(kServicePriority);
-    tidal::motion::ThreadTeam team({2, realtime ? kServicePriority : 0});
+    if (realtime) tidal::set_realtime_priority(kServicePriority);
+    tidal::ThreadTeam team({2, realtime ? kServicePriority : 0});
     std::vector<float> out(3 * model.voxel_count(), 0.0f);  // touched, as the service's slots
     for (int s = 0; s < samples + kWarmUp; ++s) {
       std::this_thread::sleep_for(20ms);
@@ -296,8 +296,7 @@ int main(int argc, char** argv) {
   // Real-time rows need the permission a station would need; without it, say so and skip them.
   if (std::find(schedulings.begin(), schedulings.end(), true) != schedulings.end()) {
     std::string problem;
-    std::thread probe(
-        [&problem] { problem = tidal::motion::set_realtime_priority(kReaderPriority); });
+    std::thread probe([&problem] { problem = tidal::set_realtime_priority(kReaderPriority); });
     probe.join();
     if (!problem.empty()) {
       std::fprintf(stderr, "surrogate_to_field: no SCHED_FIFO rows: %s\n", problem.c_str());

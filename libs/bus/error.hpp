@@ -1,15 +1,16 @@
 #pragma once
 
-#include <stdexcept>
 #include <string>
+
+#include "base/error.hpp"
 
 namespace tidal::bus {
 
 // Thrown by constructors and by set-up calls only, never on a hot path. The message says
 // what failed, on which topic or file, and what to do.
-class Error : public std::runtime_error {
+class Error : public tidal::Error {
  public:
-  using std::runtime_error::runtime_error;
+  using tidal::Error::Error;
 };
 
 }  // namespace tidal::bus

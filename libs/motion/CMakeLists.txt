@@ -3,7 +3,6 @@ add_library(tidal_motion STATIC
   evaluation.cpp
   field_algebra.cpp
   model_building.cpp
-  thread_team.cpp
   phantom.cpp
   regression_model.cpp
   surrogate_table.cpp

@@ -8,7 +8,7 @@
 #include <stdexcept>
 #include <vector>
 
-#include "motion/parallel.hpp"
+#include "base/parallel.hpp"
 
 namespace tidal::motion {
 namespace {

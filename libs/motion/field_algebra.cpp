@@ -6,8 +6,8 @@
 #include <limits>
 #include <vector>
 
+#include "base/parallel.hpp"
 #include "motion/grid_mapping.hpp"
-#include "motion/parallel.hpp"
 
 namespace tidal::motion {
 

@@ -8,17 +8,17 @@
 
 #include <cstddef>
 #include <optional>
-#include <stdexcept>
 #include <string>
 
+#include "base/error.hpp"
 #include "volume/volume.hpp"
 
 namespace tidal::motion {
 
 // Input the algebra cannot work with: an unusable grid, voxels that do not fit their grid,
 // non-finite values. Grids may differ between the inputs of one function.
-struct FieldError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct FieldError : Error {
+  using Error::Error;
 };
 
 // The first voxel (in memory order) holding NaN or infinity, if any.

@@ -9,10 +9,10 @@
 #include <filesystem>
 #include <optional>
 #include <span>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "base/error.hpp"
 #include "motion/evaluation.hpp"
 #include "motion/regression_model.hpp"
 #include "motion/surrogate_table.hpp"
@@ -21,8 +21,8 @@
 namespace tidal::motion {
 
 // A study folder that cannot be used: "<file>: <problem>; <what to do>".
-struct StudyError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct StudyError : Error {
+  using Error::Error;
 };
 
 // A 4D study as `tidal phantom` writes patient-a (docs/motion-model.md):

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <numbers>
 
-#include "motion/parallel.hpp"
+#include "base/parallel.hpp"
 #include "volume/sampling.hpp"
 
 namespace tidal::motion {

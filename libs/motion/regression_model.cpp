@@ -8,8 +8,8 @@
 #include <numbers>
 #include <utility>
 
+#include "base/parallel.hpp"
 #include "motion/field_algebra.hpp"
-#include "motion/parallel.hpp"
 
 namespace tidal::motion {
 

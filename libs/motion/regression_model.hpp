@@ -8,18 +8,18 @@
 #include <cstddef>
 #include <functional>
 #include <span>
-#include <stdexcept>
 #include <vector>
 
+#include "base/error.hpp"
+#include "base/thread_team.hpp"
 #include "motion/breathing_state.hpp"
-#include "motion/thread_team.hpp"
 #include "volume/volume.hpp"
 
 namespace tidal::motion {
 
 // A fit that cannot be made (a degenerate surrogate, mismatched or unusable fields).
-struct ModelError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct ModelError : Error {
+  using Error::Error;
 };
 
 // The (v, v') the model was fitted on; outside it the model extrapolates.

@@ -6,17 +6,17 @@
 #pragma once
 
 #include <filesystem>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "base/error.hpp"
 #include "motion/breathing_state.hpp"
 
 namespace tidal::motion {
 
 // A table that cannot be read: "<file>:<line>: <problem>; <what to do>".
-struct SurrogateTableError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct SurrogateTableError : Error {
+  using Error::Error;
 };
 
 struct SurrogatePhase {

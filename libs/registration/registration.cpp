@@ -8,9 +8,9 @@
 
 #include <fmt/format.h>
 
+#include "base/parallel.hpp"
 #include "motion/evaluation.hpp"
 #include "motion/field_algebra.hpp"
-#include "motion/parallel.hpp"
 #include "registration/regularizers.hpp"
 #include "volume/sampling.hpp"
 
@@ -163,13 +163,12 @@ Image downsampled(const Image& image, unsigned threads) {
   Image smoothed = image;
   smooth_gaussian(smoothed, kPyramidSigmaVoxels * (glm::dvec3(factor) - 1.0), threads);
   Image out(coarse);
-  motion::parallel_for(
-      std::size_t(coarse.size.z), threads, [&](std::size_t begin, std::size_t end) {
-        for (int k = int(begin); k < int(end); ++k)
-          for (int j = 0; j < coarse.size.y; ++j)
-            for (int i = 0; i < coarse.size.x; ++i)
-              out.at(i, j, k) = volume::sample_linear(smoothed, coarse.to_xyz(glm::dvec3(i, j, k)));
-      });
+  tidal::parallel_for(std::size_t(coarse.size.z), threads, [&](std::size_t begin, std::size_t end) {
+    for (int k = int(begin); k < int(end); ++k)
+      for (int j = 0; j < coarse.size.y; ++j)
+        for (int i = 0; i < coarse.size.x; ++i)
+          out.at(i, j, k) = volume::sample_linear(smoothed, coarse.to_xyz(glm::dvec3(i, j, k)));
+  });
   return out;
 }
 
@@ -215,7 +214,7 @@ DisplacementField resampled(const DisplacementField& u, const Geometry& grid, un
                             const Mask* coarse_inside = nullptr,
                             const Mask* fine_inside = nullptr) {
   DisplacementField out(grid);
-  motion::parallel_for(std::size_t(grid.size.z), threads, [&](std::size_t begin, std::size_t end) {
+  tidal::parallel_for(std::size_t(grid.size.z), threads, [&](std::size_t begin, std::size_t end) {
     for (int k = int(begin); k < int(end); ++k)
       for (int j = 0; j < grid.size.y; ++j)
         for (int i = 0; i < grid.size.x; ++i) {
@@ -266,7 +265,7 @@ DisplacementField force_step(const Level& level, const Image& warped, Metric met
   DisplacementField force(g);
   // The symmetric (ESM) gradient: the mean of the fixed and warped images' gradients
   // converges faster and more evenly than either alone.
-  motion::parallel_for(std::size_t(g.size.z), threads, [&](std::size_t begin, std::size_t end) {
+  tidal::parallel_for(std::size_t(g.size.z), threads, [&](std::size_t begin, std::size_t end) {
     for (int k = int(begin); k < int(end); ++k)
       for (int j = 0; j < g.size.y; ++j)
         for (int i = 0; i < g.size.x; ++i) {
@@ -360,18 +359,18 @@ double metric_value(Metric metric, const Image& fixed, const Image& warped, cons
     double squares = 0;
     std::size_t voxels = 0;
   };
-  std::vector<Sum> partial(motion::chunk_count(fixed.voxels.size(), threads));
-  motion::parallel_for_chunks(fixed.voxels.size(), threads,
-                              [&](std::size_t chunk, std::size_t begin, std::size_t end) {
-                                Sum sum;
-                                for (std::size_t n = begin; n < end; ++n) {
-                                  if (masked && !region.voxels[n]) continue;
-                                  const double d = double(fixed.voxels[n]) - warped.voxels[n];
-                                  sum.squares += d * d;
-                                  ++sum.voxels;
-                                }
-                                partial[chunk] = sum;
-                              });
+  std::vector<Sum> partial(tidal::chunk_count(fixed.voxels.size(), threads));
+  tidal::parallel_for_chunks(fixed.voxels.size(), threads,
+                             [&](std::size_t chunk, std::size_t begin, std::size_t end) {
+                               Sum sum;
+                               for (std::size_t n = begin; n < end; ++n) {
+                                 if (masked && !region.voxels[n]) continue;
+                                 const double d = double(fixed.voxels[n]) - warped.voxels[n];
+                                 sum.squares += d * d;
+                                 ++sum.voxels;
+                               }
+                               partial[chunk] = sum;
+                             });
   Sum total;
   for (const Sum& p : partial) {
     total.squares += p.squares;

@@ -9,9 +9,9 @@
 
 #include <cstdint>
 #include <functional>
-#include <stdexcept>
 #include <string>
 
+#include "base/error.hpp"
 #include "volume/volume.hpp"
 
 namespace tidal::registration {
@@ -22,8 +22,8 @@ namespace tidal::registration {
 // of the wider 1st–99th percentile range: a CT in HU against an image in [0, 1] or an MR-like
 // range); a fixed image of which less than 25 % lies inside the moving image's box; a mask
 // that is empty, not on the fixed grid, or (the sliding mask) covers everything.
-struct RegistrationError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct RegistrationError : Error {
+  using Error::Error;
 };
 
 enum class Metric {

@@ -4,7 +4,7 @@
 #include <cmath>
 #include <vector>
 
-#include "motion/parallel.hpp"
+#include "base/parallel.hpp"
 #include "volume/sampling.hpp"
 
 namespace tidal::registration {
@@ -80,7 +80,7 @@ void convolve_axis(volume::Volume<T>& volume, int axis, const std::vector<float>
   const Lines lines(volume.geometry, axis);
   const int radius = int(kernel.size() / 2);
   const int n = int(lines.length);
-  motion::parallel_for(lines.count, threads, [&](std::size_t begin, std::size_t end) {
+  tidal::parallel_for(lines.count, threads, [&](std::size_t begin, std::size_t end) {
     std::vector<T> line(lines.length);
     for (std::size_t l = begin; l < end; ++l) {
       T* data = volume.voxels.data() + lines.start(l);
@@ -122,7 +122,7 @@ void diffuse_semi_implicit(volume::DisplacementField& u, double alpha, unsigned 
   for (int axis = 0; axis < 3; ++axis) {
     const Lines lines(g, axis);
     const std::vector<float> coupling(lines.length, aos_coupling(g, axis, alpha));
-    motion::parallel_for(lines.count, threads, [&](std::size_t begin, std::size_t end) {
+    tidal::parallel_for(lines.count, threads, [&](std::size_t begin, std::size_t end) {
       std::vector<float> scratch;
       std::vector<glm::vec3> solved(lines.length);
       for (std::size_t l = begin; l < end; ++l) {
@@ -144,7 +144,7 @@ SlidingBoundary sliding_boundary(const volume::Image& signed_distance_mm, unsign
   const double full_mm = kSlidingFullVoxels * h, blend_mm = kSlidingBlendVoxels * h;
   // The normal is the gradient of the distance map (central differences, one-sided at the
   // border), smoothed over about a voxel so that it turns smoothly along a staircase edge.
-  motion::parallel_for(std::size_t(g.size.z), threads, [&](std::size_t begin, std::size_t end) {
+  tidal::parallel_for(std::size_t(g.size.z), threads, [&](std::size_t begin, std::size_t end) {
     for (int k = int(begin); k < int(end); ++k)
       for (int j = 0; j < g.size.y; ++j)
         for (int i = 0; i < g.size.x; ++i) {
@@ -170,7 +170,7 @@ void diffuse_sliding(volume::DisplacementField& u, double alpha, const SlidingBo
   const Geometry& g = u.geometry;
   const std::vector<glm::vec3> input = u.voxels;
   std::vector<glm::vec3> tangential(input.size());
-  motion::parallel_for(input.size(), threads, [&](std::size_t begin, std::size_t end) {
+  tidal::parallel_for(input.size(), threads, [&](std::size_t begin, std::size_t end) {
     for (std::size_t n = begin; n < end; ++n) {
       const glm::vec3 normal = boundary.normal.voxels[n];
       tangential[n] = input[n] - glm::dot(input[n], normal) * normal;
@@ -184,7 +184,7 @@ void diffuse_sliding(volume::DisplacementField& u, double alpha, const SlidingBo
     const Lines lines(g, axis);
     const float c = aos_coupling(g, axis, alpha);
     const std::vector<float> uncut(lines.length, c);
-    motion::parallel_for(lines.count, threads, [&](std::size_t begin, std::size_t end) {
+    tidal::parallel_for(lines.count, threads, [&](std::size_t begin, std::size_t end) {
       std::vector<float> scratch, cut(lines.length);
       std::vector<glm::vec3> solved(lines.length), tangential_cut(lines.length),
           tangential_uncut(lines.length);

@@ -2,15 +2,16 @@
 #pragma once
 
 #include <filesystem>
-#include <stdexcept>
 #include <string>
+
+#include "base/error.hpp"
 
 namespace tidal::volume {
 
 // Message: "<file>: <problem>. <remedy>" so the CLI can print it as it is.
-struct IoError : std::runtime_error {
+struct IoError : Error {
   IoError(const std::filesystem::path& file, const std::string& problem, const std::string& remedy)
-      : std::runtime_error(file.string() + ": " + problem + ". " + remedy), file(file) {}
+      : Error(file.string() + ": " + problem + ". " + remedy), file(file) {}
   std::filesystem::path file;
 };
 

@@ -49,8 +49,7 @@ int main(int argc, char** argv) {
   std::signal(SIGTERM, [](int) { stop_requested = true; });
   try {
     if (options.realtime_priority > 0)
-      if (const std::string problem =
-              tidal::motion::set_realtime_priority(options.realtime_priority);
+      if (const std::string problem = tidal::set_realtime_priority(options.realtime_priority);
           !problem.empty())
         fmt::print(stderr, "tidal-model: warning: {}; running at normal priority\n", problem);
     ModelService service(options);

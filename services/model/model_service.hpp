@@ -11,9 +11,9 @@
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
-#include <stdexcept>
 #include <string>
 
+#include "base/error.hpp"
 #include "bus/publisher.hpp"
 #include "bus/subscriber.hpp"
 #include "motion/regression_model.hpp"
@@ -25,8 +25,8 @@
 namespace tidal::services::model {
 
 // Something a user must fix before the service can run: the message says what and how.
-struct ModelServiceError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct ModelServiceError : Error {
+  using Error::Error;
 };
 
 struct ModelServiceOptions {
@@ -112,7 +112,7 @@ class ModelService {
   bus::Publisher<msg::ModelInfo> info_;
   bus::Publisher<msg::MotionField> fields_;
   bus::Subscriber<msg::SurrogateSample> surrogate_;
-  motion::ThreadTeam team_;  // started once: a field costs a wake-up, not thread starts
+  tidal::ThreadTeam team_;  // started once: a field costs a wake-up, not thread starts
   ServiceCounters counters_;
   bool reported_subscriber_error_ = false;
 };

@@ -65,7 +65,9 @@ class NoHidapiTransport final : public HidTransport {
     throw DeviceError(
         fmt::format("hid {}: this build of tidal-spirometry has no hidapi (TIDAL_HID)", name_));
   }
-  std::size_t read_report(std::span<std::uint8_t>, std::chrono::milliseconds) override { return 0; }
+  Result<std::size_t> read_report(std::span<std::uint8_t>, std::chrono::milliseconds) override {
+    return 0;
+  }
   void close() noexcept override {}
 
  private:
@@ -94,7 +96,7 @@ class NoCameraSource final : public FrameSource {
     throw DeviceError(fmt::format(
         "v4l2 {}: this build of tidal-spirometry has no libv4l2 (TIDAL_V4L2)", device_));
   }
-  std::optional<Frame> next(std::chrono::milliseconds) override { return std::nullopt; }
+  Result<std::optional<Frame>> next(std::chrono::milliseconds) override { return std::nullopt; }
   void close() noexcept override {}
 
  private:

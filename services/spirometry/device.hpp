@@ -1,21 +1,23 @@
 // The interface every breathing-device backend implements (devices/*.cpp). The service opens
-// a device, reads it at its own rate, and on a DeviceError closes it and reopens it with
-// back-off; a device never has to recover by itself. One thread uses a device.
+// a device, reads it at its own rate, and when opening throws a DeviceError or a read fails it
+// closes the device and reopens it with back-off; a device never has to recover by itself. A
+// read, once a sample, never throws: its failure is a Result. One thread uses a device.
 #pragma once
 #include <chrono>
 #include <cstdint>
 #include <optional>
-#include <stdexcept>
 #include <string>
 
+#include "base/error.hpp"
+#include "base/result.hpp"
 #include "spirometer/calibration.hpp"
 
 namespace tidal::services::spirometry {
 
 // The device failed: not there, no answer, an answer that makes no sense. The message names
 // the device (its describe()) and what to check.
-struct DeviceError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct DeviceError : Error {
+  using Error::Error;
 };
 
 using spirometer::Quantity;  // a volume, or a flow the service integrates
@@ -33,8 +35,8 @@ class Device {
   // Connects. Throws DeviceError.
   virtual void open() = 0;
   // The next value, waiting at most `timeout`; nullopt when none came in time (the service
-  // flags that as stale). Throws DeviceError when the device failed.
-  virtual std::optional<Reading> read(std::chrono::milliseconds timeout) = 0;
+  // flags that as stale); a failure saying what to check when the device failed. Never throws.
+  virtual Result<std::optional<Reading>> read(std::chrono::milliseconds timeout) = 0;
   virtual void close() noexcept = 0;
   // For messages: backend and address, e.g. "modbus-rtu /dev/ttyUSB0 slave 1".
   virtual std::string describe() const = 0;

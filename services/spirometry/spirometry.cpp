@@ -66,15 +66,17 @@ void SpirometryService::reconnect_wait(const std::atomic<bool>& stop) {
   backoff_ms_ = std::min(backoff_ms_ * 2, config_.reconnect.max_ms);
 }
 
-void SpirometryService::step() {
-  std::optional<Reading> reading = device_->read(read_timeout_);
+Status SpirometryService::step() {
+  const Result<std::optional<Reading>> read = device_->read(read_timeout_);
+  if (!read) return Failed{read.error()};
+  const std::optional<Reading>& reading = *read;
   if (!reading) {
     ++counters_.stale;
     if (enter(State::stale))
       fmt::print(stderr, "tidal-spirometry: {}: no value for {} ms: samples flagged stale\n",
                  device_->describe(), read_timeout_.count());
     publish_held(Sample::QUALITY_STALE);
-    return;
+    return {};
   }
   if (reading->quality & kRejected) {
     // The device says the value is no good (a lost marker, a sensor fault): it goes nowhere
@@ -87,7 +89,7 @@ void SpirometryService::step() {
                  device_->describe(), reading->raw);
     if (have_good_)
       publish(last_volume_ml_, last_flow_ml_s_, reading->raw, reading->quality, reading->stamp_ns);
-    return;
+    return {};
   }
   const Processed out = chain_.add(reading->raw, reading->stamp_ns);
   const std::uint32_t quality = reading->quality | out.quality;
@@ -100,11 +102,11 @@ void SpirometryService::step() {
                  device_->describe(), out.volume_ml, reading->raw);
     if (have_good_)
       publish(last_volume_ml_, last_flow_ml_s_, reading->raw, quality, reading->stamp_ns);
-    return;
+    return {};
   }
   if (!out.settled) {  // v' not known yet (start, reconnect): not a good sample either
     publish_held(Sample::QUALITY_STALE);
-    return;
+    return {};
   }
   if (enter(State::good))
     fmt::print(stderr, "tidal-spirometry: {}: values coming\n", device_->describe());
@@ -113,31 +115,38 @@ void SpirometryService::step() {
   last_flow_ml_s_ = out.flow_ml_s;
   last_raw_ = reading->raw;
   publish(out.volume_ml, out.flow_ml_s, reading->raw, quality, reading->stamp_ns);
+  return {};
 }
 
 void SpirometryService::run(const std::atomic<bool>& stop) {
   while (!stop.load(std::memory_order_relaxed)) {
-    try {
-      if (!open_) {
-        device_->open();
-        open_ = true;
-        if (ever_opened_) ++counters_.reconnects;
-        ever_opened_ = true;
-        backoff_ms_ = config_.reconnect.initial_ms;
-        chain_.restart();  // the gap must not count as one long slope
-      }
-      step();
-    } catch (const DeviceError& error) {
+    Status status = open_ ? Status{} : open_device();
+    if (status) status = step();
+    if (!status) {
       ++counters_.device_errors;
       device_->close();
       open_ = false;
       if (enter(State::failed))
         fmt::print(stderr, "tidal-spirometry: {}; reconnecting with back-off from {} ms\n",
-                   error.what(), backoff_ms_);
+                   status.error(), backoff_ms_);
       reconnect_wait(stop);
     }
   }
   device_->close();
+}
+
+Status SpirometryService::open_device() {
+  try {
+    device_->open();
+  } catch (const DeviceError& error) {  // opening is set-up: it may throw, a read may not
+    return Failed{error.what()};
+  }
+  open_ = true;
+  if (ever_opened_) ++counters_.reconnects;
+  ever_opened_ = true;
+  backoff_ms_ = config_.reconnect.initial_ms;
+  chain_.restart();  // the gap must not count as one long slope
+  return {};
 }
 
 }  // namespace tidal::services::spirometry

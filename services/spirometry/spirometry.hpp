@@ -32,7 +32,7 @@ struct SpirometryCounters {
   std::uint64_t published = 0;
   std::uint64_t good = 0;           // published with quality 0 or only DRIFT_CORRECTED
   std::uint64_t stale = 0;          // read() gave nothing in time
-  std::uint64_t device_errors = 0;  // DeviceErrors from open() or read()
+  std::uint64_t device_errors = 0;  // failed opens and reads
   std::uint64_t out_of_range = 0;
   std::uint64_t reconnects = 0;  // successful opens after the first
 };
@@ -49,7 +49,8 @@ class SpirometryService {
 
  private:
   enum class State { starting, good, stale, out_of_range, failed };
-  void step();
+  Status step();         // one read, published; a failed read is the Status
+  Status open_device();  // a DeviceError from open() as the Status
   void reconnect_wait(const std::atomic<bool>& stop);
   void publish(double volume_ml, double flow_ml_s, double raw, std::uint32_t quality,
                std::uint64_t stamp_ns);

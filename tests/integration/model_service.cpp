@@ -117,7 +117,7 @@ bus::Sample<msg::MotionField> next_field(bus::Subscriber<msg::MotionField>& fiel
 // The field the service must publish for (v, v'), by the same code path: equal bit for bit.
 std::vector<float> expected_field(const motion::RegressionModel& model, double v, double dv) {
   std::vector<float> out(3 * model.voxel_count());
-  motion::ThreadTeam one(1);
+  tidal::ThreadTeam one(1);
   EXPECT_EQ(model.evaluate_into({v, dv}, out, one), motion::EvaluateStatus::ok);
   return out;
 }

@@ -13,12 +13,14 @@
 
 #include "msg/surrogate_sample.hpp"
 #include "services/spirometry/config.hpp"
+#include "support/readings.hpp"
 #include "support/scratch_folder.hpp"
 
 namespace tidal::services::spirometry {
 namespace {
 
 using namespace std::chrono_literals;
+using testing::read_ok;
 
 double decode(std::vector<std::uint8_t> bytes, HidValueType type, ByteOrder order) {
   return decode_hid_value(bytes, type, order);
@@ -119,7 +121,7 @@ TEST_F(HidRecording, ReplaysValuesAndSkipsOtherReportIds) {
                                                "1.0  01 18 fc 00\n")));
   device->open();
   std::vector<double> values;
-  while (auto reading = device->read(50ms)) {
+  while (auto reading = read_ok(*device, 50ms)) {
     EXPECT_EQ(reading->quality, 0u);
     EXPECT_GT(reading->stamp_ns, 0u);
     values.push_back(reading->raw);
@@ -129,7 +131,7 @@ TEST_F(HidRecording, ReplaysValuesAndSkipsOtherReportIds) {
 
   // Opening again starts the recording again.
   device->open();
-  auto first = device->read(50ms);
+  auto first = read_ok(*device, 50ms);
   ASSERT_TRUE(first);
   EXPECT_EQ(first->raw, 300);
 }
@@ -145,37 +147,34 @@ TEST_F(HidRecording, UnnumberedReportsStartWithData) {
   auto device = make_hid_device(settings);
   EXPECT_EQ(device->quantity(), Quantity::flow);
   device->open();
-  EXPECT_EQ(device->read(50ms)->raw, 512.25);
-  EXPECT_EQ(device->read(50ms)->raw, -512.25);
-  EXPECT_EQ(device->read(10ms), std::nullopt);
+  EXPECT_EQ(read_ok(*device, 50ms)->raw, 512.25);
+  EXPECT_EQ(read_ok(*device, 50ms)->raw, -512.25);
+  EXPECT_EQ(read_ok(*device, 10ms), std::nullopt);
 }
 
 TEST_F(HidRecording, ReportsComeAtTheirRecordedTimeNotEarlier) {
   auto device = make_hid_device(numbered(write("slow.hex", "0 01 01 00\n600000 01 02 00\n")));
   device->open();
-  EXPECT_EQ(device->read(50ms)->raw, 1);
-  EXPECT_EQ(device->read(10ms), std::nullopt);  // the next one is ten minutes away
+  EXPECT_EQ(read_ok(*device, 50ms)->raw, 1);
+  EXPECT_EQ(read_ok(*device, 10ms), std::nullopt);  // the next one is ten minutes away
 }
 
 TEST_F(HidRecording, OnlyOtherReportIdsWithinTheTimeoutIsNothing) {
   auto device = make_hid_device(numbered(write("battery.hex", "0 02 63 00\n0 03 00 00\n")));
   device->open();
-  EXPECT_EQ(device->read(20ms), std::nullopt);
+  EXPECT_EQ(read_ok(*device, 20ms), std::nullopt);
 }
 
-TEST_F(HidRecording, ShortReportIsADeviceErrorGivingBothLengths) {
+TEST_F(HidRecording, ShortReportIsAFailedReadGivingBothLengths) {
   auto device = make_hid_device(numbered(write("short.hex", "0 01 2c\n")));
   device->open();
-  try {
-    device->read(50ms);
-    FAIL() << "a short report was decoded";
-  } catch (const DeviceError& error) {
-    const std::string what = error.what();
-    EXPECT_NE(what.find("hid 16c0:0486 report 1"), std::string::npos) << what;
-    EXPECT_NE(what.find("2 bytes"), std::string::npos) << what;
-    EXPECT_NE(what.find("bytes 1..2"), std::string::npos) << what;
-    EXPECT_NE(what.find("byte_offset"), std::string::npos) << what;
-  }
+  const auto read = device->read(50ms);  // a failure, not an exception
+  ASSERT_FALSE(read) << "a short report was decoded";
+  const std::string& what = read.error();
+  EXPECT_NE(what.find("hid 16c0:0486 report 1"), std::string::npos) << what;
+  EXPECT_NE(what.find("2 bytes"), std::string::npos) << what;
+  EXPECT_NE(what.find("bytes 1..2"), std::string::npos) << what;
+  EXPECT_NE(what.find("byte_offset"), std::string::npos) << what;
 }
 
 TEST_F(HidRecording, NonFiniteFloatIsFlaggedWithTheLastGoodValue) {
@@ -187,15 +186,15 @@ TEST_F(HidRecording, NonFiniteFloatIsFlaggedWithTheLastGoodValue) {
   settings.type = HidValueType::float32;
   auto device = make_hid_device(settings);
   device->open();
-  auto reading = device->read(50ms);
+  auto reading = read_ok(*device, 50ms);
   EXPECT_EQ(reading->raw, 512.25);
   EXPECT_EQ(reading->quality, 0u);
   for (int i = 0; i < 2; ++i) {
-    reading = device->read(50ms);
+    reading = read_ok(*device, 50ms);
     EXPECT_EQ(reading->raw, 512.25);
     EXPECT_EQ(reading->quality, msg::SurrogateSample::QUALITY_OUT_OF_RANGE);
   }
-  reading = device->read(50ms);
+  reading = read_ok(*device, 50ms);
   EXPECT_EQ(reading->raw, 1.0);
   EXPECT_EQ(reading->quality, 0u);
 }
@@ -205,7 +204,7 @@ TEST_F(HidRecording, NonFiniteBeforeAnyGoodValueIsFlaggedZero) {
   settings.type = HidValueType::float32;
   auto device = make_hid_device(settings);
   device->open();
-  auto reading = device->read(50ms);
+  auto reading = read_ok(*device, 50ms);
   EXPECT_EQ(reading->raw, 0);
   EXPECT_EQ(reading->quality, msg::SurrogateSample::QUALITY_OUT_OF_RANGE);
 }
@@ -215,7 +214,7 @@ TEST_F(HidRecording, ReportLongerThanReportSizeIsCutLikeHidapi) {
   settings.report_size_bytes = 3;
   auto device = make_hid_device(settings);
   device->open();
-  EXPECT_EQ(device->read(50ms)->raw, 300);
+  EXPECT_EQ(read_ok(*device, 50ms)->raw, 300);
 }
 
 TEST_F(HidRecording, BadFilesNameFileAndLine) {
@@ -287,8 +286,8 @@ offset = -100
   EXPECT_EQ(device->describe(),
             "hid 16c0:0486 report 1 (recording " + (folder_ / "captured.hex").string() + ")");
   device->open();
-  EXPECT_EQ(config.calibration.apply(device->read(50ms)->raw), 500);
-  EXPECT_EQ(config.calibration.apply(device->read(50ms)->raw), 900);
+  EXPECT_EQ(config.calibration.apply(read_ok(*device, 50ms)->raw), 500);
+  EXPECT_EQ(config.calibration.apply(read_ok(*device, 50ms)->raw), 900);
 }
 
 TEST(HidDevice, DescribesItselfForMessages) {

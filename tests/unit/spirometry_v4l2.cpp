@@ -13,12 +13,14 @@
 
 #include "msg/surrogate_sample.hpp"
 #include "services/spirometry/config.hpp"
+#include "support/readings.hpp"
 #include "support/scratch_folder.hpp"
 
 namespace tidal::services::spirometry {
 namespace {
 
 using namespace std::chrono_literals;
+using testing::read_ok;
 
 // A marker standing still at (x, y): amplitude 0.
 SyntheticMarker still_marker(double x, double y, FrameFormat format = FrameFormat::grey) {
@@ -214,7 +216,7 @@ TEST(V4l2Device, MarkerThatLeavesTheImageIsFlaggedThenRecovers) {
   int good = 0, flagged = 0, good_after_flagged = 0;
   double last_good_raw = 0, worst_px = 0;
   for (int index = 0; index < 200; ++index) {
-    const auto reading = device.read(1s);
+    const auto reading = read_ok(device, 1s);
     ASSERT_TRUE(reading) << index;
     const double true_y = synthetic_marker_centre(marker, index / kFps).y;
     if (reading->quality == 0) {
@@ -254,7 +256,7 @@ TEST(V4l2Device, SyntheticSettingBreathesInTheRegion) {
   device->open();
   double low = 1e9, high = -1e9;
   for (int i = 0; i < 250; ++i) {  // the first half second of a 4 s breath
-    const auto reading = device->read(1s);
+    const auto reading = read_ok(*device, 1s);
     ASSERT_TRUE(reading);
     ASSERT_EQ(reading->quality, 0u) << i;
     EXPECT_GT(reading->stamp_ns, 0u);
@@ -284,7 +286,7 @@ offset = 1200
   auto device = make_device(config);
   EXPECT_EQ(device->describe(), "v4l2 synthetic marker 640x480 grey");
   device->open();
-  const auto reading = device->read(1s);
+  const auto reading = read_ok(*device, 1s);
   ASSERT_TRUE(reading);
   EXPECT_EQ(reading->quality, 0u);
   // At rest (frame 0) the disc sits half its amplitude (a quarter of the region's height)
@@ -296,8 +298,8 @@ offset = 1200
 TEST(V4l2Device, NoFrameWithinTheTimeoutIsNothing) {
   V4l2Device device(CameraSettings{}, make_synthetic_frame_source(still_marker(320, 240), 1));
   device.open();
-  EXPECT_TRUE(device.read(1s));                // frame 0 is due at once
-  EXPECT_EQ(device.read(10ms), std::nullopt);  // frame 1 a second later
+  EXPECT_TRUE(read_ok(device, 1s));                // frame 0 is due at once
+  EXPECT_EQ(read_ok(device, 10ms), std::nullopt);  // frame 1 a second later
 }
 
 TEST(V4l2Device, OpenChecksSettingsFirst) {

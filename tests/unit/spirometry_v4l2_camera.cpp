@@ -8,11 +8,13 @@
 #include <string>
 
 #include "services/spirometry/devices/v4l2.hpp"
+#include "support/readings.hpp"
 
 namespace tidal::services::spirometry {
 namespace {
 
 using namespace std::chrono_literals;
+using testing::read_ok;
 
 TEST(V4l2Device, WithoutTheCameraOpenSaysWhatToCheck) {
   CameraSettings settings;
@@ -60,7 +62,7 @@ TEST(V4l2Device, RealCameraStreams) {
   auto device = make_v4l2_device(CameraSettings{});
   device->open();
   int frames = 0;
-  for (int i = 0; i < 10; ++i) frames += device->read(1s).has_value();
+  for (int i = 0; i < 10; ++i) frames += read_ok(*device, 1s).has_value();
   device->close();
   EXPECT_GT(frames, 0);
 }

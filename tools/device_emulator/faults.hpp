@@ -5,15 +5,16 @@
 
 #include <chrono>
 #include <optional>
-#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include "base/error.hpp"
+
 namespace tidal::tools::device_emulator {
 
-struct FaultSpecError : std::invalid_argument {
-  using std::invalid_argument::invalid_argument;
+struct FaultSpecError : Error {
+  using Error::Error;
 };
 
 enum class FaultKind {

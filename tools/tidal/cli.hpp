@@ -3,18 +3,19 @@
 
 #include <CLI/CLI.hpp>
 #include <atomic>
-#include <stdexcept>
 #include <string>
+
+#include "base/error.hpp"
 
 namespace tidal::cli {
 
 // The command could not do its work: printed as "tidal: <what>", exit code 1.
-struct Failure : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct Failure : Error {
+  using Error::Error;
 };
 // The command was called wrongly (a value that cannot be right): exit code 2.
-struct BadUsage : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct BadUsage : Error {
+  using Error::Error;
 };
 
 // Set by SIGINT / SIGTERM: long-running verbs stop cleanly (topics removed, files closed).

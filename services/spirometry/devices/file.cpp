@@ -16,7 +16,7 @@ void FileDevice::open() {
                std::chrono::duration<double>(trace_.time_s[row_] - trace_.time_s.front()));
 }
 
-std::optional<Reading> FileDevice::read(std::chrono::milliseconds timeout) {
+Result<std::optional<Reading>> FileDevice::read(std::chrono::milliseconds timeout) {
   if (row_ == trace_.time_s.size()) {
     if (!settings_.loop) {  // played to the end: nothing more comes (the service flags stale)
       std::this_thread::sleep_for(timeout);

@@ -19,7 +19,7 @@ class FileDevice : public Device {
   // Reads the trace; throws TraceError.
   explicit FileDevice(const FileSettings& settings);
   void open() override;
-  std::optional<Reading> read(std::chrono::milliseconds timeout) override;
+  Result<std::optional<Reading>> read(std::chrono::milliseconds timeout) override;
   void close() noexcept override {}
   std::string describe() const override;
   std::string source() const override { return "file"; }

@@ -41,8 +41,8 @@ class RecordedTransport final : public HidTransport {
     opened_ = std::chrono::steady_clock::now();
   }
 
-  std::size_t read_report(std::span<std::uint8_t> report,
-                          std::chrono::milliseconds timeout) override {
+  Result<std::size_t> read_report(std::span<std::uint8_t> report,
+                                  std::chrono::milliseconds timeout) override {
     const auto deadline = std::chrono::steady_clock::now() + timeout;
     if (next_ >= reports_.size() || opened_ + reports_[next_].offset > deadline) {
       std::this_thread::sleep_until(deadline);
@@ -202,13 +202,15 @@ void HidDevice::open() {
   transport_->open();
 }
 
-std::optional<Reading> HidDevice::read(std::chrono::milliseconds timeout) {
+Result<std::optional<Reading>> HidDevice::read(std::chrono::milliseconds timeout) {
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   for (;;) {
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
         deadline - std::chrono::steady_clock::now());
-    const std::size_t count =
+    const Result<std::size_t> got =
         transport_->read_report(report_, std::max(left, std::chrono::milliseconds{0}));
+    if (!got) return Failed{got.error()};
+    const std::size_t count = *got;
     if (count == 0) return std::nullopt;
     // Other reports of the same device (buttons, battery) are not the value.
     if (settings_.report_id != 0 && report_[0] != settings_.report_id) {
@@ -217,10 +219,10 @@ std::optional<Reading> HidDevice::read(std::chrono::milliseconds timeout) {
     }
     const std::size_t value_end = settings_.byte_offset + hid_value_bytes(settings_.type);
     if (count < value_end)
-      throw DeviceError(fmt::format(
+      return Failed{fmt::format(
           "{}: a report of {} bytes cannot hold the value at bytes {}..{}; check byte_offset, "
           "type and report_id against the device's report descriptor",
-          describe(), count, settings_.byte_offset, value_end - 1));
+          describe(), count, settings_.byte_offset, value_end - 1)};
     Reading reading;
     reading.stamp_ns = realtime_ns();
     const double value = decode_hid_value(std::span(report_).subspan(settings_.byte_offset),

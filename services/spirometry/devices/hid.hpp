@@ -68,9 +68,10 @@ class HidTransport {
   // Throws DeviceError saying what to check.
   virtual void open() = 0;
   // Copies the next input report into `report` (laid out as hidapi returns it) and returns
-  // its length; 0 when none came within `timeout`. Throws DeviceError when the device failed.
-  virtual std::size_t read_report(std::span<std::uint8_t> report,
-                                  std::chrono::milliseconds timeout) = 0;
+  // its length; 0 when none came within `timeout`; a failure when the device failed. Never
+  // throws.
+  virtual Result<std::size_t> read_report(std::span<std::uint8_t> report,
+                                          std::chrono::milliseconds timeout) = 0;
   virtual void close() noexcept = 0;
 };
 
@@ -86,7 +87,7 @@ std::unique_ptr<HidTransport> make_hidapi_transport(const HidSettings& settings)
 std::unique_ptr<HidTransport> make_recorded_hid_transport(std::filesystem::path recording);
 
 // A Device over any HidTransport: reads reports, skips other report ids, decodes the value.
-// A report of the right id that is too short to hold the value throws DeviceError (the
+// A report of the right id that is too short to hold the value is a failed read (the
 // settings do not match the device; the message gives both lengths). A float32 that is NaN or
 // infinite gives a Reading with QUALITY_OUT_OF_RANGE and the last good raw value (0 before
 // the first), so no wrong number is ever marked good.
@@ -94,7 +95,7 @@ class HidDevice final : public Device {
  public:
   HidDevice(HidSettings settings, std::unique_ptr<HidTransport> transport);
   void open() override;
-  std::optional<Reading> read(std::chrono::milliseconds timeout) override;
+  Result<std::optional<Reading>> read(std::chrono::milliseconds timeout) override;
   void close() noexcept override;
   std::string describe() const override;  // "hid 16c0:0486 report 1", "hid /dev/hidraw3 ..."
   std::string source() const override { return "hid"; }

@@ -55,13 +55,13 @@ class HidapiTransport final : public HidTransport {
     }
   }
 
-  std::size_t read_report(std::span<std::uint8_t> report,
-                          std::chrono::milliseconds timeout) override {
+  Result<std::size_t> read_report(std::span<std::uint8_t> report,
+                                  std::chrono::milliseconds timeout) override {
     const int count =
         hid_read_timeout(device_, report.data(), report.size(), static_cast<int>(timeout.count()));
     if (count < 0)
-      throw DeviceError(fmt::format("hid {}: read failed ({}); reconnecting",
-                                    hid_device_name(settings_), hidapi_error(device_)));
+      return Failed{fmt::format("hid {}: read failed ({}); reconnecting",
+                                hid_device_name(settings_), hidapi_error(device_))};
     return static_cast<std::size_t>(count);
   }
 

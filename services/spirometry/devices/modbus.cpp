@@ -49,22 +49,23 @@ void ModbusDevice::close() noexcept {
   context_ = nullptr;
 }
 
-void ModbusDevice::read_words(const RegisterSpec& reg, std::uint16_t* words) {
+Status ModbusDevice::read_words(const RegisterSpec& reg, std::uint16_t* words) {
   const int count = reg.function == 3
                         ? modbus_read_registers(context_, reg.address, reg.words(), words)
                         : modbus_read_input_registers(context_, reg.address, reg.words(), words);
   if (count != reg.words())
-    throw DeviceError(fmt::format(
+    return Failed{fmt::format(
         "{}: reading {} (function {}, register {}) failed: {}: check {}, the {} id and the "
         "register map",
         describe(), reg.name, reg.function, reg.address,
         count < 0 ? modbus_strerror(errno) : "short answer",
         settings_.tcp ? "that the device is on the network" : "the wiring and the baud rate",
-        settings_.tcp ? "unit" : "slave"));
+        settings_.tcp ? "unit" : "slave")};
+  return {};
 }
 
-std::optional<Reading> ModbusDevice::read(std::chrono::milliseconds timeout) {
-  if (!context_) throw DeviceError(describe() + ": read before open");
+Result<std::optional<Reading>> ModbusDevice::read(std::chrono::milliseconds timeout) {
+  if (!context_) return Failed{describe() + ": read before open"};
   if (!wait_until_due(next_poll_, timeout)) return std::nullopt;
   // A fixed grid of polls; after a slow transaction the next poll is due at once, not in a burst.
   const auto now = std::chrono::steady_clock::now();
@@ -76,10 +77,11 @@ std::optional<Reading> ModbusDevice::read(std::chrono::milliseconds timeout) {
   Reading reading;
   reading.stamp_ns = realtime_ns();
   std::uint16_t words[2] = {};
-  read_words(settings_.value, words);
+  if (const Status read = read_words(settings_.value, words); !read) return Failed{read.error()};
   reading.raw = decode_register(settings_.value, words);
   if (settings_.status) {
-    read_words(*settings_.status, words);
+    if (const Status read = read_words(*settings_.status, words); !read)
+      return Failed{read.error()};
     if (decode_register(*settings_.status, words) != 0)
       reading.quality |= msg::SurrogateSample::QUALITY_DEVICE_ERROR;  // the device says so
   }

@@ -19,7 +19,7 @@ class ModbusDevice : public Device {
   ~ModbusDevice() override;
   void open() override;
   // Polls at poll_hz: waits for the next poll, then one transaction per register.
-  std::optional<Reading> read(std::chrono::milliseconds timeout) override;
+  Result<std::optional<Reading>> read(std::chrono::milliseconds timeout) override;
   void close() noexcept override;
   std::string describe() const override;
   std::string source() const override { return settings_.tcp ? "modbus-tcp" : "modbus-rtu"; }
@@ -27,7 +27,7 @@ class ModbusDevice : public Device {
   double rate_hz() const override { return settings_.poll_hz; }
 
  private:
-  void read_words(const RegisterSpec& reg, std::uint16_t* words);
+  Status read_words(const RegisterSpec& reg, std::uint16_t* words);
 
   ModbusSettings settings_;
   _modbus* context_ = nullptr;

@@ -41,7 +41,7 @@ void SimDevice::open() {
   next_due_ = std::chrono::steady_clock::now();
 }
 
-std::optional<Reading> SimDevice::read(std::chrono::milliseconds timeout) {
+Result<std::optional<Reading>> SimDevice::read(std::chrono::milliseconds timeout) {
   if (!wait_until_due(next_due_, timeout)) return std::nullopt;
   next_due_ += period_of(settings_.rate_hz);
   return Reading{generator_.next(), realtime_ns(), 0};

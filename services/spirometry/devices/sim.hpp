@@ -38,7 +38,7 @@ class SimDevice : public Device {
  public:
   explicit SimDevice(const SimSettings& settings);
   void open() override;
-  std::optional<Reading> read(std::chrono::milliseconds timeout) override;
+  Result<std::optional<Reading>> read(std::chrono::milliseconds timeout) override;
   void close() noexcept override {}
   std::string describe() const override;
   std::string source() const override { return "sim"; }

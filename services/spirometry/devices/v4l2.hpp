@@ -83,9 +83,9 @@ class FrameSource {
  public:
   virtual ~FrameSource() = default;
   virtual void open() = 0;  // Throws DeviceError saying what to check.
-  // The next frame, waiting at most `timeout`; nullopt when none came in time. Throws
-  // DeviceError when the camera failed.
-  virtual std::optional<Frame> next(std::chrono::milliseconds timeout) = 0;
+  // The next frame, waiting at most `timeout`; nullopt when none came in time; a failure when
+  // the camera failed. Never throws.
+  virtual Result<std::optional<Frame>> next(std::chrono::milliseconds timeout) = 0;
   virtual void close() noexcept = 0;
 };
 
@@ -159,7 +159,7 @@ class V4l2Device final : public Device {
  public:
   V4l2Device(CameraSettings settings, std::unique_ptr<FrameSource> frames);
   void open() override;
-  std::optional<Reading> read(std::chrono::milliseconds timeout) override;
+  Result<std::optional<Reading>> read(std::chrono::milliseconds timeout) override;
   void close() noexcept override;
   std::string describe() const override;  // "v4l2 /dev/video0 640x480 yuyv"
   std::string source() const override { return "v4l2"; }

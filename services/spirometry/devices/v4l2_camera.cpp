@@ -62,45 +62,27 @@ class V4l2FrameSource final : public FrameSource {
     }
   }
 
-  std::optional<Frame> next(std::chrono::milliseconds timeout) override {
-    if (dequeued_ >= 0) {
+  Result<std::optional<Frame>> next(std::chrono::milliseconds timeout) override {
+    if (dequeued_ >= 0) {  // the frame handed out last time goes back to the driver
       v4l2_buffer buffer = make_buffer(static_cast<std::uint32_t>(dequeued_));
       dequeued_ = -1;
-      control(VIDIOC_QBUF, &buffer, "VIDIOC_QBUF");
+      if (ioctl_retrying(VIDIOC_QBUF, &buffer) < 0) return Failed{failure("VIDIOC_QBUF")};
     }
     pollfd ready{fd_, POLLIN, 0};
     const int polled = ::poll(&ready, 1, static_cast<int>(timeout.count()));
-    if (polled < 0 && errno != EINTR) fail("poll");
+    if (polled < 0 && errno != EINTR) return Failed{failure("poll")};
     if (polled <= 0) return std::nullopt;
     v4l2_buffer buffer = make_buffer(0);
     if (v4l2_ioctl(fd_, VIDIOC_DQBUF, &buffer) < 0) {
       if (errno == EAGAIN || errno == EINTR) return std::nullopt;
-      fail("VIDIOC_DQBUF");
+      return Failed{failure("VIDIOC_DQBUF")};
     }
     dequeued_ = static_cast<int>(buffer.index);
     // A frame the driver marks broken, or one too short to hold the luma, is dropped: the
     // service sees one stale period, never a half frame.
     if ((buffer.flags & V4L2_BUF_FLAG_ERROR) != 0 || buffer.bytesused < stride_bytes_ * height_)
       return std::nullopt;
-    const std::uint64_t captured_ns =
-        static_cast<std::uint64_t>(buffer.timestamp.tv_sec) * 1'000'000'000u +
-        static_cast<std::uint64_t>(buffer.timestamp.tv_usec) * 1000u;
-    Frame frame;
-    frame.width = static_cast<int>(width_);
-    frame.height = static_cast<int>(height_);
-    frame.format = frame_format_of(settings_.pixel_format);
-    frame.stride_bytes = stride_bytes_;
-    frame.bytes = {static_cast<const std::uint8_t*>(buffers_[buffer.index].start),
-                   buffer.bytesused};
-    // The topic carries CLOCK_REALTIME; drivers stamp with CLOCK_MONOTONIC, or with nothing
-    // we can use (then the time of dequeueing is the best we know).
-    const std::uint64_t now_ns = monotonic_ns();
-    const bool monotonic =
-        (buffer.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) == V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC;
-    const std::uint64_t age_ns =
-        monotonic && captured_ns != 0 && captured_ns <= now_ns ? now_ns - captured_ns : 0;
-    frame.stamp_ns = realtime_ns() - age_ns;
-    return frame;
+    return frame_of(buffer);
   }
 
   void close() noexcept override {
@@ -123,17 +105,45 @@ class V4l2FrameSource final : public FrameSource {
     std::size_t length;
   };
 
-  [[noreturn]] void fail(std::string_view call) const {
-    throw DeviceError(
-        fmt::format("v4l2 {}: {} failed: {}", settings_.device, call, std::strerror(errno)));
+  // A dequeued buffer as a Frame, stamped in CLOCK_REALTIME.
+  Frame frame_of(const v4l2_buffer& buffer) const {
+    Frame frame;
+    frame.width = static_cast<int>(width_);
+    frame.height = static_cast<int>(height_);
+    frame.format = frame_format_of(settings_.pixel_format);
+    frame.stride_bytes = stride_bytes_;
+    frame.bytes = {static_cast<const std::uint8_t*>(buffers_[buffer.index].start),
+                   buffer.bytesused};
+    // The topic carries CLOCK_REALTIME; drivers stamp with CLOCK_MONOTONIC, or with nothing
+    // we can use (then the time of dequeueing is the best we know).
+    const std::uint64_t captured_ns =
+        static_cast<std::uint64_t>(buffer.timestamp.tv_sec) * 1'000'000'000u +
+        static_cast<std::uint64_t>(buffer.timestamp.tv_usec) * 1000u;
+    const std::uint64_t now_ns = monotonic_ns();
+    const bool monotonic =
+        (buffer.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) == V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC;
+    const std::uint64_t age_ns =
+        monotonic && captured_ns != 0 && captured_ns <= now_ns ? now_ns - captured_ns : 0;
+    frame.stamp_ns = realtime_ns() - age_ns;
+    return frame;
   }
 
-  void control(unsigned long request, void* argument, std::string_view name) const {
+  // "v4l2 DEVICE: CALL failed: errno's text", while errno is the call's.
+  std::string failure(std::string_view call) const {
+    return fmt::format("v4l2 {}: {} failed: {}", settings_.device, call, std::strerror(errno));
+  }
+  [[noreturn]] void fail(std::string_view call) const { throw DeviceError(failure(call)); }
+
+  int ioctl_retrying(unsigned long request, void* argument) const {
     int result = 0;
     do {
       result = v4l2_ioctl(fd_, request, argument);
     } while (result < 0 && errno == EINTR);
-    if (result < 0) fail(name);
+    return result;
+  }
+  // For setting up: throws DeviceError.
+  void control(unsigned long request, void* argument, std::string_view name) const {
+    if (ioctl_retrying(request, argument) < 0) fail(name);
   }
 
   static v4l2_buffer make_buffer(std::uint32_t index) {

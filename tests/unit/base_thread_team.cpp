@@ -7,9 +7,9 @@
 #include <atomic>
 #include <vector>
 
-#include "motion/thread_team.hpp"
+#include "base/thread_team.hpp"
 
-namespace tidal::motion {
+namespace tidal {
 namespace {
 
 using Ranges = std::vector<std::pair<std::size_t, std::size_t>>;
@@ -71,4 +71,4 @@ TEST(ThreadTeam, HelpersRunAtTheGrantedRealtimePriority) {
 }
 
 }  // namespace
-}  // namespace tidal::motion
+}  // namespace tidal

@@ -15,9 +15,9 @@
 #include <thread>
 #include <vector>
 
-#include "motion/parallel.hpp"
+#include "base/parallel.hpp"
 
-namespace tidal::motion {
+namespace tidal {
 
 struct ThreadTeamOptions {
   unsigned threads = 0;       // in all, the calling thread included (0: one per core)
@@ -72,4 +72,4 @@ class ThreadTeam {
 // Gives the calling thread SCHED_FIFO at `priority` (1..99). Empty on success, else why not.
 std::string set_realtime_priority(int priority);
 
-}  // namespace tidal::motion
+}  // namespace tidal

@@ -4,9 +4,9 @@
 #include <atomic>
 #include <vector>
 
-#include "motion/parallel.hpp"
+#include "base/parallel.hpp"
 
-namespace tidal::motion {
+namespace tidal {
 namespace {
 
 TEST(ParallelFor, CoversEveryItemOnceInOrderedChunks) {
@@ -30,4 +30,4 @@ TEST(ParallelFor, CoversEveryItemOnceInOrderedChunks) {
 }
 
 }  // namespace
-}  // namespace tidal::motion
+}  // namespace tidal

@@ -7,7 +7,7 @@
 #include <cstddef>
 #include <thread>
 
-namespace tidal::motion {
+namespace tidal {
 
 // More threads than this are never started (no machine Tidal runs on has more cores to give).
 inline constexpr unsigned kMaxThreads = 64;
@@ -58,4 +58,4 @@ void parallel_for(std::size_t count, unsigned threads, Body&& body) {
   });
 }
 
-}  // namespace tidal::motion
+}  // namespace tidal

@@ -1,4 +1,4 @@
-#include "motion/thread_team.hpp"
+#include "base/thread_team.hpp"
 
 #include <fmt/format.h>
 #include <pthread.h>
@@ -9,7 +9,7 @@
 #include <cstring>
 #include <string>
 
-namespace tidal::motion {
+namespace tidal {
 namespace {
 
 // Before sleeping, a thread polls this many times: a field every 20 ms leaves the team asleep
@@ -111,4 +111,4 @@ void ThreadTeam::helper_loop(std::size_t chunk) {
   }
 }
 
-}  // namespace tidal::motion
+}  // namespace tidal
