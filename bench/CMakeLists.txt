@@ -36,15 +36,14 @@ add_executable(bus_latency
   bus_latency/uds_transport.cpp)
 target_link_libraries(bus_latency PRIVATE tidal_bus tidal_msg tidal_bench_common fmt::fmt)
 
-find_package(iceoryx_posh CONFIG QUIET)
-if(iceoryx_posh_FOUND)
+if(TIDAL_HAVE_ICEORYX)  # TIDAL_PEERS
   message(STATUS "bus_latency: with iceoryx ${iceoryx_posh_VERSION}")
   target_sources(bus_latency PRIVATE bus_latency/iceoryx_transport.cpp)
   target_link_libraries(bus_latency PRIVATE iceoryx_posh::iceoryx_posh)
   target_compile_definitions(bus_latency PRIVATE TIDAL_BENCH_ICEORYX=1)
   set(bus_latency_iceoryx ON)
 else()
-  message(STATUS "bus_latency: iceoryx_posh not found; it will have no iceoryx rows")
+  message(STATUS "bus_latency: without iceoryx (TIDAL_PEERS); it will have no iceoryx rows")
   set(bus_latency_iceoryx OFF)
 endif()
 
@@ -112,17 +111,14 @@ add_dependencies(registration_bench tidal)  # Tidal's rows run build/bin/tidal r
 # The peers' parameter files are read from the source tree, where a lab edits them.
 target_compile_definitions(registration_bench PRIVATE
   TIDAL_BENCH_REGISTRATION_DIR="${CMAKE_CURRENT_SOURCE_DIR}/registration")
-find_program(registration_bench_elastix elastix)
-find_program(registration_bench_transformix transformix)
-find_program(registration_bench_plastimatch plastimatch)
 # Smoke test: `--quick --json` (a 32³ pair, peers at few iterations) exits 0 with every row
 # of the tools installed here, each tool's field closer to the truth than no motion at all and
 # lowering the SSD; accuracy beyond that and timings are not checked.
 set(registration_bench_tools tidal-diffusive)
-if(registration_bench_elastix AND registration_bench_transformix)
+if(TIDAL_HAVE_ELASTIX)  # TIDAL_PEERS
   list(APPEND registration_bench_tools elastix)
 endif()
-if(registration_bench_plastimatch)
+if(TIDAL_HAVE_PLASTIMATCH)
   list(APPEND registration_bench_tools plastimatch)
 endif()
 set(registration_bench_rows tidal-sliding/body+cavity/32)

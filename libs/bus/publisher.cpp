@@ -4,6 +4,7 @@
 #include <cstring>
 #include <thread>
 
+#include "base/clock.hpp"
 #include "bus/error.hpp"
 #include "bus/futex.hpp"
 #include "bus/names.hpp"

@@ -9,8 +9,8 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
-#include <ctime>
 
+#include "base/clock.hpp"
 #include "bus/error.hpp"
 #include "bus/futex.hpp"
 #include "bus/names.hpp"
@@ -78,13 +78,6 @@ void apply_permissions(int fd, const std::string& path) {
 }
 
 }  // namespace
-
-std::uint64_t realtime_ns() {
-  timespec now{};
-  ::clock_gettime(CLOCK_REALTIME, &now);
-  return static_cast<std::uint64_t>(now.tv_sec) * 1'000'000'000u +
-         static_cast<std::uint64_t>(now.tv_nsec);
-}
 
 void ProcessRecord::store(const ProcessId& id) {
   pid.store(id.pid, std::memory_order_relaxed);

@@ -189,6 +189,4 @@ class Segment {
 // layout version) and whose publisher lock nobody holds: safe for `tidal doctor` to remove.
 bool is_damaged_segment_file(const std::string& path);
 
-std::uint64_t realtime_ns();
-
 }  // namespace tidal::bus

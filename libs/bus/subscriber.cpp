@@ -12,6 +12,7 @@
 #include <thread>
 #include <utility>
 
+#include "base/clock.hpp"
 #include "bus/error.hpp"
 #include "bus/futex.hpp"
 #include "bus/names.hpp"

@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <new>
-#include <stdexcept>
+#include <string>
+
+#include "base/error.hpp"
 
 namespace tidal::log {
 
@@ -47,14 +49,14 @@ std::span<const std::byte> Compressor::compress(std::span<const std::byte> input
     size = ZSTD_compressCCtx(static_cast<ZSTD_CCtx*>(context_), output_.data(), output_.size(),
                              input.data(), input.size(), zstd_level_);
     // Fails only on a bound the library computed itself, or on memory.
-    if (ZSTD_isError(size)) throw std::runtime_error(ZSTD_getErrorName(size));
+    if (ZSTD_isError(size)) throw tidal::Error(std::string("zstd: ") + ZSTD_getErrorName(size));
   } else if (compression_ == Compression::Lz4) {
     LZ4F_preferences_t preferences{};
     preferences.frameInfo.contentSize = input.size();  // readers may size their buffer by it
     output_.resize(LZ4F_compressFrameBound(input.size(), &preferences));
     size = LZ4F_compressFrame(output_.data(), output_.size(), input.data(), input.size(),
                               &preferences);
-    if (LZ4F_isError(size)) throw std::runtime_error(LZ4F_getErrorName(size));
+    if (LZ4F_isError(size)) throw tidal::Error(std::string("lz4: ") + LZ4F_getErrorName(size));
   } else {
     return input;
   }

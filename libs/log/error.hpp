@@ -2,16 +2,17 @@
 #pragma once
 
 #include <filesystem>
-#include <stdexcept>
 #include <string>
+
+#include "base/error.hpp"
 
 namespace tidal::log {
 
 // Message: "<file>: <fault>" (the fault names the byte offset where it has one), so the CLI
 // can print it as it is.
-struct Error : std::runtime_error {
+struct Error : tidal::Error {
   Error(const std::filesystem::path& file, const std::string& fault)
-      : std::runtime_error(file.string() + ": " + fault), file(file) {}
+      : tidal::Error(file.string() + ": " + fault), file(file) {}
   std::filesystem::path file;
 };
 

@@ -8,9 +8,9 @@
 #include <cstdio>
 #include <cstring>
 #include <memory>
-#include <stdexcept>
 
 #include "volume/atomic_file.hpp"
+#include "volume/io_error.hpp"
 
 namespace tidal::volume {
 namespace {
@@ -112,7 +112,7 @@ void write_png(const std::filesystem::path& path, const Picture& picture) {
   png_infop info = png ? png_create_info_struct(png) : nullptr;
   if (png == nullptr || info == nullptr || setjmp(png_jmpbuf(png))) {
     png_destroy_write_struct(&png, &info);
-    throw std::runtime_error(fmt::format("cannot encode the PNG {}", path.string()));
+    throw IoError(path, "cannot encode the PNG", "check the free memory and write it again");
   }
   png_set_write_fn(
       png, &encoded,
@@ -135,13 +135,11 @@ Picture read_png(const std::filesystem::path& path) {
   png_image image{};
   image.version = PNG_IMAGE_VERSION;
   if (!png_image_begin_read_from_file(&image, path.c_str()))
-    throw std::runtime_error(
-        fmt::format("cannot read the PNG {}: {}", path.string(), image.message));
+    throw IoError(path, fmt::format("cannot read the PNG ({})", image.message), "give a PNG file");
   image.format = PNG_FORMAT_RGB;
   Picture picture(static_cast<int>(image.width), static_cast<int>(image.height));
   if (!png_image_finish_read(&image, nullptr, picture.pixels.data(), 0, nullptr))
-    throw std::runtime_error(
-        fmt::format("cannot read the PNG {}: {}", path.string(), image.message));
+    throw IoError(path, fmt::format("cannot read the PNG ({})", image.message), "give a PNG file");
   return picture;
 }
 

@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <exception>
 
-#include "motion/parallel.hpp"
+#include "base/parallel.hpp"
 #include "program/flags.hpp"
 #include "program/output.hpp"
 #include "services/model/model_service.hpp"
@@ -41,7 +41,7 @@ int main(int argc, char** argv) {
       ->check(program::topic_name())
       ->capture_default_str();
   app.add_option("--threads", options.threads, "evaluation threads (0: one per core)")
-      ->check(program::integer_in(0, tidal::motion::kMaxThreads))
+      ->check(program::integer_in(0, tidal::kMaxThreads))
       ->capture_default_str();
   app.add_option("--realtime-priority", options.realtime_priority,
                  "SCHED_FIFO priority 1..99 for the service and its evaluation threads, so that "
@@ -59,8 +59,7 @@ int main(int argc, char** argv) {
   std::signal(SIGTERM, [](int) { stop_requested = true; });
   try {
     if (options.realtime_priority > 0)
-      if (const std::string problem =
-              tidal::motion::set_realtime_priority(options.realtime_priority);
+      if (const std::string problem = tidal::set_realtime_priority(options.realtime_priority);
           !problem.empty())
         fmt::print(stderr, "tidal-model: warning: {}; running at normal priority\n", problem);
     ModelService service(options);

@@ -52,7 +52,8 @@ class SpirometryService {
 
  private:
   enum class State { starting, good, stale, out_of_range, failed };
-  void step();
+  Status step();         // one read, published; a failed read is the Status
+  Status open_device();  // a DeviceError from open() as the Status
   void reconnect_wait(const std::atomic<bool>& stop);
   void publish(double volume_ml, double flow_ml_s, double raw, std::uint32_t quality,
                std::uint64_t stamp_ns);

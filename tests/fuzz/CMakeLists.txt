@@ -11,7 +11,9 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   add_executable(volume_files_fuzz volume_files_fuzz.cpp ${volume}/nifti.cpp
                                    ${volume}/metaimage.cpp ${volume}/geometry.cpp
                                    ${volume}/reading.cpp ${volume}/atomic_file.cpp)
-  target_include_directories(volume_files_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/libs
+  tidal_include_root_of(volume volume_root)
+  tidal_include_root_of(base base_root)
+  target_include_directories(volume_files_fuzz PRIVATE ${volume_root} ${base_root}
                                                        ${NIFTI_INCLUDE_DIR})
   set(fuzz_flags -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all)
   target_compile_options(volume_files_fuzz PRIVATE ${fuzz_flags})
@@ -22,7 +24,8 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   set(log ${PROJECT_SOURCE_DIR}/libs/log)
   add_executable(mcap_reader_fuzz mcap_reader_fuzz.cpp ${log}/records.cpp ${log}/compression.cpp
                                   ${log}/file.cpp ${log}/stream.cpp ${log}/reader.cpp)
-  target_include_directories(mcap_reader_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/libs)
+  tidal_include_root_of(log log_root)
+  target_include_directories(mcap_reader_fuzz PRIVATE ${log_root})
   target_compile_options(mcap_reader_fuzz PRIVATE ${fuzz_flags})
   target_link_options(mcap_reader_fuzz PRIVATE ${fuzz_flags})
   target_link_libraries(mcap_reader_fuzz PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)

@@ -120,7 +120,7 @@ bus::Sample<msg::MotionField> next_field(bus::Subscriber<msg::MotionField>& fiel
 // The field the service must publish for (v, v'), by the same code path: equal bit for bit.
 std::vector<float> expected_field(const motion::RegressionModel& model, double v, double dv) {
   std::vector<float> out(3 * model.voxel_count());
-  motion::ThreadTeam one(1);
+  tidal::ThreadTeam one(1);
   EXPECT_EQ(model.evaluate_into({v, dv}, out, one), motion::EvaluateStatus::ok);
   return out;
 }
@@ -302,7 +302,7 @@ TEST(CoefficientBounds, AreTheLargestComponentsAndBoundEveryField) {
   EXPECT_FALSE(coefficient_bounds(steep).finite_field({1e37, 0}));
   EXPECT_TRUE(coefficient_bounds(steep).finite_field({1e35, 0}));
   std::vector<float> out(3 * steep.voxel_count());
-  motion::ThreadTeam one(1);
+  ThreadTeam one(1);
   ASSERT_EQ(steep.evaluate_into({1e37, 0}, out, one), motion::EvaluateStatus::ok);
   EXPECT_TRUE(std::isinf(out[0])) << "the bound refuses a field that would be finite";
   ASSERT_EQ(steep.evaluate_into({1e35, 0}, out, one), motion::EvaluateStatus::ok);

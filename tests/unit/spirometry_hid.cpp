@@ -1,6 +1,5 @@
 // The hid backend: decoding of every value type in both byte orders, report ids, short and
-// non-finite reports, recorded files and their errors, and hidapi without a device (this
-// machine has no /dev/hidraw*: the real path is exercised up to its failing open).
+// non-finite reports, recorded files and their errors (hidapi itself: spirometry_hidapi.cpp).
 #include "services/spirometry/devices/hid.hpp"
 
 #include <gtest/gtest.h>
@@ -18,12 +17,14 @@
 
 #include "msg/surrogate_sample.hpp"
 #include "services/spirometry/config.hpp"
+#include "support/readings.hpp"
 #include "support/scratch_folder.hpp"
 
 namespace tidal::services::spirometry {
 namespace {
 
 using namespace std::chrono_literals;
+using testing::read_ok;
 
 double decode(std::vector<std::uint8_t> bytes, HidValueType type, ByteOrder order) {
   return decode_hid_value(bytes, type, order);
@@ -124,7 +125,7 @@ TEST_F(HidRecording, ReplaysValuesAndSkipsOtherReportIds) {
                                                "1.0  01 18 fc 00\n")));
   device->open();
   std::vector<double> values;
-  while (auto reading = device->read(50ms)) {
+  while (auto reading = read_ok(*device, 50ms)) {
     EXPECT_EQ(reading->quality, 0u);
     EXPECT_GT(reading->stamp_ns, 0u);
     values.push_back(reading->raw);
@@ -134,7 +135,7 @@ TEST_F(HidRecording, ReplaysValuesAndSkipsOtherReportIds) {
 
   // Opening again starts the recording again.
   device->open();
-  auto first = device->read(50ms);
+  auto first = read_ok(*device, 50ms);
   ASSERT_TRUE(first);
   EXPECT_EQ(first->raw, 300);
 }
@@ -150,37 +151,34 @@ TEST_F(HidRecording, UnnumberedReportsStartWithData) {
   auto device = make_hid_device(settings);
   EXPECT_EQ(device->quantity(), Quantity::flow);
   device->open();
-  EXPECT_EQ(device->read(50ms)->raw, 512.25);
-  EXPECT_EQ(device->read(50ms)->raw, -512.25);
-  EXPECT_EQ(device->read(10ms), std::nullopt);
+  EXPECT_EQ(read_ok(*device, 50ms)->raw, 512.25);
+  EXPECT_EQ(read_ok(*device, 50ms)->raw, -512.25);
+  EXPECT_EQ(read_ok(*device, 10ms), std::nullopt);
 }
 
 TEST_F(HidRecording, ReportsComeAtTheirRecordedTimeNotEarlier) {
   auto device = make_hid_device(numbered(write("slow.hex", "0 01 01 00\n600000 01 02 00\n")));
   device->open();
-  EXPECT_EQ(device->read(50ms)->raw, 1);
-  EXPECT_EQ(device->read(10ms), std::nullopt);  // the next one is ten minutes away
+  EXPECT_EQ(read_ok(*device, 50ms)->raw, 1);
+  EXPECT_EQ(read_ok(*device, 10ms), std::nullopt);  // the next one is ten minutes away
 }
 
 TEST_F(HidRecording, OnlyOtherReportIdsWithinTheTimeoutIsNothing) {
   auto device = make_hid_device(numbered(write("battery.hex", "0 02 63 00\n0 03 00 00\n")));
   device->open();
-  EXPECT_EQ(device->read(20ms), std::nullopt);
+  EXPECT_EQ(read_ok(*device, 20ms), std::nullopt);
 }
 
-TEST_F(HidRecording, ShortReportIsADeviceErrorGivingBothLengths) {
+TEST_F(HidRecording, ShortReportIsAFailedReadGivingBothLengths) {
   auto device = make_hid_device(numbered(write("short.hex", "0 01 2c\n")));
   device->open();
-  try {
-    device->read(50ms);
-    FAIL() << "a short report was decoded";
-  } catch (const DeviceError& error) {
-    const std::string what = error.what();
-    EXPECT_NE(what.find("hid 16c0:0486 report 1"), std::string::npos) << what;
-    EXPECT_NE(what.find("2 bytes"), std::string::npos) << what;
-    EXPECT_NE(what.find("bytes 1..2"), std::string::npos) << what;
-    EXPECT_NE(what.find("byte_offset"), std::string::npos) << what;
-  }
+  const auto read = device->read(50ms);  // a failure, not an exception
+  ASSERT_FALSE(read) << "a short report was decoded";
+  const std::string& what = read.error();
+  EXPECT_NE(what.find("hid 16c0:0486 report 1"), std::string::npos) << what;
+  EXPECT_NE(what.find("2 bytes"), std::string::npos) << what;
+  EXPECT_NE(what.find("bytes 1..2"), std::string::npos) << what;
+  EXPECT_NE(what.find("byte_offset"), std::string::npos) << what;
 }
 
 TEST_F(HidRecording, NonFiniteFloatIsFlaggedWithTheLastGoodValue) {
@@ -192,15 +190,15 @@ TEST_F(HidRecording, NonFiniteFloatIsFlaggedWithTheLastGoodValue) {
   settings.type = HidValueType::float32;
   auto device = make_hid_device(settings);
   device->open();
-  auto reading = device->read(50ms);
+  auto reading = read_ok(*device, 50ms);
   EXPECT_EQ(reading->raw, 512.25);
   EXPECT_EQ(reading->quality, 0u);
   for (int i = 0; i < 2; ++i) {
-    reading = device->read(50ms);
+    reading = read_ok(*device, 50ms);
     EXPECT_EQ(reading->raw, 512.25);
     EXPECT_EQ(reading->quality, msg::SurrogateSample::QUALITY_OUT_OF_RANGE);
   }
-  reading = device->read(50ms);
+  reading = read_ok(*device, 50ms);
   EXPECT_EQ(reading->raw, 1.0);
   EXPECT_EQ(reading->quality, 0u);
 }
@@ -210,7 +208,7 @@ TEST_F(HidRecording, NonFiniteBeforeAnyGoodValueIsFlaggedZero) {
   settings.type = HidValueType::float32;
   auto device = make_hid_device(settings);
   device->open();
-  auto reading = device->read(50ms);
+  auto reading = read_ok(*device, 50ms);
   EXPECT_EQ(reading->raw, 0);
   EXPECT_EQ(reading->quality, msg::SurrogateSample::QUALITY_OUT_OF_RANGE);
 }
@@ -220,7 +218,7 @@ TEST_F(HidRecording, ReportLongerThanReportSizeIsCutLikeHidapi) {
   settings.report_size_bytes = 3;
   auto device = make_hid_device(settings);
   device->open();
-  EXPECT_EQ(device->read(50ms)->raw, 300);
+  EXPECT_EQ(read_ok(*device, 50ms)->raw, 300);
 }
 
 TEST_F(HidRecording, BadFilesNameFileAndLine) {
@@ -292,8 +290,8 @@ offset = -100
   EXPECT_EQ(device->describe(),
             "hid 16c0:0486 report 1 (recording " + (folder_ / "captured.hex").string() + ")");
   device->open();
-  EXPECT_EQ(config.calibration.apply(device->read(50ms)->raw), 500);
-  EXPECT_EQ(config.calibration.apply(device->read(50ms)->raw), 900);
+  EXPECT_EQ(config.calibration.apply(read_ok(*device, 50ms)->raw), 500);
+  EXPECT_EQ(config.calibration.apply(read_ok(*device, 50ms)->raw), 900);
 }
 
 TEST(HidDevice, DescribesItselfForMessages) {
@@ -315,51 +313,6 @@ TEST(HidDevice, DescribesItselfForMessages) {
   EXPECT_EQ(make_hid_device(settings)->describe(), "hid report 2 (recording lab.hex)");
 }
 
-// Needs: no HID device 16c0:0486 attached (true on the build machines: no /dev/hidraw*).
-TEST(HidDevice, WithoutTheDeviceOpenSaysWhatToCheck) {
-  HidSettings settings;
-  settings.vendor_id = 0x16c0;
-  settings.product_id = 0x0486;
-  settings.report_id = 1;
-  settings.byte_offset = 1;
-  auto device = make_hid_device(settings);
-  try {
-    device->open();
-    GTEST_SKIP() << "a 16c0:0486 HID device is attached here";
-  } catch (const DeviceError& error) {
-    const std::string what = error.what();
-    EXPECT_NE(what.find("hid 16c0:0486: cannot open"), std::string::npos) << what;
-    EXPECT_NE(what.find("--list-hid"), std::string::npos) << what;
-    EXPECT_NE(what.find("udev"), std::string::npos) << what;
-  }
-}
-
-TEST(HidDevice, WithoutThePathOpenNamesThePath) {
-  HidSettings settings;
-  settings.path = "/dev/hidraw-tidal-test-absent";
-  auto device = make_hid_device(settings);
-  try {
-    device->open();
-    FAIL() << "opened " << settings.path;
-  } catch (const DeviceError& error) {
-    EXPECT_NE(std::string(error.what()).find("hid /dev/hidraw-tidal-test-absent: cannot open"),
-              std::string::npos)
-        << error.what();
-  }
-}
-
-// hidapi's hidraw backend lists one entry per /dev/hidraw* node: the same nodes the kernel
-// shows (none on the build machines, where the listing must be empty, not made up).
-TEST(HidDevice, ListsTheHidrawNodesTheKernelShows) {
-  std::vector<std::string> nodes;
-  for (const auto& entry : std::filesystem::directory_iterator("/dev"))
-    if (entry.path().filename().string().starts_with("hidraw")) nodes.push_back(entry.path());
-  const std::vector<HidDeviceInfo> listed = list_hid_devices();
-  EXPECT_EQ(listed.size(), nodes.size());
-  for (const HidDeviceInfo& info : listed)
-    EXPECT_NE(std::find(nodes.begin(), nodes.end(), info.path), nodes.end()) << info.path;
-}
-
 // A transport that hands over recorded reports as hidapi would, and records how it is used.
 class RecordedReports final : public HidTransport {
  public:
@@ -373,7 +326,8 @@ class RecordedReports final : public HidTransport {
     ++log_.opened;
     next_ = 0;
   }
-  std::size_t read_report(std::span<std::uint8_t> report, std::chrono::milliseconds) override {
+  Result<std::size_t> read_report(std::span<std::uint8_t> report,
+                                  std::chrono::milliseconds) override {
     log_.buffer_sizes.push_back(report.size());
     if (next_ == reports_.size()) return 0;
     const std::vector<std::uint8_t>& bytes = reports_[next_++];
@@ -406,7 +360,7 @@ TEST(HidDevice, DecodesEachReportItsTransportHandsOver) {
                                  log));
   device.open();
   std::vector<double> values;
-  while (auto reading = device.read(50ms)) {
+  while (auto reading = read_ok(device, 50ms)) {
     EXPECT_EQ(reading->quality, 0u);
     values.push_back(reading->raw);
   }

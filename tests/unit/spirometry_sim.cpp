@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "services/spirometry/devices/sim.hpp"
+#include "support/readings.hpp"
 
 namespace tidal::services::spirometry {
 namespace {
@@ -138,7 +139,7 @@ TEST(SimDevice, ReadsTheFormulaInOrder) {
   device.open();
   std::uint64_t last_stamp_ns = 0;
   for (int k = 0; k < 100; ++k) {
-    const auto reading = device.read(1s);
+    const auto reading = testing::read_ok(device, 1s);
     ASSERT_TRUE(reading) << "no reading " << k;
     EXPECT_NEAR(reading->raw, formula_ml(settings, k), 1e-6) << "reading " << k;
     EXPECT_EQ(reading->quality, 0u);

@@ -1,27 +1,26 @@
 // The v4l2 backend: marker tracking on synthetic discs (sub-pixel accuracy, noise, two blobs,
 // region, edges, every frame format), the device over synthetic frames including a marker that
-// leaves the image and comes back, settings checks, and libv4l2 without a camera (this machine
-// has no /dev/video*: the real path is exercised up to its failing open).
+// leaves the image and comes back, settings checks (libv4l2 itself: spirometry_v4l2_camera.cpp).
 #include "services/spirometry/devices/v4l2.hpp"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
-#include <filesystem>
 #include <fstream>
-#include <iterator>
 #include <string>
 #include <vector>
 
 #include "msg/surrogate_sample.hpp"
 #include "services/spirometry/config.hpp"
+#include "support/readings.hpp"
 #include "support/scratch_folder.hpp"
 
 namespace tidal::services::spirometry {
 namespace {
 
 using namespace std::chrono_literals;
+using testing::read_ok;
 
 // A marker standing still at (x, y): amplitude 0.
 SyntheticMarker still_marker(double x, double y, FrameFormat format = FrameFormat::grey) {
@@ -217,7 +216,7 @@ TEST(V4l2Device, MarkerThatLeavesTheImageIsFlaggedThenRecovers) {
   int good = 0, flagged = 0, good_after_flagged = 0;
   double last_good_raw = 0, worst_px = 0;
   for (int index = 0; index < 200; ++index) {
-    const auto reading = device.read(1s);
+    const auto reading = read_ok(device, 1s);
     ASSERT_TRUE(reading) << index;
     const double true_y = synthetic_marker_centre(marker, index / kFps).y;
     if (reading->quality == 0) {
@@ -257,7 +256,7 @@ TEST(V4l2Device, SyntheticSettingBreathesInTheRegion) {
   device->open();
   double low = 1e9, high = -1e9;
   for (int i = 0; i < 250; ++i) {  // the first half second of a 4 s breath
-    const auto reading = device->read(1s);
+    const auto reading = read_ok(*device, 1s);
     ASSERT_TRUE(reading);
     ASSERT_EQ(reading->quality, 0u) << i;
     EXPECT_GT(reading->stamp_ns, 0u);
@@ -287,7 +286,7 @@ offset = 1200
   auto device = make_device(config);
   EXPECT_EQ(device->describe(), "v4l2 synthetic marker 640x480 grey");
   device->open();
-  const auto reading = device->read(1s);
+  const auto reading = read_ok(*device, 1s);
   ASSERT_TRUE(reading);
   EXPECT_EQ(reading->quality, 0u);
   // At rest (frame 0) the disc sits half its amplitude (a quarter of the region's height)
@@ -299,8 +298,8 @@ offset = 1200
 TEST(V4l2Device, NoFrameWithinTheTimeoutIsNothing) {
   V4l2Device device(CameraSettings{}, make_synthetic_frame_source(still_marker(320, 240), 1));
   device.open();
-  EXPECT_TRUE(device.read(1s));                // frame 0 is due at once
-  EXPECT_EQ(device.read(10ms), std::nullopt);  // frame 1 a second later
+  EXPECT_TRUE(read_ok(device, 1s));                // frame 0 is due at once
+  EXPECT_EQ(read_ok(device, 10ms), std::nullopt);  // frame 1 a second later
 }
 
 TEST(V4l2Device, OpenChecksSettingsFirst) {
@@ -359,57 +358,6 @@ TEST(CameraSettings, FormatNames) {
   EXPECT_EQ(pixel_format_from_name("mjpeg"), PixelFormat::mjpeg);
   EXPECT_EQ(pixel_format_from_name("grey"), PixelFormat::grey);
   EXPECT_EQ(pixel_format_from_name("gray"), std::nullopt);
-}
-
-TEST(V4l2Device, WithoutTheCameraOpenSaysWhatToCheck) {
-  CameraSettings settings;
-  settings.device = "/dev/video-tidal-test-absent";
-  auto device = make_v4l2_device(settings);
-  EXPECT_EQ(device->describe(), "v4l2 /dev/video-tidal-test-absent 640x480 yuyv");
-  try {
-    device->open();
-    FAIL() << "opened " << settings.device;
-  } catch (const DeviceError& error) {
-    const std::string what = error.what();
-    EXPECT_NE(what.find("v4l2 /dev/video-tidal-test-absent: cannot open (No such file"),
-              std::string::npos)
-        << what;
-    EXPECT_NE(what.find("v4l2-ctl --list-devices"), std::string::npos) << what;
-    EXPECT_NE(what.find("group video"), std::string::npos) << what;
-  }
-}
-
-std::size_t open_descriptors() {
-  return static_cast<std::size_t>(std::distance(
-      std::filesystem::directory_iterator("/proc/self/fd"), std::filesystem::directory_iterator{}));
-}
-
-TEST(V4l2Device, FileThatIsNoCameraSaysSoAndLeavesNothingOpen) {
-  CameraSettings settings;
-  settings.device = "/dev/null";
-  auto device = make_v4l2_device(settings);
-  const std::size_t before = open_descriptors();
-  try {
-    device->open();
-    FAIL() << "opened /dev/null as a camera";
-  } catch (const DeviceError& error) {
-    const std::string what = error.what();
-    EXPECT_NE(what.find("v4l2 /dev/null: is not a V4L2 device"), std::string::npos) << what;
-    EXPECT_NE(what.find("v4l2-ctl --list-devices"), std::string::npos) << what;
-  }
-  EXPECT_EQ(open_descriptors(), before);
-}
-
-// Needs a camera at /dev/video0 (none on the build machines): streams a few frames through
-// libv4l2 and tracks whatever is brightest.
-TEST(V4l2Device, RealCameraStreams) {
-  if (!std::filesystem::exists("/dev/video0")) GTEST_SKIP() << "no camera at /dev/video0";
-  auto device = make_v4l2_device(CameraSettings{});
-  device->open();
-  int frames = 0;
-  for (int i = 0; i < 10; ++i) frames += device->read(1s).has_value();
-  device->close();
-  EXPECT_GT(frames, 0);
 }
 
 }  // namespace

@@ -30,14 +30,13 @@
 
 #include "program/flags.hpp"
 #include "program/output.hpp"
-#include "services/spirometry/config.hpp"
-#include "services/spirometry/devices/file.hpp"
-#include "services/spirometry/devices/modbus.hpp"
+#include "spirometer/modbus_map.hpp"
+#include "spirometer/trace.hpp"
 #include "tools/device_emulator/faults.hpp"
 
 namespace {
 
-using namespace tidal::services::spirometry;
+using namespace tidal::spirometer;
 using namespace tidal::tools::device_emulator;
 using Clock = std::chrono::steady_clock;
 
@@ -306,13 +305,8 @@ Options ModbusFlags::options() const {
   options.parity = parity_[0];
   for (const std::string& spec : faults_) options.faults.push_back(parse_fault(spec));
   if (!map_.empty()) {
-    const SpirometryConfig config = load_config(map_);
-    const auto* settings = std::get_if<ModbusSettings>(&config.device);
-    if (!settings)
-      throw CLI::ValidationError(fmt::format(
-          "--map {}: backend is {}, not modbus-rtu or modbus-tcp", map_.string(), config.backend));
-    options.map = *settings;
-    options.slave = settings->slave;
+    options.map = read_modbus_device(map_);
+    options.slave = options.map.slave;
     return options;
   }
   RegisterSpec& reg = options.map.value;
@@ -348,7 +342,7 @@ int main(int argc, char** argv) {
   } catch (const FaultSpecError& error) {
     fmt::print(stderr, "tidal-device-emulator: {}\n", error.what());
     return 2;
-  } catch (const ConfigError& error) {
+  } catch (const tidal::config::ConfigError& error) {
     fmt::print(stderr, "tidal-device-emulator: {}\n", error.what());
     return 1;
   }

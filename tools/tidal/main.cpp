@@ -75,7 +75,7 @@ int main(int argc, char** argv) {
   tidal::program::survive_lost_readers();  // `tidal … | head -1` must not kill long work
   CLI::App app{"Tidal: VR needle-puncture training on a breathing virtual patient", "tidal"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "tidal 0.1.0");
+  app.set_version_flag("--version", "tidal " TIDAL_VERSION);
   add_registered_verbs(app);
 
   // A write past `ulimit -f` then fails with EFBIG, which the writer reports (and cleans up

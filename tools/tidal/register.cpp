@@ -9,10 +9,10 @@
 #include <nlohmann/json.hpp>
 #include <vector>
 
+#include "base/parallel.hpp"
 #include "cli.hpp"
 #include "motion/evaluation.hpp"
 #include "motion/field_algebra.hpp"
-#include "motion/parallel.hpp"
 #include "motion_cli.hpp"
 #include "registration/registration.hpp"
 #include "volume/atomic_file.hpp"
@@ -119,7 +119,7 @@ void register_files(const RegisterArguments& args) {
 
     const motion::JacobianDeterminant jacobian = motion::jacobian_determinant(result.field);
     const fs::path report_path = picture_beside(args.out).replace_extension(".json");
-    const unsigned threads = options.threads != 0 ? options.threads : motion::default_threads();
+    const unsigned threads = options.threads != 0 ? options.threads : default_threads();
     const nlohmann::ordered_json report{{"fixed", args.fixed},
                                         {"moving", args.moving},
                                         {"field", args.out},

@@ -10,6 +10,7 @@
 #include <optional>
 #include <vector>
 
+#include "base/clock.hpp"
 #include "bus/discovery.hpp"
 #include "bus/names.hpp"
 #include "bus/publisher.hpp"
@@ -409,7 +410,7 @@ void pub(const std::string& topic, const std::string& type_name, const std::stri
     std::memcpy(loan.data(), message.buffer.data(), message.buffer.size());
     if (message.header_to_stamp != nullptr) {
       auto* stamped = reinterpret_cast<msg::Header*>(loan.data() + message.header_to_stamp->offset);
-      stamped->stamp_ns = bus::realtime_ns();
+      stamped->stamp_ns = realtime_ns();
       stamped->seq = static_cast<std::uint64_t>(i) + 1;
     }
     publisher.publish(std::move(loan));

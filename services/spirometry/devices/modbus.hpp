@@ -1,6 +1,6 @@
 // `modbus-rtu` and `modbus-tcp`: a spirometer read as a Modbus slave through libmodbus, one
-// read per poll (docs/spirometry.md). The register codec is shared with tidal-device-emulator,
-// so the emulator serves exactly what the service decodes.
+// read per poll (docs/spirometry.md). The register map and its codec are spirometer/modbus_map.hpp,
+// shared with tidal-device-emulator, so the emulator serves exactly what the service decodes.
 #pragma once
 
 #include <chrono>
@@ -13,18 +13,13 @@ struct _modbus;
 
 namespace tidal::services::spirometry {
 
-// The register words of a value, as they are on the wire (words() of them).
-double decode_register(const RegisterSpec& reg, const std::uint16_t* words);
-// The words that hold `raw` (rounded and clamped to an integer type's range).
-void encode_register(const RegisterSpec& reg, double raw, std::uint16_t* words);
-
 class ModbusDevice : public Device {
  public:
   explicit ModbusDevice(const ModbusSettings& settings);
   ~ModbusDevice() override;
   void open() override;
   // Polls at poll_hz: waits for the next poll, then one transaction per register.
-  std::optional<Reading> read(std::chrono::milliseconds timeout) override;
+  Result<std::optional<Reading>> read(std::chrono::milliseconds timeout) override;
   void close() noexcept override;
   std::string describe() const override;
   std::string source() const override { return settings_.tcp ? "modbus-tcp" : "modbus-rtu"; }
@@ -32,7 +27,7 @@ class ModbusDevice : public Device {
   double rate_hz() const override { return settings_.poll_hz; }
 
  private:
-  void read_words(const RegisterSpec& reg, std::uint16_t* words);
+  Status read_words(const RegisterSpec& reg, std::uint16_t* words);
 
   ModbusSettings settings_;
   _modbus* context_ = nullptr;

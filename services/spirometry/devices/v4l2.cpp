@@ -1,23 +1,14 @@
 #include "services/spirometry/devices/v4l2.hpp"
 
-#include <fcntl.h>
 #include <fmt/format.h>
-#include <libv4l2.h>
-#include <linux/videodev2.h>
-#include <poll.h>
-#include <sys/ioctl.h>
-#include <sys/mman.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
-#include <cstring>
 #include <numbers>
 #include <thread>
 #include <utility>
 
-#include "bus/segment.hpp"
+#include "base/clock.hpp"
 #include "msg/surrogate_sample.hpp"
 
 namespace tidal::services::spirometry {
@@ -26,266 +17,11 @@ namespace {
 
 constexpr std::string_view kFormatNames[] = {"yuyv", "mjpeg", "grey"};
 
-std::string_view format_name(PixelFormat format) {
-  return kFormatNames[static_cast<int>(format)];
-}
-
 // The region the settings mean for an image of width x height.
 RegionOfInterest effective_roi(const RegionOfInterest& roi, int width, int height) {
   if (roi.width == 0 || roi.height == 0) return {0, 0, width, height};
   return roi;
 }
-
-FrameFormat frame_format_of(PixelFormat format) {
-  switch (format) {
-    case PixelFormat::yuyv:
-      return FrameFormat::yuyv;
-    case PixelFormat::grey:
-      return FrameFormat::grey;
-    case PixelFormat::mjpeg:
-      return FrameFormat::yuv420;  // libv4l2 decodes the JPEG; see make_v4l2_frame_source
-  }
-  return FrameFormat::grey;
-}
-
-std::uint64_t monotonic_ns() {
-  timespec now{};
-  clock_gettime(CLOCK_MONOTONIC, &now);
-  return static_cast<std::uint64_t>(now.tv_sec) * 1'000'000'000u +
-         static_cast<std::uint64_t>(now.tv_nsec);
-}
-
-std::string fourcc(std::uint32_t code) {
-  std::string text;
-  for (int i = 0; i < 4; ++i) text.push_back(static_cast<char>((code >> (8 * i)) & 0xff));
-  return text;
-}
-
-class V4l2FrameSource final : public FrameSource {
- public:
-  explicit V4l2FrameSource(const CameraSettings& settings) : settings_(settings) {}
-  ~V4l2FrameSource() override { close(); }
-
-  void open() override {
-    close();
-    const int file = ::open(settings_.device.c_str(), O_RDWR | O_NONBLOCK);
-    if (file < 0) {
-      throw DeviceError(fmt::format(
-          "v4l2 {}: cannot open ({}). Check that the camera is plugged in and the path is "
-          "right (`v4l2-ctl --list-devices`), and that this user may open it (usually group "
-          "video: `ls -l {}`)",
-          settings_.device, std::strerror(errno), settings_.device));
-    }
-    // Asked before libv4l2 takes the file, which would print its own complaint to stderr.
-    try {
-      check_capture_device(file);
-    } catch (...) {
-      ::close(file);
-      throw;
-    }
-    fd_ = v4l2_fd_open(file, 0);
-    if (fd_ < 0) {
-      ::close(file);
-      fail("v4l2_fd_open");
-    }
-    try {
-      configure();
-      start();
-    } catch (...) {
-      close();
-      throw;
-    }
-  }
-
-  std::optional<Frame> next(std::chrono::milliseconds timeout) override {
-    if (dequeued_ >= 0) {
-      v4l2_buffer buffer = make_buffer(static_cast<std::uint32_t>(dequeued_));
-      dequeued_ = -1;
-      control(VIDIOC_QBUF, &buffer, "VIDIOC_QBUF");
-    }
-    pollfd ready{fd_, POLLIN, 0};
-    const int polled = ::poll(&ready, 1, static_cast<int>(timeout.count()));
-    if (polled < 0 && errno != EINTR) fail("poll");
-    if (polled <= 0) return std::nullopt;
-    v4l2_buffer buffer = make_buffer(0);
-    if (v4l2_ioctl(fd_, VIDIOC_DQBUF, &buffer) < 0) {
-      if (errno == EAGAIN || errno == EINTR) return std::nullopt;
-      fail("VIDIOC_DQBUF");
-    }
-    dequeued_ = static_cast<int>(buffer.index);
-    // A frame the driver marks broken, or one too short to hold the luma, is dropped: the
-    // service sees one stale period, never a half frame.
-    if ((buffer.flags & V4L2_BUF_FLAG_ERROR) != 0 || buffer.bytesused < stride_bytes_ * height_)
-      return std::nullopt;
-    const std::uint64_t captured_ns =
-        static_cast<std::uint64_t>(buffer.timestamp.tv_sec) * 1'000'000'000u +
-        static_cast<std::uint64_t>(buffer.timestamp.tv_usec) * 1000u;
-    Frame frame;
-    frame.width = static_cast<int>(width_);
-    frame.height = static_cast<int>(height_);
-    frame.format = frame_format_of(settings_.pixel_format);
-    frame.stride_bytes = stride_bytes_;
-    frame.bytes = {static_cast<const std::uint8_t*>(buffers_[buffer.index].start),
-                   buffer.bytesused};
-    // The topic carries CLOCK_REALTIME; drivers stamp with CLOCK_MONOTONIC, or with nothing
-    // we can use (then the time of dequeueing is the best we know).
-    const std::uint64_t now_ns = monotonic_ns();
-    const bool monotonic =
-        (buffer.flags & V4L2_BUF_FLAG_TIMESTAMP_MASK) == V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC;
-    const std::uint64_t age_ns =
-        monotonic && captured_ns != 0 && captured_ns <= now_ns ? now_ns - captured_ns : 0;
-    frame.stamp_ns = bus::realtime_ns() - age_ns;
-    return frame;
-  }
-
-  void close() noexcept override {
-    if (fd_ < 0) return;
-    if (streaming_) {
-      v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-      v4l2_ioctl(fd_, VIDIOC_STREAMOFF, &type);
-    }
-    for (const auto& mapped : buffers_) v4l2_munmap(mapped.start, mapped.length);
-    buffers_.clear();
-    v4l2_close(fd_);
-    fd_ = -1;
-    streaming_ = false;
-    dequeued_ = -1;
-  }
-
- private:
-  struct Mapped {
-    void* start;
-    std::size_t length;
-  };
-
-  [[noreturn]] void fail(std::string_view call) const {
-    throw DeviceError(
-        fmt::format("v4l2 {}: {} failed: {}", settings_.device, call, std::strerror(errno)));
-  }
-
-  void control(unsigned long request, void* argument, std::string_view name) const {
-    int result = 0;
-    do {
-      result = v4l2_ioctl(fd_, request, argument);
-    } while (result < 0 && errno == EINTR);
-    if (result < 0) fail(name);
-  }
-
-  static v4l2_buffer make_buffer(std::uint32_t index) {
-    v4l2_buffer buffer{};
-    buffer.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    buffer.memory = V4L2_MEMORY_MMAP;
-    buffer.index = index;
-    return buffer;
-  }
-
-  // A file that is not a V4L2 device, or a camera's second node (UVC cameras add a metadata
-  // node that cannot capture), fails here with a message saying so.
-  void check_capture_device(int file) const {
-    v4l2_capability capability{};
-    if (::ioctl(file, VIDIOC_QUERYCAP, &capability) < 0)
-      throw DeviceError(
-          fmt::format("v4l2 {}: is not a V4L2 device ({}); find the camera's node with `v4l2-ctl "
-                      "--list-devices`",
-                      settings_.device, std::strerror(errno)));
-    const std::uint32_t caps = (capability.capabilities & V4L2_CAP_DEVICE_CAPS) != 0
-                                   ? capability.device_caps
-                                   : capability.capabilities;
-    if ((caps & V4L2_CAP_VIDEO_CAPTURE) == 0 || (caps & V4L2_CAP_STREAMING) == 0)
-      throw DeviceError(fmt::format(
-          "v4l2 {}: {} cannot stream video frames (a metadata or output node?); use the "
-          "camera's capture node from `v4l2-ctl --list-devices`",
-          settings_.device, reinterpret_cast<const char*>(capability.card)));
-  }
-
-  void configure() {
-    // For MJPEG we ask libv4l2 for planar YUV420: it decodes the camera's JPEG frames itself
-    // and we track on the Y plane.
-    const std::uint32_t wanted = settings_.pixel_format == PixelFormat::yuyv ? V4L2_PIX_FMT_YUYV
-                                 : settings_.pixel_format == PixelFormat::grey
-                                     ? V4L2_PIX_FMT_GREY
-                                     : V4L2_PIX_FMT_YUV420;
-    v4l2_format format{};
-    format.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    format.fmt.pix.width = static_cast<std::uint32_t>(settings_.width);
-    format.fmt.pix.height = static_cast<std::uint32_t>(settings_.height);
-    format.fmt.pix.pixelformat = wanted;
-    format.fmt.pix.field = V4L2_FIELD_NONE;
-    control(VIDIOC_S_FMT, &format, "VIDIOC_S_FMT");
-    if (format.fmt.pix.pixelformat != wanted)
-      throw DeviceError(fmt::format(
-          "v4l2 {}: the camera cannot give pixel_format = \"{}\" (it offers {}); set one it "
-          "lists in `v4l2-ctl -d {} --list-formats-ext`",
-          settings_.device, format_name(settings_.pixel_format), fourcc(format.fmt.pix.pixelformat),
-          settings_.device));
-    if (format.fmt.pix.width != static_cast<std::uint32_t>(settings_.width) ||
-        format.fmt.pix.height != static_cast<std::uint32_t>(settings_.height))
-      throw DeviceError(fmt::format(
-          "v4l2 {}: the camera gives {}x{}, not width = {}, height = {}; set a size it lists in "
-          "`v4l2-ctl -d {} --list-formats-ext`",
-          settings_.device, format.fmt.pix.width, format.fmt.pix.height, settings_.width,
-          settings_.height, settings_.device));
-    width_ = format.fmt.pix.width;
-    height_ = format.fmt.pix.height;
-    stride_bytes_ = format.fmt.pix.bytesperline != 0
-                        ? format.fmt.pix.bytesperline
-                        : width_ * (settings_.pixel_format == PixelFormat::yuyv ? 2 : 1);
-
-    v4l2_streamparm rate{};
-    rate.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    rate.parm.capture.timeperframe.numerator = 1000;
-    rate.parm.capture.timeperframe.denominator =
-        static_cast<std::uint32_t>(std::lround(settings_.fps * 1000));
-    // Some drivers have no frame-rate control; then the camera's own rate is what we get.
-    if (v4l2_ioctl(fd_, VIDIOC_S_PARM, &rate) == 0 &&
-        rate.parm.capture.timeperframe.numerator != 0) {
-      const double fps = static_cast<double>(rate.parm.capture.timeperframe.denominator) /
-                         rate.parm.capture.timeperframe.numerator;
-      if (std::abs(fps - settings_.fps) > 0.01 * settings_.fps)
-        throw DeviceError(fmt::format(
-            "v4l2 {}: the camera runs at {:.3g} fps, not fps = {}; set a rate it lists in "
-            "`v4l2-ctl -d {} --list-formats-ext`",
-            settings_.device, fps, settings_.fps, settings_.device));
-    }
-  }
-
-  void start() {
-    v4l2_requestbuffers request{};
-    request.count = 4;
-    request.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    request.memory = V4L2_MEMORY_MMAP;
-    control(VIDIOC_REQBUFS, &request, "VIDIOC_REQBUFS");
-    if (request.count == 0)
-      throw DeviceError(
-          fmt::format("v4l2 {}: the camera gave no capture buffers (is another "
-                      "program streaming from it?)",
-                      settings_.device));
-    for (std::uint32_t index = 0; index < request.count; ++index) {
-      v4l2_buffer buffer = make_buffer(index);
-      control(VIDIOC_QUERYBUF, &buffer, "VIDIOC_QUERYBUF");
-      void* start = v4l2_mmap(nullptr, buffer.length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_,
-                              buffer.m.offset);
-      if (start == MAP_FAILED) fail("mmap");
-      buffers_.push_back({start, buffer.length});
-    }
-    for (std::uint32_t index = 0; index < request.count; ++index) {
-      v4l2_buffer buffer = make_buffer(index);
-      control(VIDIOC_QBUF, &buffer, "VIDIOC_QBUF");
-    }
-    v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    control(VIDIOC_STREAMON, &type, "VIDIOC_STREAMON");
-    streaming_ = true;
-  }
-
-  CameraSettings settings_;
-  int fd_ = -1;
-  std::vector<Mapped> buffers_;
-  bool streaming_ = false;
-  int dequeued_ = -1;  // the buffer handed out by the last next(), queued again on the next
-  std::uint32_t width_ = 0;
-  std::uint32_t height_ = 0;
-  std::size_t stride_bytes_ = 0;
-};
 
 class SyntheticFrameSource final : public FrameSource {
  public:
@@ -296,7 +32,7 @@ class SyntheticFrameSource final : public FrameSource {
     index_ = 0;
   }
 
-  std::optional<Frame> next(std::chrono::milliseconds timeout) override {
+  Result<std::optional<Frame>> next(std::chrono::milliseconds timeout) override {
     const double t_s = static_cast<double>(index_) / fps_;
     const auto due = opened_ + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                                    std::chrono::duration<double>(t_s));
@@ -312,7 +48,7 @@ class SyntheticFrameSource final : public FrameSource {
     frame.format = marker_.format;
     frame.stride_bytes = render_synthetic_frame(marker_, t_s, index_, pixels_);
     frame.bytes = pixels_;
-    frame.stamp_ns = bus::realtime_ns();
+    frame.stamp_ns = realtime_ns();
     ++index_;
     return frame;
   }
@@ -344,7 +80,209 @@ SyntheticMarker synthetic_marker_for(const CameraSettings& settings) {
   return marker;
 }
 
+// Where a frame's luma bytes are: `stride` bytes a row, `step` bytes a pixel.
+struct LumaLayout {
+  std::size_t stride;
+  std::size_t step;
+};
+
+// The background's luma: marker.background plus noise, a sum of four uniforms (Irwin-Hall)
+// scaled to noise_sigma, from splitmix64: close enough to Gaussian, bounded at 3.5 sigma, and
+// cheap at 30 fps.
+void draw_background(const SyntheticMarker& marker, std::uint64_t frame_index,
+                     const LumaLayout& layout, std::vector<std::uint8_t>& pixels) {
+  std::uint64_t state = marker.seed * 0x9E3779B97F4A7C15ull + frame_index * 0xD1B54A32D192ED03ull;
+  const double noise_scale = marker.noise_sigma * std::sqrt(3.0) / 65536.0;
+  for (std::size_t y = 0; y < static_cast<std::size_t>(marker.height); ++y) {
+    for (std::size_t x = 0; x < static_cast<std::size_t>(marker.width); ++x) {
+      std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+      z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+      z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+      z ^= z >> 31;
+      const double sum = static_cast<double>((z & 0xffff) + ((z >> 16) & 0xffff) +
+                                             ((z >> 32) & 0xffff) + (z >> 48));
+      const double luma = marker.background + (sum - 2 * 65536.0) * noise_scale;
+      pixels[y * layout.stride + x * layout.step] =
+          static_cast<std::uint8_t>(std::clamp(std::lround(luma), 0l, 255l));
+    }
+  }
+}
+
+// The disc, anti-aliased: each pixel on its rim gets the share of it the disc covers.
+void draw_disc(const SyntheticMarker& marker, PointPx centre, const LumaLayout& layout,
+               std::vector<std::uint8_t>& pixels) {
+  const double radius = marker.radius_px;
+  const auto first = [](double at) { return static_cast<long>(std::floor(at)); };
+  const long x0 = std::max(0l, first(centre.x - radius - 1));
+  const long y0 = std::max(0l, first(centre.y - radius - 1));
+  const long x1 = std::min(static_cast<long>(marker.width) - 1, first(centre.x + radius + 2));
+  const long y1 = std::min(static_cast<long>(marker.height) - 1, first(centre.y + radius + 2));
+  constexpr int kSamples = 8;  // per axis, for the coverage of pixels on the disc's rim
+  for (long y = y0; y <= y1; ++y) {
+    for (long x = x0; x <= x1; ++x) {
+      const double dx = static_cast<double>(x) - centre.x;
+      const double dy = static_cast<double>(y) - centre.y;
+      const double distance = std::sqrt(dx * dx + dy * dy);
+      double coverage = 0;
+      if (distance <= radius - 0.75) {
+        coverage = 1;
+      } else if (distance < radius + 0.75) {
+        // A pixel is the square around its centre; count sub-pixel samples inside the disc.
+        int inside = 0;
+        for (int j = 0; j < kSamples; ++j) {
+          for (int i = 0; i < kSamples; ++i) {
+            const double sx = dx - 0.5 + (i + 0.5) / kSamples;
+            const double sy = dy - 0.5 + (j + 0.5) / kSamples;
+            inside += sx * sx + sy * sy <= radius * radius;
+          }
+        }
+        coverage = static_cast<double>(inside) / (kSamples * kSamples);
+      }
+      std::uint8_t& pixel = pixels[static_cast<std::size_t>(y) * layout.stride +
+                                   static_cast<std::size_t>(x) * layout.step];
+      const double luma = pixel + (marker.peak - marker.background) * coverage;
+      pixel = static_cast<std::uint8_t>(std::clamp(std::lround(luma), 0l, 255l));
+    }
+  }
+}
+
+// A frame's luma inside a region, addressed from the region's corner.
+struct RegionLuma {
+  const Frame& frame;
+  RegionOfInterest roi;
+  std::size_t step;  // bytes from one pixel's luma to the next
+  int width() const { return roi.width; }
+  int height() const { return roi.height; }
+  int operator()(int x, int y) const {
+    return frame.bytes[static_cast<std::size_t>(roi.y + y) * frame.stride_bytes +
+                       static_cast<std::size_t>(roi.x + x) * step];
+  }
+};
+
+// An 8-connected component of pixels above threshold, in region pixels.
+struct Blob {
+  std::int32_t label = 0;  // 0: none
+  double light = -1;       // luma above the background, summed over the blob
+  int pixels = 0;
+  bool touches_edge = false;  // reaches the region's edge
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+};
+
+// Pass 1: labels -1 for a pixel that can be marker (above threshold), 0 for the others, whose
+// mean is the background level it returns.
+double mark_bright_pixels(const RegionLuma& luma, int threshold,
+                          std::vector<std::int32_t>& labels) {
+  const int w = luma.width();
+  double background_sum = 0;
+  std::size_t background_pixels = 0;
+  for (int y = 0; y < luma.height(); ++y) {
+    for (int x = 0; x < w; ++x) {
+      const int value = luma(x, y);
+      const bool bright = value > threshold;
+      labels[static_cast<std::size_t>(y * w + x)] = bright ? -1 : 0;
+      if (!bright) {
+        background_sum += value;
+        ++background_pixels;
+      }
+    }
+  }
+  return background_pixels > 0 ? background_sum / static_cast<double>(background_pixels)
+                               : threshold;
+}
+
+// The blob that holds pixel `start`, flood-filled with `label`.
+Blob fill_blob(const RegionLuma& luma, double background, int start, std::int32_t label,
+               std::vector<std::int32_t>& labels, std::vector<std::int32_t>& stack) {
+  const int w = luma.width(), h = luma.height();
+  Blob blob{label, 0, 0, false, w, h, -1, -1};
+  stack.clear();
+  stack.push_back(start);
+  labels[static_cast<std::size_t>(start)] = label;
+  while (!stack.empty()) {
+    const int at = stack.back();
+    stack.pop_back();
+    const int x = at % w;
+    const int y = at / w;
+    blob.light += luma(x, y) - background;
+    ++blob.pixels;
+    blob.touches_edge = blob.touches_edge || x == 0 || y == 0 || x == w - 1 || y == h - 1;
+    blob.x0 = std::min(blob.x0, x);
+    blob.x1 = std::max(blob.x1, x);
+    blob.y0 = std::min(blob.y0, y);
+    blob.y1 = std::max(blob.y1, y);
+    for (int ny = std::max(0, y - 1); ny <= std::min(h - 1, y + 1); ++ny) {
+      for (int nx = std::max(0, x - 1); nx <= std::min(w - 1, x + 1); ++nx) {
+        auto& neighbour = labels[static_cast<std::size_t>(ny * w + nx)];
+        if (neighbour == -1) {
+          neighbour = label;
+          stack.push_back(ny * w + nx);
+        }
+      }
+    }
+  }
+  return blob;
+}
+
+// Pass 2: labels every blob; the one with the most light above the background.
+Blob brightest_blob(const RegionLuma& luma, double background, std::vector<std::int32_t>& labels,
+                    std::vector<std::int32_t>& stack) {
+  Blob best;
+  std::int32_t next_label = 1;
+  for (int start = 0; start < luma.width() * luma.height(); ++start) {
+    if (labels[static_cast<std::size_t>(start)] != -1) continue;
+    const Blob blob = fill_blob(luma, background, start, next_label++, labels, stack);
+    if (blob.light > best.light) best = blob;
+  }
+  return best;
+}
+
+// Pass 3: the centroid over the blob and its one-pixel rim (the rim holds the partly covered
+// pixels below threshold), weighted by luma above background, in region pixels; nullopt when
+// nothing weighs. The blob does not touch the region's edge, so its box grown by one pixel stays
+// inside the region.
+std::optional<PointPx> weighted_centre(const RegionLuma& luma, double background, const Blob& blob,
+                                       const std::vector<std::int32_t>& labels) {
+  const int w = luma.width(), h = luma.height();
+  const auto in_blob = [&](int x, int y) {
+    return x >= 0 && y >= 0 && x < w && y < h &&
+           labels[static_cast<std::size_t>(y * w + x)] == blob.label;
+  };
+  double weight_sum = 0, x_sum = 0, y_sum = 0;
+  for (int y = blob.y0 - 1; y <= blob.y1 + 1; ++y) {
+    for (int x = blob.x0 - 1; x <= blob.x1 + 1; ++x) {
+      bool in = in_blob(x, y);
+      if (!in && labels[static_cast<std::size_t>(y * w + x)] == 0) {
+        for (int ny = y - 1; ny <= y + 1 && !in; ++ny)
+          for (int nx = x - 1; nx <= x + 1 && !in; ++nx) in = in_blob(nx, ny);
+      }
+      if (!in) continue;
+      const double weight = std::max(0.0, luma(x, y) - background);
+      weight_sum += weight;
+      x_sum += weight * x;
+      y_sum += weight * y;
+    }
+  }
+  if (!(weight_sum > 0)) return std::nullopt;
+  return PointPx{x_sum / weight_sum, y_sum / weight_sum};
+}
+
 }  // namespace
+
+std::string_view pixel_format_name(PixelFormat format) {
+  return kFormatNames[static_cast<int>(format)];
+}
+
+FrameFormat frame_format_of(PixelFormat format) {
+  switch (format) {
+    case PixelFormat::yuyv:
+      return FrameFormat::yuyv;
+    case PixelFormat::grey:
+      return FrameFormat::grey;
+    case PixelFormat::mjpeg:
+      return FrameFormat::yuv420;  // libv4l2 decodes the JPEG; see make_v4l2_frame_source
+  }
+  return FrameFormat::grey;
+}
 
 std::optional<PixelFormat> pixel_format_from_name(std::string_view name) {
   for (std::size_t i = 0; i < std::size(kFormatNames); ++i)
@@ -377,10 +315,6 @@ std::optional<std::string> camera_settings_problem(const CameraSettings& setting
   return std::nullopt;
 }
 
-std::unique_ptr<FrameSource> make_v4l2_frame_source(const CameraSettings& settings) {
-  return std::make_unique<V4l2FrameSource>(settings);
-}
-
 PointPx synthetic_marker_centre(const SyntheticMarker& marker, double t_s) {
   const double excursion_px =
       marker.amplitude_px * (1 - std::cos(2 * std::numbers::pi * t_s / marker.period_s)) / 2;
@@ -393,71 +327,18 @@ std::size_t render_synthetic_frame(const SyntheticMarker& marker, double t_s,
                                    std::uint64_t frame_index, std::vector<std::uint8_t>& pixels) {
   const auto width = static_cast<std::size_t>(marker.width);
   const auto height = static_cast<std::size_t>(marker.height);
-  std::size_t step = 1;
-  std::size_t stride = width;
+  LumaLayout layout{width, 1};
   std::size_t bytes = width * height;
   if (marker.format == FrameFormat::yuyv) {
-    step = 2;
-    stride = 2 * width;
-    bytes = stride * height;
+    layout = {2 * width, 2};
+    bytes = layout.stride * height;
   } else if (marker.format == FrameFormat::yuv420) {
     bytes = width * height + 2 * ((width + 1) / 2) * ((height + 1) / 2);
   }
   pixels.assign(bytes, 128);  // chroma of grey; luma is written below
-
-  // Background noise: a sum of four uniforms (Irwin-Hall) scaled to noise_sigma, from
-  // splitmix64: close enough to Gaussian, bounded at 3.5 sigma, and cheap at 30 fps.
-  std::uint64_t state = marker.seed * 0x9E3779B97F4A7C15ull + frame_index * 0xD1B54A32D192ED03ull;
-  const double noise_scale = marker.noise_sigma * std::sqrt(3.0) / 65536.0;
-  for (std::size_t y = 0; y < height; ++y) {
-    for (std::size_t x = 0; x < width; ++x) {
-      std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
-      z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-      z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-      z ^= z >> 31;
-      const double sum = static_cast<double>((z & 0xffff) + ((z >> 16) & 0xffff) +
-                                             ((z >> 32) & 0xffff) + (z >> 48));
-      const double luma = marker.background + (sum - 2 * 65536.0) * noise_scale;
-      pixels[y * stride + x * step] =
-          static_cast<std::uint8_t>(std::clamp(std::lround(luma), 0l, 255l));
-    }
-  }
-
-  const PointPx centre = synthetic_marker_centre(marker, t_s);
-  const double radius = marker.radius_px;
-  const auto first = [](double at) { return static_cast<long>(std::floor(at)); };
-  const long x0 = std::max(0l, first(centre.x - radius - 1));
-  const long y0 = std::max(0l, first(centre.y - radius - 1));
-  const long x1 = std::min(static_cast<long>(width) - 1, first(centre.x + radius + 2));
-  const long y1 = std::min(static_cast<long>(height) - 1, first(centre.y + radius + 2));
-  constexpr int kSamples = 8;  // per axis, for the coverage of pixels on the disc's rim
-  for (long y = y0; y <= y1; ++y) {
-    for (long x = x0; x <= x1; ++x) {
-      const double dx = static_cast<double>(x) - centre.x;
-      const double dy = static_cast<double>(y) - centre.y;
-      const double distance = std::sqrt(dx * dx + dy * dy);
-      double coverage = 0;
-      if (distance <= radius - 0.75) {
-        coverage = 1;
-      } else if (distance < radius + 0.75) {
-        // A pixel is the square around its centre; count sub-pixel samples inside the disc.
-        int inside = 0;
-        for (int j = 0; j < kSamples; ++j) {
-          for (int i = 0; i < kSamples; ++i) {
-            const double sx = dx - 0.5 + (i + 0.5) / kSamples;
-            const double sy = dy - 0.5 + (j + 0.5) / kSamples;
-            inside += sx * sx + sy * sy <= radius * radius;
-          }
-        }
-        coverage = static_cast<double>(inside) / (kSamples * kSamples);
-      }
-      std::uint8_t& pixel =
-          pixels[static_cast<std::size_t>(y) * stride + static_cast<std::size_t>(x) * step];
-      const double luma = pixel + (marker.peak - marker.background) * coverage;
-      pixel = static_cast<std::uint8_t>(std::clamp(std::lround(luma), 0l, 255l));
-    }
-  }
-  return stride;
+  draw_background(marker, frame_index, layout, pixels);
+  draw_disc(marker, synthetic_marker_centre(marker, t_s), layout, pixels);
+  return layout.stride;
 }
 
 std::unique_ptr<FrameSource> make_synthetic_frame_source(const SyntheticMarker& marker,
@@ -476,111 +357,18 @@ MarkerFix MarkerTracker::find(const Frame& frame) {
   roi.height = std::min(roi.height, frame.height - roi.y);
   MarkerFix fix;
   if (roi.width <= 0 || roi.height <= 0) return fix;
-  const std::size_t step = frame.format == FrameFormat::yuyv ? 2 : 1;
-  const auto luma = [&](int x, int y) -> int {
-    return frame.bytes[static_cast<std::size_t>(roi.y + y) * frame.stride_bytes +
-                       static_cast<std::size_t>(roi.x + x) * step];
-  };
-  const int w = roi.width;
-  const int h = roi.height;
-  labels_.resize(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
+  const RegionLuma luma{frame, roi, frame.format == FrameFormat::yuyv ? 2u : 1u};
+  labels_.resize(static_cast<std::size_t>(roi.width) * static_cast<std::size_t>(roi.height));
   stack_.reserve(labels_.size());
-
-  // Pass 1: which pixels can be marker, and the background level of the others.
-  double background_sum = 0;
-  std::size_t background_pixels = 0;
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      const int value = luma(x, y);
-      const bool bright = value > threshold_;
-      labels_[static_cast<std::size_t>(y * w + x)] = bright ? -1 : 0;
-      if (!bright) {
-        background_sum += value;
-        ++background_pixels;
-      }
-    }
+  const double background = mark_bright_pixels(luma, threshold_, labels_);
+  const Blob best = brightest_blob(luma, background, labels_, stack_);
+  fix.blob_pixels = best.pixels;
+  fix.touches_edge = best.touches_edge;
+  if (best.label == 0 || best.pixels < min_blob_pixels_ || best.touches_edge) return fix;
+  if (const std::optional<PointPx> centre = weighted_centre(luma, background, best, labels_)) {
+    fix.found = true;
+    fix.centre = {roi.x + centre->x, roi.y + centre->y};
   }
-  const double background =
-      background_pixels > 0 ? background_sum / static_cast<double>(background_pixels) : threshold_;
-
-  // Pass 2: label 8-connected components; keep the one with the most light above background.
-  std::int32_t best_label = 0;
-  double best_light = -1;
-  int best_pixels = 0;
-  bool best_touches = false;
-  int best_x0 = 0, best_y0 = 0, best_x1 = 0, best_y1 = 0;
-  std::int32_t next_label = 1;
-  for (int start = 0; start < w * h; ++start) {
-    if (labels_[static_cast<std::size_t>(start)] != -1) continue;
-    const std::int32_t label = next_label++;
-    double light = 0;
-    int pixels = 0;
-    bool touches = false;
-    int x0 = w, y0 = h, x1 = -1, y1 = -1;
-    stack_.clear();
-    stack_.push_back(start);
-    labels_[static_cast<std::size_t>(start)] = label;
-    while (!stack_.empty()) {
-      const int at = stack_.back();
-      stack_.pop_back();
-      const int x = at % w;
-      const int y = at / w;
-      light += luma(x, y) - background;
-      ++pixels;
-      touches = touches || x == 0 || y == 0 || x == w - 1 || y == h - 1;
-      x0 = std::min(x0, x);
-      x1 = std::max(x1, x);
-      y0 = std::min(y0, y);
-      y1 = std::max(y1, y);
-      for (int ny = std::max(0, y - 1); ny <= std::min(h - 1, y + 1); ++ny) {
-        for (int nx = std::max(0, x - 1); nx <= std::min(w - 1, x + 1); ++nx) {
-          auto& neighbour = labels_[static_cast<std::size_t>(ny * w + nx)];
-          if (neighbour == -1) {
-            neighbour = label;
-            stack_.push_back(ny * w + nx);
-          }
-        }
-      }
-    }
-    if (light > best_light) {
-      best_label = label;
-      best_light = light;
-      best_pixels = pixels;
-      best_touches = touches;
-      best_x0 = x0;
-      best_y0 = y0;
-      best_x1 = x1;
-      best_y1 = y1;
-    }
-  }
-  fix.blob_pixels = best_pixels;
-  fix.touches_edge = best_touches;
-  if (best_label == 0 || best_pixels < min_blob_pixels_ || best_touches) return fix;
-
-  // Pass 3: centroid over the blob and its one-pixel rim (the rim holds the partly covered
-  // pixels below threshold), weighted by luma above background. The blob does not touch the
-  // region's edge, so its box grown by one pixel stays inside the region.
-  const auto is_best = [&](int x, int y) {
-    return x >= 0 && y >= 0 && x < w && y < h &&
-           labels_[static_cast<std::size_t>(y * w + x)] == best_label;
-  };
-  double weight_sum = 0, x_sum = 0, y_sum = 0;
-  for (int y = best_y0 - 1; y <= best_y1 + 1; ++y) {
-    for (int x = best_x0 - 1; x <= best_x1 + 1; ++x) {
-      bool in = is_best(x, y);
-      if (!in && labels_[static_cast<std::size_t>(y * w + x)] == 0) {
-        for (int ny = y - 1; ny <= y + 1 && !in; ++ny)
-          for (int nx = x - 1; nx <= x + 1 && !in; ++nx) in = is_best(nx, ny);
-      }
-      if (!in) continue;
-      const double weight = std::max(0.0, luma(x, y) - background);
-      weight_sum += weight;
-      x_sum += weight * x;
-      y_sum += weight * y;
-    }
-  }
-  fix.found = weight_sum > 0;
-  if (fix.found) fix.centre = {roi.x + x_sum / weight_sum, roi.y + y_sum / weight_sum};
   return fix;
 }
 
@@ -593,8 +381,10 @@ void V4l2Device::open() {
   frames_->open();
 }
 
-std::optional<Reading> V4l2Device::read(std::chrono::milliseconds timeout) {
-  const std::optional<Frame> frame = frames_->next(timeout);
+Result<std::optional<Reading>> V4l2Device::read(std::chrono::milliseconds timeout) {
+  const Result<std::optional<Frame>> next = frames_->next(timeout);
+  if (!next) return Failed{next.error()};
+  const std::optional<Frame>& frame = *next;
   if (!frame) return std::nullopt;
   const MarkerFix fix = tracker_.find(*frame);
   Reading reading;
@@ -616,7 +406,7 @@ void V4l2Device::close() noexcept {
 std::string V4l2Device::describe() const {
   return fmt::format("v4l2 {} {}x{} {}",
                      settings_.synthetic ? "synthetic marker" : settings_.device, settings_.width,
-                     settings_.height, format_name(settings_.pixel_format));
+                     settings_.height, pixel_format_name(settings_.pixel_format));
 }
 
 std::unique_ptr<Device> make_v4l2_device(const CameraSettings& settings) {

@@ -57,6 +57,7 @@ struct CameraSettings {
 
 // "yuyv", "mjpeg", "grey"; nullopt for any other name.
 std::optional<PixelFormat> pixel_format_from_name(std::string_view name);
+std::string_view pixel_format_name(PixelFormat format);
 // What is wrong with settings no camera could satisfy (region outside the image, threshold
 // outside 0..254, ...), in words naming the setting; nullopt when none is.
 std::optional<std::string> camera_settings_problem(const CameraSettings& settings);
@@ -64,6 +65,9 @@ std::optional<std::string> camera_settings_problem(const CameraSettings& setting
 // The layout of the pixels a FrameSource hands over: grey (1 byte a pixel), yuyv (Y U Y V,
 // luma in every other byte), yuv420 (planar: the Y plane first, what libv4l2 makes of MJPEG).
 enum class FrameFormat { grey, yuyv, yuv420 };
+
+// What a camera set to `format` hands over (MJPEG: YUV420, as libv4l2 decodes it).
+FrameFormat frame_format_of(PixelFormat format);
 
 struct Frame {
   int width = 0;
@@ -79,14 +83,15 @@ class FrameSource {
  public:
   virtual ~FrameSource() = default;
   virtual void open() = 0;  // Throws DeviceError saying what to check.
-  // The next frame, waiting at most `timeout`; nullopt when none came in time. Throws
-  // DeviceError when the camera failed.
-  virtual std::optional<Frame> next(std::chrono::milliseconds timeout) = 0;
+  // The next frame, waiting at most `timeout`; nullopt when none came in time; a failure when
+  // the camera failed. Never throws.
+  virtual Result<std::optional<Frame>> next(std::chrono::milliseconds timeout) = 0;
   virtual void close() noexcept = 0;
 };
 
 // The camera through libv4l2: v4l2_open, VIDIOC_S_FMT (YUYV / GREY as asked, YUV420 for MJPEG),
 // VIDIOC_S_PARM, mmap buffers, STREAMON, poll + DQBUF. Errors name the device and errno text.
+// In a build without TIDAL_V4L2 its open() says the build lacks it.
 std::unique_ptr<FrameSource> make_v4l2_frame_source(const CameraSettings& settings);
 
 // A bright anti-aliased disc on a dark noisy background. It rests at (rest_x_px, rest_y_px)
@@ -154,7 +159,7 @@ class V4l2Device final : public Device {
  public:
   V4l2Device(CameraSettings settings, std::unique_ptr<FrameSource> frames);
   void open() override;
-  std::optional<Reading> read(std::chrono::milliseconds timeout) override;
+  Result<std::optional<Reading>> read(std::chrono::milliseconds timeout) override;
   void close() noexcept override;
   std::string describe() const override;  // "v4l2 /dev/video0 640x480 yuyv"
   std::string source() const override { return "v4l2"; }
