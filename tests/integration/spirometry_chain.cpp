@@ -744,6 +744,7 @@ offset = 1245.83
 // `tidal-spirometry … 2>&1 | head -1`: the reader of its log goes away after the first line,
 // then a device fault makes it log more. It goes on publishing, then stops cleanly.
 TEST_F(SpirometryChain, GoesOnWhenTheReaderOfItsLogGoesAway) {
+  SKIP_WITHOUT_MODBUS();
   auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
       TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "7", "--function", "3", "--type",
       "float32", "--word-order", "little", "--scale", "0.1", "--trace", path("trace.csv"),
@@ -777,6 +778,7 @@ TEST_F(SpirometryChain, GoesOnWhenTheReaderOfItsLogGoesAway) {
 // The stop line counts the published samples by their flags: as many STALE and good ones as a
 // reader saw from the first sample on.
 TEST_F(SpirometryChain, StopLineCountsThePublishedSamplesByTheirFlags) {
+  SKIP_WITHOUT_MODBUS();
   auto emulator = std::make_unique<ChildProcess>(std::vector<std::string>{
       TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--address", "7", "--function", "3", "--type",
       "float32", "--word-order", "little", "--scale", "0.1", "--trace", path("trace.csv"),
@@ -816,6 +818,7 @@ TEST_F(SpirometryChain, StopLineCountsThePublishedSamplesByTheirFlags) {
 
 // Flags that were served as something else (--tcp 70000 as port 4464) or taken as NaN.
 TEST_F(SpirometryChain, EmulatorRefusesNonsenseFlagsNamingThem) {
+  SKIP_WITHOUT_MODBUS();
   const std::pair<std::vector<std::string>, std::string> cases[] = {
       {{"--tcp", "70000"}, "--tcp"},
       {{"--tcp", "-1"}, "--tcp"},
@@ -839,6 +842,7 @@ TEST_F(SpirometryChain, EmulatorRefusesNonsenseFlagsNamingThem) {
 
 // An emulator whose output nobody reads any more (its launcher went away) still serves.
 TEST_F(SpirometryChain, EmulatorGoesOnWhenTheReaderOfItsOutputGoesAway) {
+  SKIP_WITHOUT_MODBUS();
   ChildProcess emulator({TIDAL_EMULATOR_EXE, "modbus", "--tcp", "0", "--trace", path("trace.csv")});
   emulator.close_output();  // before it prints port= and ready
   EXPECT_FALSE(emulator.wait_for(1s)) << "tidal-device-emulator died writing to nobody";
