@@ -101,6 +101,7 @@ add_subdirectory(libs/volume)    # grids, fields, sampling, volume files
 add_subdirectory(libs/motion)    # field algebra, regression model, phantom
 add_subdirectory(libs/registration)  # variational registration
 add_subdirectory(libs/log)       # MCAP logs: writer and reader
+add_subdirectory(libs/recording) # recording topics into logs, playing logs back
 add_subdirectory(libs/program)   # what every executable shares: checked flags, output
 add_subdirectory(libs/config)    # TOML files with located errors
 add_subdirectory(libs/spirometer)  # breathing devices' register maps, calibration, traces

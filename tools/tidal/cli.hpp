@@ -26,8 +26,9 @@ struct BadUsage : Error {
 extern std::atomic<bool> interrupted;
 
 // Sleeps until `until`, or less when SIGINT or SIGTERM comes first (however long the sleep:
-// `tidal topic pub --rate 1e-9`). Returns false when interrupted.
-bool sleep_unless_interrupted(std::chrono::steady_clock::time_point until);
+// `tidal topic pub --rate 1e-9`), or when `input` (a file descriptor; -1: none) has something
+// to read. Returns false when interrupted.
+bool sleep_unless_interrupted(std::chrono::steady_clock::time_point until, int input = -1);
 
 // The volume files Tidal writes (libs/volume/io): for the --out flags of images and fields.
 inline CLI::Validator volume_file() {

@@ -46,14 +46,15 @@ void on_stop_signal(int) {
 }
 }  // namespace
 
-bool sleep_unless_interrupted(std::chrono::steady_clock::time_point until) {
+bool sleep_unless_interrupted(std::chrono::steady_clock::time_point until, int input) {
   while (!interrupted) {
     const auto left = until - std::chrono::steady_clock::now();
     if (left <= std::chrono::steady_clock::duration::zero()) break;
     const auto seconds = std::chrono::floor<std::chrono::seconds>(left);
     const timespec wait{seconds.count(), long((left - seconds) / std::chrono::nanoseconds(1))};
-    pollfd wake{interrupt_fd, POLLIN, 0};
-    ::ppoll(&wake, 1, &wait, nullptr);  // (std::this_thread::sleep_until sleeps on through it)
+    pollfd wake[2] = {{interrupt_fd, POLLIN, 0}, {input, POLLIN, 0}};
+    // (std::this_thread::sleep_until sleeps on through a signal)
+    if (::ppoll(wake, input >= 0 ? 2 : 1, &wait, nullptr) > 0 && wake[1].revents != 0) break;
   }
   return !interrupted;
 }
