@@ -11,7 +11,9 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
+#include <optional>
 #include <set>
 #include <string>
 #include <thread>
@@ -38,7 +40,7 @@ using testing::ChildProcess;
 using Digest = msg::MotionFieldDigest;
 
 constexpr int kGrid = 16;  // voxels per axis of the test model: 3·16³ floats a field
-constexpr std::uint64_t kLiveFields = 150;  // fields of the live run (3 s at 50 Hz)
+constexpr std::uint64_t kLiveFields = 400;  // fields of the live run (4 s at 100 Hz)
 
 // The messages of one topic of a log, decoded, in log-time order.
 template <typename T>
@@ -171,13 +173,36 @@ class Recording : public testing::PrivateDomain {
   std::vector<std::unique_ptr<ChildProcess>> children_;
 };
 
-// A live run, recorded in digest mode: the surrogate, the model's info and its fields' digests.
+// A live run, recorded in digest mode once for the suite: the surrogate, the model's info and
+// its fields' digests.
+struct LiveRun {
+  std::filesystem::path folder;  // live.mcap, patient.vdb
+  std::vector<msg::SurrogateSample> surrogate;
+  std::map<std::uint64_t, Digest> digests;  // by surrogate_seq
+  std::string recorder_said;
+};
+
 class Replay : public Recording {
  protected:
+  static std::optional<LiveRun>& live_run() {
+    static std::optional<LiveRun> run;
+    return run;
+  }
+  static void TearDownTestSuite() {
+    if (live_run()) std::filesystem::remove_all(live_run()->folder);
+    live_run().reset();
+  }
+
   void SetUp() override {
     Recording::SetUp();
+    if (!live_run()) record_live_run();
+    ASSERT_TRUE(live_run()) << "the live run failed (first test)";
+    std::filesystem::copy_file(live_run()->folder / "patient.vdb", path("patient.vdb"));
+  }
+
+  void record_live_run() {
     write_patient(kGrid);
-    write("sim.toml", "[device]\nbackend = \"sim\"\nseed = 11\nrate_hz = 50\nnoise_ml = 3\n");
+    write("sim.toml", "[device]\nbackend = \"sim\"\nseed = 11\nrate_hz = 100\nnoise_ml = 3\n");
     write("station.toml", "# the station this run came from\n[process.model]\n");
     ChildProcess& model = start_model();
     bus::Subscriber<msg::MotionField> fields{"/model/field"};
@@ -189,39 +214,53 @@ class Replay : public Recording {
     ASSERT_TRUE(wait_for_field(fields, kLiveFields));
     stop(spirometry);
     wait_until_quiet(fields);  // the model has evaluated what the spirometry published
-    recorder_said_ = stop(recorder);
+    LiveRun run;
+    run.folder = folder_.string() + "-live";
+    run.recorder_said = stop(recorder);
     stop(model);
     children_.clear();
-    surrogate_ = messages_of<msg::SurrogateSample>(path("live.mcap"), "/breathing/surrogate");
-    live_ = digests_by_surrogate(path("live.mcap"));
-    ASSERT_GE(live_.size(), kLiveFields);
+    std::filesystem::remove_all(run.folder);
+    std::filesystem::create_directories(run.folder);
+    for (const char* name : {"live.mcap", "patient.vdb"})
+      std::filesystem::copy_file(path(name), run.folder / name);
+    run.surrogate = messages_of<msg::SurrogateSample>(path("live.mcap"), "/breathing/surrogate");
+    run.digests = digests_by_surrogate(path("live.mcap"));
+    ASSERT_GE(run.digests.size(), kLiveFields);
+    std::filesystem::remove(path("patient.vdb"));
+    live_run() = std::move(run);
   }
+  std::string live_file() const { return (live_run()->folder / "live.mcap").string(); }
 
-  // Plays live.mcap's surrogate into a fresh tidal-model with `play_args`, records the fields'
-  // digests, and checks each against the live run's; returns how many it compared.
+  // Plays the live run's surrogate into a fresh tidal-model with `play_args` (while `during`
+  // acts on the model), records the fields' digests, and checks each against the live run's;
+  // returns how many it compared.
+  using During = std::function<void(ChildProcess&, bus::Subscriber<msg::MotionField>&)>;
   std::size_t replay_matches(const std::string& name, std::vector<std::string> play_args,
-                             std::uint64_t from_log_ns = 0) {
+                             std::uint64_t from_log_ns = 0, const During& during = {}) {
+    const LiveRun& run = *live_run();
     ChildProcess& model = start_model();
     bus::Subscriber<msg::MotionField> fields{"/model/field"};
     ChildProcess& recorder = start_recorder({"-o", path(name), "/model/field"});
     play_args.insert(play_args.begin(),
-                     {"play", path("live.mcap"), "--topics", "/breathing/surrogate"});
-    const testing::Result played = testing::tidal(play_args);
-    EXPECT_EQ(played.exit_code, 0) << played.output;
-    EXPECT_TRUE(wait_for_field(fields, surrogate_.back().header.seq)) << played.output;
+                     {TIDAL_EXE, "play", live_file(), "--topics", "/breathing/surrogate"});
+    ChildProcess play(play_args, ChildProcess::Stderr::IntoStdout);
+    if (during) during(model, fields);
+    const std::string played = play.read_all(120s);
+    EXPECT_EQ(play.wait(), 0) << played;
+    EXPECT_TRUE(wait_for_field(fields, run.surrogate.back().header.seq)) << played;
     stop(recorder);
     stop(model);
     children_.clear();
     const std::map<std::uint64_t, Digest> replayed = digests_by_surrogate(path(name));
-    std::size_t compared = 0, distinct = 0;
+    std::size_t compared = 0, distinct = 0, absent = 0;
     std::set<std::uint64_t> hashes;
-    for (const msg::SurrogateSample& sample : surrogate_) {
+    for (const msg::SurrogateSample& sample : run.surrogate) {
       if (sample.header.stamp_ns < from_log_ns) continue;
-      const auto live = live_.find(sample.header.seq);
-      if (live == live_.end()) continue;  // the live recorder had stopped
+      const auto live = run.digests.find(sample.header.seq);
+      if (live == run.digests.end()) continue;  // the live recorder had stopped
       const auto again = replayed.find(sample.header.seq);
       if (again == replayed.end()) {
-        ADD_FAILURE() << name << ": no field for surrogate sample " << sample.header.seq;
+        ++absent;
         continue;
       }
       EXPECT_TRUE(same_field(live->second, again->second))
@@ -232,20 +271,18 @@ class Replay : public Recording {
       distinct += hashes.insert(again->second.displacement_xxh3).second;
       ++compared;
     }
+    EXPECT_EQ(absent, 0u) << name << ": played surrogate samples without a field\n" << played;
     EXPECT_GT(distinct, compared / 2) << "the fields should differ from sample to sample";
     for (const auto& [seq, digest] : replayed)
-      EXPECT_TRUE(live_.contains(seq) || seq > live_.rbegin()->first)
+      EXPECT_TRUE(run.digests.contains(seq) || seq > run.digests.rbegin()->first)
           << name << ": a field for surrogate sample " << seq << ", which the live run had not";
     return compared;
   }
-
-  std::vector<msg::SurrogateSample> surrogate_;
-  std::map<std::uint64_t, Digest> live_;
-  std::string recorder_said_;
 };
 
 TEST_F(Replay, RecordsDigestsTheLaunchFileAndTheModelHash) {
-  log::Reader reader(path("live.mcap"));
+  const LiveRun& run = *live_run();
+  log::Reader reader(live_file());
   std::map<std::string, std::string> schema_of;
   for (const auto& [id, channel] : reader.channels())
     schema_of[channel.topic] = reader.schemas().at(channel.schema_id).name;
@@ -257,16 +294,16 @@ TEST_F(Replay, RecordsDigestsTheLaunchFileAndTheModelHash) {
   EXPECT_EQ(launch.name, "station.toml");
   EXPECT_EQ(std::string(reinterpret_cast<const char*>(launch.data.data()), launch.data.size()),
             "# the station this run came from\n[process.model]\n");
-  const auto infos = messages_of<msg::ModelInfo>(path("live.mcap"), "/model/info");
+  const auto infos = messages_of<msg::ModelInfo>(live_file(), "/model/info");
   ASSERT_EQ(infos.size(), 1u);
-  EXPECT_EQ(metadata_named(path("live.mcap"), "tidal.model")["/model/info"],
+  EXPECT_EQ(metadata_named(live_file(), "tidal.model")["/model/info"],
             fmt::format("{:016x}", infos[0].model_hash));
-  EXPECT_EQ(live_.begin()->second.model_hash, infos[0].model_hash);
-  EXPECT_EQ(metadata_named(path("live.mcap"), "tidal.recording")["fields"], "digest");
-  const auto missed = metadata_named(path("live.mcap"), "tidal.missed");
+  EXPECT_EQ(run.digests.begin()->second.model_hash, infos[0].model_hash);
+  EXPECT_EQ(metadata_named(live_file(), "tidal.recording")["fields"], "digest");
+  const auto missed = metadata_named(live_file(), "tidal.missed");
   EXPECT_EQ(missed.at("/breathing/surrogate"), "0");
   EXPECT_EQ(missed.at("/model/field"), "0");
-  EXPECT_TRUE(testing::contains(recorder_said_, "/breathing/surrogate")) << recorder_said_;
+  EXPECT_TRUE(testing::contains(run.recorder_said, "/breathing/surrogate")) << run.recorder_said;
 }
 
 TEST_F(Replay, PlayedTwiceGivesTheLiveFieldsBitForBit) {
@@ -274,21 +311,31 @@ TEST_F(Replay, PlayedTwiceGivesTheLiveFieldsBitForBit) {
   EXPECT_GE(replay_matches("second.mcap", {}), kLiveFields);
 }
 
-TEST_F(Replay, FourTimesFasterInLockstepGivesTheLiveFields) {
-  EXPECT_GE(replay_matches("fast.mcap", {"--rate", "4", "--lockstep", "/breathing/surrogate"}),
-            kLiveFields);
+// The model stops for 3 s while the surrogate is played at 400 Hz: without lockstep it would
+// fall further behind than the topic's 256 samples of history and miss samples.
+TEST_F(Replay, FourTimesFasterInLockstepGivesTheLiveFieldsThoughTheModelStalls) {
+  const std::uint64_t first = live_run()->surrogate.front().header.seq;
+  const auto stall = [&](ChildProcess& model, bus::Subscriber<msg::MotionField>& fields) {
+    ASSERT_TRUE(wait_for_field(fields, first + 50));
+    model.signal(SIGSTOP);
+    std::this_thread::sleep_for(3s);
+    model.signal(SIGCONT);
+  };
+  EXPECT_GE(
+      replay_matches("fast.mcap", {"--rate", "4", "--lockstep", "/breathing/surrogate"}, 0, stall),
+      kLiveFields);
 }
 
 TEST_F(Replay, AfterASeekGivesTheLiveFields) {
-  const std::uint64_t from = surrogate_.front().header.stamp_ns + 1'000'000'000;
+  const std::uint64_t from = live_run()->surrogate.front().header.stamp_ns + 1'000'000'000;
   const std::size_t compared =
       replay_matches("seek.mcap", {"--start", "1", "--lockstep", "/breathing/surrogate"}, from);
-  EXPECT_GE(compared, kLiveFields - 60);
+  EXPECT_GE(compared, kLiveFields - 120);
 }
 
 TEST_F(Replay, RefusesATopicWhosePublisherIsAlive) {
   ChildProcess& model = start_model();
-  const testing::Result played = testing::tidal({"play", path("live.mcap")});
+  const testing::Result played = testing::tidal({"play", live_file()});
   EXPECT_EQ(played.exit_code, 1) << played.output;
   EXPECT_TRUE(testing::contains(played.output, "/model/info")) << played.output;
   EXPECT_TRUE(testing::contains(played.output, fmt::format("process {}", model.pid())))
