@@ -56,6 +56,14 @@ std::vector<T> messages_of(const std::filesystem::path& file, const std::string&
   return out;
 }
 
+std::size_t count_of(const std::filesystem::path& file, const std::string& topic) {
+  log::Reader reader(file);
+  std::size_t count = 0;
+  auto cursor = reader.messages({.topics = {topic}});
+  while (cursor.next()) ++count;
+  return count;
+}
+
 std::map<std::uint64_t, Digest> digests_by_surrogate(const std::filesystem::path& file) {
   std::map<std::uint64_t, Digest> by_seq;
   for (const Digest& d : messages_of<Digest>(file, "/model/field/digest"))
@@ -427,14 +435,14 @@ TEST_F(Recording, LosesNoSmallSampleWhileFieldsFlow) {
   EXPECT_EQ(gaps_in(fast), 0u);
   EXPECT_EQ(gaps_in(surrogate), 0u);
   EXPECT_GE(surrogate.size(), std::size_t(seconds * 50));
-  const auto fields = messages_of<msg::MotionField>(path("soak.mcap"), "/model/field");
-  EXPECT_GE(fields.size(), surrogate.size() / 2) << said;
+  const std::size_t fields = count_of(path("soak.mcap"), "/model/field");
+  EXPECT_GE(fields, surrogate.size() / 2) << said;
   // Every chunk was written within a second of its first message.
   log::Reader reader(path("soak.mcap"));
   for (const auto& chunk : reader.chunk_indexes())
     EXPECT_LT(chunk.message_end_time_ns - chunk.message_start_time_ns, 1'000'000'000u);
   fmt::print("soak {:.0f} s: {} of /test/fast, {} surrogate samples, {} fields, {} chunks\n",
-             seconds, fast.size(), surrogate.size(), fields.size(), reader.chunk_indexes().size());
+             seconds, fast.size(), surrogate.size(), fields, reader.chunk_indexes().size());
 }
 
 }  // namespace
