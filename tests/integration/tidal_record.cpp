@@ -6,6 +6,8 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <csignal>
 #include <cstdlib>
@@ -371,7 +373,9 @@ class Publishing {
       sample.volume_ml = i;
       publisher.publish(sample);
       published = i;
-      next += 1ms;
+      // A late wake-up publishes the next sample at once but never a burst to catch up: a
+      // device does not send a second's samples in a microsecond.
+      next = std::max(next + 1ms, std::chrono::steady_clock::now());
       std::this_thread::sleep_until(next);
     }
     std::this_thread::sleep_for(300ms);  // readers take the last samples before it goes
