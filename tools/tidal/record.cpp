@@ -102,8 +102,6 @@ void print_counts(const std::vector<recording::TopicCount>& counts) {
 
 void record(const RecordFlags& flags) {
   recording::RecorderOptions options = options_of(flags);
-  if (std::filesystem::exists(options.file))
-    throw Failure(fmt::format("{} exists: remove it or give another -o", options.file.string()));
   recording::Recorder recorder(options);
   recorder.discover();
   fmt::print("tidal record: recording to {} (fields: {})\n", options.file.string(),
