@@ -1,6 +1,8 @@
 # MCAP logs, written and read from the specification: records, chunk compression (zstd and
-# LZ4 frames from Debian), checked file I/O, the writer, the streamed and the indexed reader.
-add_library(tidal_log STATIC records.cpp compression.cpp file.cpp writer.cpp stream.cpp reader.cpp)
+# LZ4 frames from Debian), checked file I/O, the writer, the streamed and the indexed reader,
+# checking a log against its indexes and summary, and recovering a damaged one.
+add_library(tidal_log STATIC records.cpp compression.cpp file.cpp writer.cpp stream.cpp reader.cpp
+                             check.cpp recover.cpp)
 tidal_include_root(tidal_log log)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET GLOBAL libzstd)  # the unit tests too

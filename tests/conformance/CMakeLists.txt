@@ -44,3 +44,9 @@ add_test(NAME conformance.mcap.interop
          COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mcap_interop.mjs
                  $<TARGET_FILE:mcap_conformance> ${CMAKE_CURRENT_BINARY_DIR}/mcap_interop)
 set_tests_properties(conformance.mcap.spec conformance.mcap.interop PROPERTIES LABELS conformance)
+# `tidal log check` and `tidal log recover` on cut logs and on logs of writers killed with
+# SIGKILL, their output read by @mcap/core.
+add_test(NAME conformance.mcap.recover
+         COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mcap_recover.mjs $<TARGET_FILE:tidal>
+                 $<TARGET_FILE:mcap_conformance> ${CMAKE_CURRENT_BINARY_DIR}/mcap_recover)
+set_tests_properties(conformance.mcap.recover PROPERTIES LABELS conformance TIMEOUT 900)

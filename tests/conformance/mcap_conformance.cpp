@@ -9,17 +9,23 @@
 //   mcap_conformance write-log OUT.mcap none|zstd|lz4  a log of every message type, filled;
 //                                              prints what it wrote as JSON
 //   mcap_conformance read-log FILE.mcap        messages, attachments, metadata via log::Reader
+//   mcap_conformance chunk-messages FILE.mcap  each chunk's place and messages
+//   mcap_conformance write-until-killed OUT.mcap  writes a message a millisecond until killed,
+//                                              a line "<sequence> <log time>" after each
 //   mcap_conformance batch                     the commands above, one a line on stdin
 //
 // Exit 0, or 1 with the error on stderr (a log::Error: file, byte offset, fault), 2 on usage.
 #include <fmt/format.h>
+#include <unistd.h>
 
+#include <chrono>
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <variant>
 
 #include "log/error.hpp"
@@ -397,6 +403,74 @@ int read_log(const std::string& path) {
   return 0;
 }
 
+// ---- logs for the recovery tests (mcap_recover.mjs)
+
+const log::Record* next_or_fault(log::RecordStream& stream, std::string& fault) {
+  try {
+    return stream.next();
+  } catch (const log::Error& error) {
+    fault = error.what();
+    return nullptr;
+  }
+}
+
+// Each whole chunk of a log: where it starts and ends, and its messages. A damaged or cut log
+// gives the chunks before the damage (a stream returns only whole, CRC-checked chunks).
+int chunk_messages(const std::string& path) {
+  log::RecordStream stream(path);
+  std::map<std::uint16_t, std::string> topics;
+  Json chunks = Json::array();
+  std::string fault;
+  while (const log::Record* record = next_or_fault(stream, fault)) {
+    if (const auto* channel = std::get_if<log::Channel>(record))
+      topics[channel->id] = channel->topic;
+    if (std::holds_alternative<log::Chunk>(*record) && !stream.offset_in_chunk()) {
+      chunks.push_back({{"start", stream.record_offset()},
+                        {"end", stream.record_offset() + stream.record_length()},
+                        {"messages", Json::array()}});
+    } else if (const auto* message = std::get_if<log::Message>(record);
+               message && stream.offset_in_chunk()) {
+      chunks.back()["messages"].push_back({{"topic", topics[message->channel_id]},
+                                           {"sequence", message->sequence},
+                                           {"log_time", number(message->log_time_ns)}});
+    }
+  }
+  std::cout << Json{{"chunks", chunks}, {"fault", fault}}.dump() << '\n';
+  return 0;
+}
+
+// A recorder's life until SIGKILL: a message every millisecond (a surrogate sample, and every
+// tenth one a 4 KiB blob) into a log whose chunks close after 1 s, as `tidal record` writes.
+// After each write() returns, one line "<sequence> <log time ns>" on stdout.
+int write_until_killed(const std::string& path) {
+  std::chrono::steady_clock::time_point now = std::chrono::steady_clock::now();
+  log::WriterOptions options;
+  options.chunk_max_age = std::chrono::seconds(1);
+  options.now = [&now] { return now; };  // the clock of the log times, so they can be compared
+  log::Writer writer(path, options);
+  const auto surrogate =
+      writer.add_channel("/breathing/surrogate", msg::SurrogateSample::descriptor());
+  const auto blob = writer.add_channel("/blob", 0, "x-raw");
+  msg::SurrogateSample sample;
+  std::vector<std::byte> bytes(4096);
+  const auto start = now;
+  for (std::uint32_t sequence = 0;; ++sequence) {
+    std::this_thread::sleep_until(start + std::chrono::milliseconds(sequence));
+    now = std::chrono::steady_clock::now();
+    const auto log_time_ns = static_cast<std::uint64_t>(now.time_since_epoch().count());
+    if (sequence % 10 == 9) {
+      std::fill(bytes.begin(), bytes.end(), static_cast<std::byte>(sequence));
+      writer.write({blob, sequence, log_time_ns, log_time_ns, bytes});
+    } else {
+      sample.volume_ml = sequence * 0.5;
+      writer.write({surrogate, sequence, log_time_ns, log_time_ns, msg::encode_cdr(sample)});
+    }
+    const std::string line = fmt::format("{} {}\n", sequence, log_time_ns);
+    if (::write(STDOUT_FILENO, line.data(), line.size()) != static_cast<ssize_t>(line.size()))
+      return 1;
+  }
+}
+
 // Runs one command; its exit code, its error in `error`.
 int run(const std::vector<std::string>& args, std::string& error) {
   try {
@@ -405,13 +479,16 @@ int run(const std::vector<std::string>& args, std::string& error) {
     if (args.size() == 2 && args[0] == "read-indexed") return read_indexed(args[1]);
     if (args.size() == 3 && args[0] == "write-log") return write_log(args[1], args[2]);
     if (args.size() == 2 && args[0] == "read-log") return read_log(args[1]);
+    if (args.size() == 2 && args[0] == "chunk-messages") return chunk_messages(args[1]);
+    if (args.size() == 2 && args[0] == "write-until-killed") return write_until_killed(args[1]);
   } catch (const std::exception& fault) {  // log::Error, and a variant this tool cannot read
     error = fault.what();
     return 1;
   }
   error =
       "usage: mcap_conformance write-variant VARIANT.json OUT.mcap | read-stream FILE |"
-      " read-indexed FILE | write-log OUT none|zstd|lz4 | read-log FILE | batch";
+      " read-indexed FILE | write-log OUT none|zstd|lz4 | read-log FILE | chunk-messages FILE |"
+      " write-until-killed OUT | batch";
   return 2;
 }
 

@@ -1,9 +1,9 @@
-# libFuzzer targets for the volume file parsers and the MCAP readers. libFuzzer comes with
-# Clang only, so they are built when the project is configured with it:
-#   cmake -S . -B build-fuzz -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DTIDAL_BENCH=OFF
-#   ninja -C build-fuzz volume_files_fuzz mcap_reader_fuzz
-#   build-fuzz/bin/volume_files_fuzz -max_total_time=300 CORPUS_DIR
-#   build-fuzz/bin/mcap_reader_fuzz -max_total_time=300 CORPUS_DIR
+# libFuzzer targets for the parsers: volume files, MCAP logs (readers, check and recover),
+# .msg files, the spirometry service's TOML. libFuzzer comes with Clang only, so they are
+# built when the project is configured with it; tests/fuzz/run.sh builds and runs them all
+# (.ci/run does, 30 s each):
+#   bash tests/fuzz/run.sh build-fuzz 300        # or one by hand:
+#   build-fuzz/bin/mcap_reader_fuzz -max_total_time=300 NEW_CORPUS tests/fuzz/corpus/mcap
 # The parsers are compiled into the target itself, so that they carry the coverage flags.
 if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   find_package(ZLIB REQUIRED)
@@ -29,4 +29,33 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   target_compile_options(mcap_reader_fuzz PRIVATE ${fuzz_flags})
   target_link_options(mcap_reader_fuzz PRIVATE ${fuzz_flags})
   target_link_libraries(mcap_reader_fuzz PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)
+
+  add_executable(mcap_recover_fuzz mcap_recover_fuzz.cpp ${log}/records.cpp ${log}/compression.cpp
+                                   ${log}/file.cpp ${log}/stream.cpp ${log}/writer.cpp
+                                   ${log}/check.cpp ${log}/recover.cpp)
+  tidal_include_root_of(msg msg_root)
+  target_include_directories(mcap_recover_fuzz PRIVATE ${log_root} ${msg_root} ${base_root})
+  target_compile_definitions(mcap_recover_fuzz PRIVATE TIDAL_VERSION="${PROJECT_VERSION}")
+  target_compile_options(mcap_recover_fuzz PRIVATE ${fuzz_flags})
+  target_link_options(mcap_recover_fuzz PRIVATE ${fuzz_flags})
+  target_link_libraries(mcap_recover_fuzz PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)
+
+  set(msggen ${PROJECT_SOURCE_DIR}/tools/msggen)
+  add_executable(msg_parser_fuzz msg_parser_fuzz.cpp ${msggen}/parse.cpp ${msggen}/emit.cpp)
+  target_include_directories(msg_parser_fuzz PRIVATE ${msggen} ${msg_root})
+  target_compile_options(msg_parser_fuzz PRIVATE ${fuzz_flags})
+  target_link_options(msg_parser_fuzz PRIVATE ${fuzz_flags})
+  target_link_libraries(msg_parser_fuzz PRIVATE fmt::fmt)
+
+  # The configuration code is compiled in; the libraries it calls (register maps) are linked.
+  add_executable(spirometry_config_fuzz spirometry_config_fuzz.cpp
+                                        ${PROJECT_SOURCE_DIR}/services/spirometry/config.cpp
+                                        ${PROJECT_SOURCE_DIR}/libs/config/toml_section.cpp)
+  tidal_include_root_of(services/spirometry spirometry_root)
+  tidal_include_root_of(config config_root)
+  target_include_directories(spirometry_config_fuzz PRIVATE ${spirometry_root} ${config_root})
+  target_compile_options(spirometry_config_fuzz PRIVATE ${fuzz_flags})
+  target_link_options(spirometry_config_fuzz PRIVATE ${fuzz_flags})
+  target_link_libraries(spirometry_config_fuzz PRIVATE tidal_spirometer tidal_msg fmt::fmt
+                                                       PkgConfig::TOMLPLUSPLUS)
 endif()

@@ -1,0 +1,3 @@
+# a comment
+Header header
+float32[] data
