@@ -85,6 +85,8 @@ RecoveryReport Recovery::run() {
 void Recovery::read_header() {
   const std::uint64_t size = input_.size();
   std::byte magic[sizeof kMagic];
+  if (size == 0)
+    throw Error(input_.path(), "empty file (0 bytes), not an MCAP log; nothing to recover");
   if (size < sizeof magic) throw Error(input_.path(), "not an MCAP file: too short for the magic");
   input_.read_at(0, magic);
   if (std::memcmp(magic, kMagic, sizeof magic) != 0)
@@ -145,8 +147,8 @@ bool Recovery::step() {
   if (at == size) return false;  // no Data End: the writer was stopped
   const std::optional<Framed> framed = frame(at);
   if (!framed) {
-    std::byte prefix[kRecordPrefixBytes]{};
-    if (size - at >= kRecordPrefixBytes) input_.read_at(at, prefix);
+    std::byte prefix[kRecordPrefixBytes]{};  // as much of it as there is: the opcode at least
+    input_.read_at(at, std::span(prefix).first(std::min<std::uint64_t>(size - at, sizeof prefix)));
     const bool cut = size - at < kRecordPrefixBytes ||
                      (known_opcode(parse_prefix(prefix).opcode) &&
                       parse_prefix(prefix).length > size - at - kRecordPrefixBytes);

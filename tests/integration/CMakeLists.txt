@@ -61,3 +61,6 @@ tidal_integration_test(spirometry_tests spirometry_chain.cpp
 # `tidal model build | transfer | eval` on small phantoms.
 tidal_integration_test(model_tool_tests tidal_model.cpp
   LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
+# `tidal log info | check | recover | cat`, and each given bad files.
+tidal_integration_test(log_tool_tests tidal_log.cpp
+  LIBS tidal_log tidal_msg nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)

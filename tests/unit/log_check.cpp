@@ -67,7 +67,9 @@ TEST_F(LogCheck, PassesEveryKindOfLogTheWriterWrites) {
       const CheckSummary summary = check(file("log.mcap"));
       EXPECT_EQ(summary.messages, 300u) << name;
       EXPECT_EQ(summary.bytes, std::filesystem::file_size(file("log.mcap"))) << name;
-      if (options.chunked) EXPECT_GT(summary.chunks, 5u) << name;
+      if (options.chunked) {
+        EXPECT_GT(summary.chunks, 5u) << name;
+      }
     } catch (const Error& error) {
       ADD_FAILURE() << name << ": " << error.what();
     }
@@ -202,7 +204,10 @@ TEST_F(LogCheck, FindsAttachmentAndMetadataIndexesThatMissTheirRecord) {
     drop_summary_crc(bytes);
     add_to<std::uint64_t>(bytes, index.offset + kRecordPrefixBytes + 8, 1);  // length
     write_bytes(file("bad.mcap"), bytes);
-    EXPECT_NE(fault_of(file("bad.mcap")).find(": at byte " + std::to_string(index.offset) + ": a "),
+    EXPECT_NE(fault_of(file("bad.mcap"))
+                  .find(": at byte " + std::to_string(index.offset) + ": a" +
+                        (opcode == Opcode::AttachmentIndex ? "n Attachment" : " Metadata") +
+                        " Index that does not match"),
               std::string::npos)
         << fault_of(file("bad.mcap"));
   }

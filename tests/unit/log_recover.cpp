@@ -88,7 +88,7 @@ TEST_F(LogRecover, KeepsExactlyTheWholeChunksOfALogCutAtEachRecord) {
       SCOPED_TRACE("cut at " + std::to_string(cut));
       write_bytes(file("cut.mcap"), std::span(bytes).first(cut));
       const std::vector<LoggedMessage> expected = messages_before(chunks, cut);
-      if (cut < 8 + 9 + 20) {  // no whole Header
+      if (cut < places[0].offset + places[0].length) {  // no whole Header
         EXPECT_THROW(recover(file("cut.mcap"), file("out.mcap")), Error);
         continue;
       }
@@ -116,7 +116,9 @@ TEST_F(LogRecover, KeepsExactlyTheWholeChunksOfALogCutAnywhere) {
     const RecoveryReport report =
         recover_and_check(file("cut.mcap"), file("out.mcap"), messages_before(chunks, cut));
     EXPECT_EQ(report.input_bytes, cut);
-    if (report.lost_bytes > 0) EXPECT_FALSE(report.first_fault.empty());
+    if (report.lost_bytes > 0) {
+      EXPECT_FALSE(report.first_fault.empty());
+    }
   }
 }
 
