@@ -7,6 +7,7 @@ cd "$(dirname "$0")/.."
 packages=(
   build-essential cmake ninja-build pkg-config git
   clang-format
+  clang libclang-rt-14-dev   # libFuzzer targets (tests/fuzz/run.sh, .ci/run)
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev libfmt-dev
   libglm-dev zlib1g-dev libpng-dev

@@ -1,5 +1,7 @@
 // `tidal log check` and `tidal log recover` against @mcap/core, on cut logs and on logs of a
 // writer killed with SIGKILL:
+//   0. every variant of the MCAP specification's conformance suite (mcap/), as Tidal writes it:
+//      check accepts it, and recover rebuilds it into a log that check accepts;
 //   1. a log of every message type (zstd chunks) cut at every chunk boundary and at random
 //      offsets: check refuses each cut file (exit 1, one line naming it); recover writes a log
 //      that check accepts and that @mcap/core's indexed and stream readers, CRCs validated,
@@ -106,6 +108,33 @@ async function recoverAndCompare(cut, expected) {
     problems.push(`recovered ${read.messages.length} messages, the whole chunks hold ${expected.length}`);
   if (rebuilt.kept_messages !== expected.length) problems.push(`the report says ${rebuilt.kept_messages} messages kept`);
   return { problems, rebuilt, out };
+}
+
+// ---- 0. the specification's variants
+
+{
+  const problems = [];
+  let count = 0;
+  const specDir = path.join(path.dirname(new URL(import.meta.url).pathname), "mcap");
+  for (const folder of fs.readdirSync(specDir).sort()) {
+    const inFolder = path.join(specDir, folder);
+    if (!fs.statSync(inFolder).isDirectory()) continue;
+    for (const name of fs.readdirSync(inFolder).filter((n) => n.endsWith(".json")).sort()) {
+      const file = path.join(workDir, name.replace(/\.json$/, ".mcap"));
+      const out = file.replace(/\.mcap$/, "-recovered.mcap");
+      const written = run(helper, "write-variant", path.join(inFolder, name), file);
+      if (written.status !== 0) { problems.push(`${name}: write-variant: ${written.stderr}`); continue; }
+      count++;
+      for (const [what, args] of [["check", ["check", file]], ["recover", ["recover", file, out, "--force"]],
+                                  ["check of the recovered log", ["check", out]]]) {
+        const result = run(tidal, "log", ...args);
+        if (result.status !== 0) problems.push(`${name}: tidal log ${what}: exit ${result.status}: ${result.stderr}`);
+      }
+      fs.rmSync(file, { force: true });
+      fs.rmSync(out, { force: true });
+    }
+  }
+  report(`${count} specification variants: check accepts each, recover rebuilds each into a log check accepts`, problems);
 }
 
 // ---- 1. a log cut at each chunk boundary and at random offsets

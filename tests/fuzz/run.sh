@@ -14,9 +14,10 @@ if command -v ccache >/dev/null 2>&1; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCH
 # The parts no target needs are left out, which keeps the configuration and build short.
 parts=()
 for part in GL HID V4L2 MODBUS DICOM PEERS; do parts+=(-DTIDAL_$part=OFF); done
-cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang \
+mkdir -p "$build"
+cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_COMPILER=clang++ -DTIDAL_BENCH=OFF -DTIDAL_WERROR=ON "${parts[@]}" "${launcher[@]}" \
-  >"$build.configure.log" || { cat "$build.configure.log"; exit 1; }
+  >"$build/configure.log" || { cat "$build/configure.log"; exit 1; }
 
 # target and the seed folder it starts from
 targets=(volume_files_fuzz:volume_files mcap_reader_fuzz:mcap mcap_recover_fuzz:mcap

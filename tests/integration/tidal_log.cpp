@@ -188,11 +188,13 @@ TEST_F(TidalLog, EveryVerbNamesTheFileAndTheFaultOfABadFile) {
         continue;
       }
       EXPECT_EQ(result.exit_code, 1) << result.output;
-      const auto lines = lines_of(result.output);
-      ASSERT_FALSE(lines.empty());
-      if (verb != std::string("cat")) EXPECT_EQ(lines.size(), 1u) << result.output;
-      EXPECT_TRUE(lines.back().starts_with("tidal: " + path(c.name) + ": ")) << result.output;
-      EXPECT_TRUE(contains(lines.back(), c.fault)) << result.output;
+      // cat prints the messages before the damage (on stdout, which comes after stderr here)
+      std::vector<std::string> errors;
+      for (const std::string& line : lines_of(result.output))
+        if (!line.starts_with("{")) errors.push_back(line);
+      ASSERT_EQ(errors.size(), 1u) << result.output;
+      EXPECT_TRUE(errors[0].starts_with("tidal: " + path(c.name) + ": ")) << result.output;
+      EXPECT_TRUE(contains(errors[0], c.fault)) << result.output;
     }
   }
   EXPECT_FALSE(std::filesystem::exists(file("out-empty.mcap")));

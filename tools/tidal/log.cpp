@@ -226,7 +226,11 @@ void print_report(const std::string& out, const log::RecoveryReport& r) {
              r.kept_messages, r.kept_chunks, r.kept_attachments, r.kept_metadata,
              size_text(r.output_bytes));
   if (r.lost_bytes == 0) {
-    fmt::print("lost nothing{}\n", r.data_section_complete ? "" : " (the log was not closed)");
+    fmt::print("lost nothing that the file held{}\n",
+               r.data_section_complete
+                   ? ""
+                   : " (it was not closed: what its writer still held, at most its open chunk, "
+                     "never reached it)");
     return;
   }
   const std::string messages =
