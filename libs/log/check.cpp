@@ -165,7 +165,10 @@ void Checker::in_chunk(const Record& record) {
 void Checker::in_data(const Record& record) {
   if (const auto* index = std::get_if<MessageIndex>(&record)) {
     if (!chunk_open_) fail(offset_, "a Message Index that does not follow a Chunk");
-    if (!chunk_message_indexes_.emplace(index->channel_id, At{offset_, index->records}).second)
+    if (!chunk_message_indexes_
+             .emplace(index->channel_id,
+                      At<std::vector<MessageIndexEntry>>{offset_, index->records})
+             .second)
       fail(offset_, "a second Message Index for channel " + to_string(index->channel_id) +
                         " after the same Chunk");
     chunks_.back().message_index_offsets[index->channel_id] = offset_;
@@ -326,7 +329,9 @@ void Checker::check_chunk_indexes() const {
   std::map<std::uint64_t, const ChunkIndex*> by_offset;
   for (const ChunkIndex& chunk : chunks_) by_offset.emplace(chunk.chunk_start_offset, &chunk);
   std::map<std::uint64_t, std::uint64_t> indexed;  // chunk offset: Chunk Index offset
-  for (const auto& [offset, index] : chunk_indexes_) {
+  for (const auto& entry : chunk_indexes_) {
+    const std::uint64_t offset = entry.offset;  // (a lambda below cannot capture bindings)
+    const ChunkIndex& index = entry.record;
     const auto found = by_offset.find(index.chunk_start_offset);
     if (found == by_offset.end())
       fail(offset, "a Chunk Index points at byte " + to_string(index.chunk_start_offset) +
@@ -357,7 +362,9 @@ void Checker::check_chunk_indexes() const {
 
 void Checker::check_attachment_and_metadata_indexes() const {
   if (!attachment_indexes_.empty()) {
-    for (const auto& [offset, index] : attachment_indexes_) {
+    for (const auto& entry : attachment_indexes_) {
+      const std::uint64_t offset = entry.offset;
+      const AttachmentIndex& index = entry.record;
       const auto found = std::ranges::find_if(
           attachments_, [&](const AttachmentIndex& a) { return a.offset == index.offset; });
       if (found == attachments_.end() || found->length != index.length ||
@@ -373,7 +380,9 @@ void Checker::check_attachment_and_metadata_indexes() const {
                to_string(attachments_.size()));
   }
   if (!metadata_indexes_.empty()) {
-    for (const auto& [offset, index] : metadata_indexes_) {
+    for (const auto& entry : metadata_indexes_) {
+      const std::uint64_t offset = entry.offset;
+      const MetadataIndex& index = entry.record;
       const auto found = std::ranges::find_if(
           metadata_, [&](const MetadataIndex& m) { return m.offset == index.offset; });
       if (found == metadata_.end() || found->length != index.length || found->name != index.name)
@@ -398,7 +407,9 @@ void Checker::check_summary_offsets() const {
     fail(footer_->offset, "the Footer's summary_offset_start " +
                               to_string(footer.summary_offset_start) +
                               " points at Summary Offset records, but there are none");
-  for (const auto& [offset, group] : summary_offsets_) {
+  for (const auto& entry : summary_offsets_) {
+    const std::uint64_t offset = entry.offset;
+    const SummaryOffset& group = entry.record;
     const auto first = std::ranges::find_if(
         summary_, [&](const Place& place) { return place.opcode == group.group_opcode; });
     std::uint64_t end = 0;

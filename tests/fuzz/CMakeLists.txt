@@ -25,7 +25,7 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   add_executable(mcap_reader_fuzz mcap_reader_fuzz.cpp ${log}/records.cpp ${log}/compression.cpp
                                   ${log}/file.cpp ${log}/stream.cpp ${log}/reader.cpp)
   tidal_include_root_of(log log_root)
-  target_include_directories(mcap_reader_fuzz PRIVATE ${log_root})
+  target_include_directories(mcap_reader_fuzz PRIVATE ${log_root} ${base_root})
   target_compile_options(mcap_reader_fuzz PRIVATE ${fuzz_flags})
   target_link_options(mcap_reader_fuzz PRIVATE ${fuzz_flags})
   target_link_libraries(mcap_reader_fuzz PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)
@@ -47,15 +47,16 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   target_link_options(msg_parser_fuzz PRIVATE ${fuzz_flags})
   target_link_libraries(msg_parser_fuzz PRIVATE fmt::fmt)
 
-  # The configuration code is compiled in; the libraries it calls (register maps) are linked.
-  add_executable(spirometry_config_fuzz spirometry_config_fuzz.cpp
-                                        ${PROJECT_SOURCE_DIR}/services/spirometry/config.cpp
+  # The configuration code is compiled in (with the HID and camera settings checks it calls);
+  # the rest of the service's library (the backends it names) is linked.
+  set(spirometry ${PROJECT_SOURCE_DIR}/services/spirometry)
+  add_executable(spirometry_config_fuzz spirometry_config_fuzz.cpp ${spirometry}/config.cpp
+                                        ${spirometry}/devices/hid.cpp ${spirometry}/devices/v4l2.cpp
                                         ${PROJECT_SOURCE_DIR}/libs/config/toml_section.cpp)
   tidal_include_root_of(services/spirometry spirometry_root)
   tidal_include_root_of(config config_root)
   target_include_directories(spirometry_config_fuzz PRIVATE ${spirometry_root} ${config_root})
   target_compile_options(spirometry_config_fuzz PRIVATE ${fuzz_flags})
   target_link_options(spirometry_config_fuzz PRIVATE ${fuzz_flags})
-  target_link_libraries(spirometry_config_fuzz PRIVATE tidal_spirometer tidal_msg fmt::fmt
-                                                       PkgConfig::TOMLPLUSPLUS)
+  target_link_libraries(spirometry_config_fuzz PRIVATE tidal_spirometry_service)
 endif()

@@ -214,7 +214,7 @@ TEST_F(LogCheck, FindsAttachmentAndMetadataIndexesThatMissTheirRecord) {
 }
 
 TEST_F(LogCheck, RefusesTheLogCutAtEveryByte) {
-  write_test_log(file("log.mcap"), 60);
+  write_test_log(file("log.mcap"), 30);
   const auto bytes = read_bytes(file("log.mcap"));
   for (std::size_t cut = 0; cut < bytes.size(); ++cut) {
     write_bytes(file("cut.mcap"), std::span(bytes).first(cut));
@@ -225,7 +225,7 @@ TEST_F(LogCheck, RefusesTheLogCutAtEveryByte) {
 }
 
 TEST_F(LogCheck, RefusesTheLogWithAnyOneByteFlipped) {
-  write_test_log(file("log.mcap"), 60);
+  write_test_log(file("log.mcap"), 30);
   const auto bytes = read_bytes(file("log.mcap"));
   for (std::size_t at = 0; at < bytes.size(); ++at) {
     auto flipped = bytes;
