@@ -19,6 +19,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
@@ -28,8 +29,10 @@
 #include <thread>
 #include <variant>
 
+#include "log/check.hpp"
 #include "log/error.hpp"
 #include "log/reader.hpp"
+#include "log/recover.hpp"
 #include "log/stream.hpp"
 #include "log/writer.hpp"
 #include "msg/all.hpp"
@@ -471,10 +474,28 @@ int write_until_killed(const std::string& path) {
   }
 }
 
+// The variant written, checked, recovered and the recovered log checked, in process: what
+// `tidal log check` and `tidal log recover` do, without two process starts per variant.
+int check_and_recover(const std::string& variant_path, const std::filesystem::path& folder) {
+  const std::filesystem::path file =
+      folder / (std::filesystem::path(variant_path).stem().string() + ".mcap");
+  std::filesystem::path recovered = file;
+  recovered.replace_extension(".recovered.mcap");
+  if (const int status = write_variant(variant_path, file.string()); status != 0) return status;
+  log::check(file);
+  log::recover(file, recovered);
+  log::check(recovered);
+  std::filesystem::remove(file);
+  std::filesystem::remove(recovered);
+  return 0;
+}
+
 // Runs one command; its exit code, its error in `error`.
 int run(const std::vector<std::string>& args, std::string& error) {
   try {
     if (args.size() == 3 && args[0] == "write-variant") return write_variant(args[1], args[2]);
+    if (args.size() == 3 && args[0] == "check-and-recover")
+      return check_and_recover(args[1], args[2]);
     if (args.size() == 2 && args[0] == "read-stream") return read_stream(args[1]);
     if (args.size() == 2 && args[0] == "read-indexed") return read_indexed(args[1]);
     if (args.size() == 3 && args[0] == "write-log") return write_log(args[1], args[2]);
@@ -486,7 +507,8 @@ int run(const std::vector<std::string>& args, std::string& error) {
     return 1;
   }
   error =
-      "usage: mcap_conformance write-variant VARIANT.json OUT.mcap | read-stream FILE |"
+      "usage: mcap_conformance write-variant VARIANT.json OUT.mcap |"
+      " check-and-recover VARIANT.json FOLDER | read-stream FILE |"
       " read-indexed FILE | write-log OUT none|zstd|lz4 | read-log FILE | chunk-messages FILE |"
       " write-until-killed OUT | batch";
   return 2;

@@ -110,31 +110,29 @@ async function recoverAndCompare(cut, expected) {
   return { problems, rebuilt, out };
 }
 
-// ---- 0. the specification's variants
+// ---- 0. the specification's variants, checked and recovered by libs/log in one process (the
+// cuts and kills below go through the `tidal log` command)
 
 {
   const problems = [];
-  let count = 0;
+  const commands = [];
   const specDir = path.join(path.dirname(new URL(import.meta.url).pathname), "mcap");
   for (const folder of fs.readdirSync(specDir).sort()) {
     const inFolder = path.join(specDir, folder);
     if (!fs.statSync(inFolder).isDirectory()) continue;
-    for (const name of fs.readdirSync(inFolder).filter((n) => n.endsWith(".json")).sort()) {
-      const file = path.join(workDir, name.replace(/\.json$/, ".mcap"));
-      const out = file.replace(/\.mcap$/, "-recovered.mcap");
-      const written = run(helper, "write-variant", path.join(inFolder, name), file);
-      if (written.status !== 0) { problems.push(`${name}: write-variant: ${written.stderr}`); continue; }
-      count++;
-      for (const [what, args] of [["check", ["check", file]], ["recover", ["recover", file, out, "--force"]],
-                                  ["check of the recovered log", ["check", out]]]) {
-        const result = run(tidal, "log", ...args);
-        if (result.status !== 0) problems.push(`${name}: tidal log ${what}: exit ${result.status}: ${result.stderr}`);
-      }
-      fs.rmSync(file, { force: true });
-      fs.rmSync(out, { force: true });
-    }
+    for (const name of fs.readdirSync(inFolder).filter((n) => n.endsWith(".json")).sort())
+      commands.push(["check-and-recover", path.join(inFolder, name), workDir]);
   }
-  report(`${count} specification variants: check accepts each, recover rebuilds each into a log check accepts`, problems);
+  const input = commands.map((command) => JSON.stringify(command)).join("\n") + "\n";
+  const result = spawnSync(helper, ["batch"], { input, maxBuffer: 1 << 28, encoding: "utf8" });
+  if (result.error) throw result.error;
+  const answers = result.stdout.split("\n").filter((line) => line.length > 0).map((line) => JSON.parse(line));
+  if (result.status !== 0 || answers.length !== commands.length)
+    problems.push(`mcap_conformance batch: exit ${result.status}, ${answers.length} answers to ${commands.length} commands: ${result.stderr}`);
+  answers.forEach((answer, i) => {
+    if (answer.status !== 0) problems.push(`${path.basename(commands[i][1])}: ${answer.stderr}`);
+  });
+  report(`${commands.length} specification variants: check accepts each, recover rebuilds each into a log check accepts`, problems);
 }
 
 // ---- 1. a log cut at each chunk boundary and at random offsets

@@ -61,14 +61,11 @@ tidal_integration_test(spirometry_tests spirometry_chain.cpp
 # `tidal model build | transfer | eval` on small phantoms.
 tidal_integration_test(model_tool_tests tidal_model.cpp
   LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
-<<<<<<< HEAD
 # `tidal record` and `tidal play` with tidal-spirometry (sim) and tidal-model: deterministic
 # replay, missed counts, no loss while fields flow (TIDAL_RECORD_SOAK_S seconds, default 10).
 tidal_integration_test(record_tool_tests tidal_record.cpp
   LIBS tidal_log tidal_volume tidal_bus tidal_msg
   RUNS TIDAL_EXE=tidal TIDAL_MODEL_EXE=tidal-model TIDAL_SPIROMETRY_EXE=tidal-spirometry)
-=======
 # `tidal log info | check | recover | cat`, and each given bad files.
 tidal_integration_test(log_tool_tests tidal_log.cpp
   LIBS tidal_log tidal_msg nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
->>>>>>> logtools
