@@ -11,7 +11,8 @@
 #   5. the station's first processes on shared memory: patient B's spirometer, simulated by
 #      tidal-device-emulator as a Modbus TCP device playing B's breathing trace, read by
 #      tidal-spirometry into /breathing/surrogate at 50 Hz; tidal-model turning each sample into
-#      a /model/field (64³) of patient B; both read back by the topic tools; then the bus
+#      a /model/field (64³) of patient B; both read back by the topic tools and recorded to
+#      out/station.mcap (tidal record, fields as digests, checked by tidal log); then the bus
 #      latency benchmark.
 # Results go to out/; the summary at the end lists them.
 #
@@ -108,12 +109,17 @@ build/bin/tidal-model --patient "$out/patient-b.vdb" --grid 64 2>"$out/tidal-mod
 model=$!
 build/bin/tidal-spirometry --config "$out/spirometer.toml" 2>"$out/tidal-spirometry.log" &
 spirometry=$!
+# The whole run recorded: every topic, the fields as digests (docs/recording.md).
+"$tidal" record --all -o "$out/station.mcap" --launch "$out/spirometer.toml" >"$out/record.txt" 2>&1 &
+recorder=$!
 "$tidal" topic echo /model/info -n 1 --json --wait 20 >"$out/model-topic-info.json"
 "$tidal" topic hz /model/field --duration 2.5 --wait 20 --json >"$out/field-rate.jsonl"
 "$tidal" topic echo /breathing/surrogate -n 3 --json --wait 5 >"$out/surrogate.jsonl"
 "$tidal" topic list --json >"$out/topics.json"
 "$tidal" topic info /breathing/surrogate >"$out/topic-info.txt"
 "$tidal" topic hz /breathing/surrogate --duration 2.5 --json >"$out/surrogate-rate.jsonl"
+kill -INT $recorder
+wait $recorder
 kill -INT $spirometry
 wait $spirometry
 kill -INT $model
@@ -125,6 +131,8 @@ echo "== bus latency benchmark (quick)"
 build/bin/bus_latency --quick | tee "$out/bus_latency.txt"
 
 "$tidal" doctor >"$out/doctor.txt"
+"$tidal" log check "$out/station.mcap" >"$out/station-log-check.txt"
+"$tidal" log info "$out/station.mcap" >"$out/station-log-info.txt"
 
 echo
 echo "== summary"
@@ -133,6 +141,7 @@ echo "model service:  $(tail -n 1 "$out/tidal-model.log")"
 echo "surrogate samples read back: $(wc -l <"$out/surrogate.jsonl") (first: $(head -n 1 "$out/surrogate.jsonl" | cut -c 1-160))"
 echo "surrogate rate: $(tail -n 1 "$out/surrogate-rate.jsonl")"
 echo "field rate:     $(tail -n 1 "$out/field-rate.jsonl")"
+echo "recording:      $(cat "$out/station-log-check.txt") (tidal log info: station-log-info.txt)"
 echo "phantom grid:   ${size}³ (bash scripts/station.sh --size 128 for the full 128³ phantom)"
 echo "time:           phantom and model build ${build_seconds} s; with transfer and evaluation ${model_seconds} s"
 echo "build:          $(grep -m1 'leave-one-phase-out' "$out/model-build.txt" || true)"

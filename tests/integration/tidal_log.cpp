@@ -19,11 +19,11 @@ namespace tidal {
 namespace {
 
 using testing::contains;
-using testing::read_bytes;
+using testing::read_log_bytes;
 using testing::record_places;
 using testing::Result;
 using testing::tidal;
-using testing::write_bytes;
+using testing::write_log_bytes;
 using TidalLog = testing::ScratchFolder;
 
 std::vector<std::string> lines_of(const std::string& text) {
@@ -119,10 +119,10 @@ TEST_F(TidalLog, CheckPassesASoundLogAndRecoverRebuildsACutOne) {
   EXPECT_EQ(lines_of(ok.output).size(), 1u);
   EXPECT_TRUE(ok.output.starts_with(path("run.mcap") + ": OK: 110 messages, ")) << ok.output;
 
-  const auto bytes = read_bytes(file("run.mcap"));
+  const auto bytes = read_log_bytes(file("run.mcap"));
   const auto chunks = testing::chunks_of(record_places(file("run.mcap")));
   const std::uint64_t cut = chunks[2].offset + 100;  // inside the third chunk
-  write_bytes(file("cut.mcap"), std::span(bytes).first(cut));
+  write_log_bytes(file("cut.mcap"), std::span(bytes).first(cut));
   const Result refused = tidal({"log", "check", path("cut.mcap")});
   EXPECT_EQ(refused.exit_code, 1);
   const Result recovered = tidal({"log", "recover", path("cut.mcap"), path("fixed.mcap")});
@@ -146,21 +146,21 @@ TEST_F(TidalLog, CheckPassesASoundLogAndRecoverRebuildsACutOne) {
 // and info for damage only its summary would show) a result.
 TEST_F(TidalLog, EveryVerbNamesTheFileAndTheFaultOfABadFile) {
   write_station_log(file("run.mcap"));
-  const auto bytes = read_bytes(file("run.mcap"));
+  const auto bytes = read_log_bytes(file("run.mcap"));
   const auto places = record_places(file("run.mcap"));
   const auto chunks = testing::chunks_of(places);
-  write_bytes(file("truncated.mcap"), std::span(bytes).first(bytes.size() / 2));
+  write_log_bytes(file("truncated.mcap"), std::span(bytes).first(bytes.size() / 2));
   auto flipped = bytes;
   flipped[chunks[1].offset + chunks[1].length - 10] ^= std::byte{0x20};
-  write_bytes(file("flipped-chunk.mcap"), flipped);
+  write_log_bytes(file("flipped-chunk.mcap"), flipped);
   flipped = bytes;
   for (const auto& place : places)
     if (place.opcode == log::Opcode::Statistics) flipped[place.offset + 10] ^= std::byte{0x02};
-  write_bytes(file("flipped-summary.mcap"), flipped);
-  write_bytes(file("empty.mcap"), {});
+  write_log_bytes(file("flipped-summary.mcap"), flipped);
+  write_log_bytes(file("empty.mcap"), {});
   auto wrong_magic = bytes;
   wrong_magic[1] = std::byte{'X'};
-  write_bytes(file("wrong-magic.mcap"), wrong_magic);
+  write_log_bytes(file("wrong-magic.mcap"), wrong_magic);
   std::filesystem::create_directory(file("folder.mcap"));
 
   struct Case {

@@ -19,14 +19,14 @@
 
 namespace tidal::testing {
 
-inline std::vector<std::byte> read_bytes(const std::filesystem::path& file) {
+inline std::vector<std::byte> read_log_bytes(const std::filesystem::path& file) {
   std::ifstream in(file, std::ios::binary);
   std::vector<char> chars((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   const auto bytes = std::as_bytes(std::span(chars));
   return {bytes.begin(), bytes.end()};
 }
 
-inline void write_bytes(const std::filesystem::path& file, std::span<const std::byte> bytes) {
+inline void write_log_bytes(const std::filesystem::path& file, std::span<const std::byte> bytes) {
   std::ofstream(file, std::ios::binary | std::ios::trunc)
       .write(reinterpret_cast<const char*>(bytes.data()),
              static_cast<std::streamsize>(bytes.size()));

@@ -18,10 +18,10 @@ namespace {
 using LogRecover = testing::ScratchFolder;
 using testing::chunks_of;
 using testing::LoggedMessage;
-using testing::read_bytes;
+using testing::read_log_bytes;
 using testing::record_places;
 using testing::RecordPlace;
-using testing::write_bytes;
+using testing::write_log_bytes;
 using testing::write_test_log;
 
 std::vector<LoggedMessage> messages_in(const std::filesystem::path& file) {
@@ -82,11 +82,11 @@ TEST_F(LogRecover, KeepsExactlyTheWholeChunksOfALogCutAtEachRecord) {
   write_test_log(file("log.mcap"), 300, {.compression = Compression::Lz4});
   const auto places = record_places(file("log.mcap"));
   const auto chunks = chunks_of(places);
-  const auto bytes = read_bytes(file("log.mcap"));
+  const auto bytes = read_log_bytes(file("log.mcap"));
   for (const RecordPlace& place : places) {
     for (std::uint64_t cut : {place.offset, place.offset + 1, place.offset + place.length - 1}) {
       SCOPED_TRACE("cut at " + std::to_string(cut));
-      write_bytes(file("cut.mcap"), std::span(bytes).first(cut));
+      write_log_bytes(file("cut.mcap"), std::span(bytes).first(cut));
       const std::vector<LoggedMessage> expected = messages_before(chunks, cut);
       if (cut < places[0].offset + places[0].length) {  // no whole Header
         EXPECT_THROW(recover(file("cut.mcap"), file("out.mcap")), Error);
@@ -107,12 +107,12 @@ TEST_F(LogRecover, KeepsExactlyTheWholeChunksOfALogCutAtEachRecord) {
 TEST_F(LogRecover, KeepsExactlyTheWholeChunksOfALogCutAnywhere) {
   write_test_log(file("log.mcap"), 300);
   const auto chunks = chunks_of(record_places(file("log.mcap")));
-  const auto bytes = read_bytes(file("log.mcap"));
+  const auto bytes = read_log_bytes(file("log.mcap"));
   std::mt19937_64 random(7);
   for (int i = 0; i < 200; ++i) {
     const std::uint64_t cut = 40 + random() % (bytes.size() - 40);
     SCOPED_TRACE("cut at " + std::to_string(cut));
-    write_bytes(file("cut.mcap"), std::span(bytes).first(cut));
+    write_log_bytes(file("cut.mcap"), std::span(bytes).first(cut));
     const RecoveryReport report =
         recover_and_check(file("cut.mcap"), file("out.mcap"), messages_before(chunks, cut));
     EXPECT_EQ(report.input_bytes, cut);
@@ -125,10 +125,10 @@ TEST_F(LogRecover, KeepsExactlyTheWholeChunksOfALogCutAnywhere) {
 TEST_F(LogRecover, DropsADamagedChunkAndKeepsTheOthers) {
   write_test_log(file("log.mcap"), 300);
   auto chunks = chunks_of(record_places(file("log.mcap")));
-  auto bytes = read_bytes(file("log.mcap"));
+  auto bytes = read_log_bytes(file("log.mcap"));
   const RecordPlace damaged = chunks[3];
   bytes[damaged.offset + damaged.length - 20] ^= std::byte{4};
-  write_bytes(file("bad.mcap"), bytes);
+  write_log_bytes(file("bad.mcap"), bytes);
   chunks.erase(chunks.begin() + 3);
   const RecoveryReport report =
       recover_and_check(file("bad.mcap"), file("out.mcap"), messages_before(chunks, -1));
@@ -146,10 +146,10 @@ TEST_F(LogRecover, FindsTheNextChunkPastADamagedLength) {
   const auto places = record_places(file("log.mcap"));
   for (std::uint64_t length : {std::uint64_t{0xffff'ffff'ffff}, std::uint64_t{30}}) {
     auto chunks = chunks_of(places);
-    auto bytes = read_bytes(file("log.mcap"));
+    auto bytes = read_log_bytes(file("log.mcap"));
     const std::uint64_t damaged_at = chunks[2].offset;
     std::memcpy(bytes.data() + damaged_at + 1, &length, sizeof length);
-    write_bytes(file("bad.mcap"), bytes);
+    write_log_bytes(file("bad.mcap"), bytes);
     chunks.erase(chunks.begin() + 2);
     const RecoveryReport report =
         recover_and_check(file("bad.mcap"), file("out.mcap"), messages_before(chunks, -1));
@@ -160,9 +160,9 @@ TEST_F(LogRecover, FindsTheNextChunkPastADamagedLength) {
 }
 
 TEST_F(LogRecover, RefusesWhatIsNotAnMcapLogAndLeavesNoOutput) {
-  write_bytes(file("empty.mcap"), {});
+  write_log_bytes(file("empty.mcap"), {});
   const std::string text = "not a log at all, but long enough to have a header";
-  write_bytes(file("text.mcap"), std::as_bytes(std::span(text)));
+  write_log_bytes(file("text.mcap"), std::as_bytes(std::span(text)));
   for (const std::filesystem::path& input :
        {file("empty.mcap"), file("text.mcap"), file("none.mcap"), folder_}) {
     try {
@@ -178,10 +178,10 @@ TEST_F(LogRecover, RefusesWhatIsNotAnMcapLogAndLeavesNoOutput) {
 
 TEST_F(LogRecover, RefusesToWriteOverItsInputOrWhereItCannot) {
   write_test_log(file("log.mcap"), 30);
-  const auto before = read_bytes(file("log.mcap"));
+  const auto before = read_log_bytes(file("log.mcap"));
   EXPECT_THROW(recover(file("log.mcap"), file("log.mcap")), Error);
   EXPECT_THROW(recover(file("log.mcap"), folder_ / "." / "log.mcap"), Error);
-  EXPECT_EQ(read_bytes(file("log.mcap")), before);
+  EXPECT_EQ(read_log_bytes(file("log.mcap")), before);
   EXPECT_THROW(recover(file("log.mcap"), file("missing/out.mcap")), Error);
   EXPECT_EQ(std::distance(std::filesystem::directory_iterator(folder_), {}), 1);
 }
