@@ -10,10 +10,11 @@
 
 namespace tidal::volume {
 
-// Trilinear interpolation at a continuous voxel index; border voxels repeat outside.
+// Trilinear interpolation at a continuous voxel index of `voxels` laid out on `g` (i fastest);
+// border voxels repeat outside. For grids that live elsewhere than a Volume (a MotionField in
+// shared memory: volume/displaced.hpp).
 template <typename T>
-T sample_linear_ijk(const Volume<T>& volume, const glm::dvec3& ijk) {
-  const Geometry& g = volume.geometry;
+T sample_linear_ijk(const Geometry& g, const T* voxels, const glm::dvec3& ijk) {
   const glm::dvec3 upper = glm::dvec3(g.size - 1);
   const glm::dvec3 p = glm::clamp(ijk, glm::dvec3(0.0), upper);
   const glm::ivec3 base = glm::min(glm::ivec3(glm::floor(p)), glm::max(g.size - 2, glm::ivec3(0)));
@@ -22,7 +23,7 @@ T sample_linear_ijk(const Volume<T>& volume, const glm::dvec3& ijk) {
   const std::size_t sx = static_cast<std::size_t>(step.x);
   const std::size_t sy = static_cast<std::size_t>(step.y) * g.size.x;
   const std::size_t sz = static_cast<std::size_t>(step.z) * g.size.x * g.size.y;
-  const T* v = volume.voxels.data() + g.index(base.x, base.y, base.z);
+  const T* v = voxels + g.index(base.x, base.y, base.z);
   const float fx = static_cast<float>(f.x), fy = static_cast<float>(f.y),
               fz = static_cast<float>(f.z);
   const T c00 = v[0] + (v[sx] - v[0]) * fx;
@@ -32,6 +33,12 @@ T sample_linear_ijk(const Volume<T>& volume, const glm::dvec3& ijk) {
   const T c0 = c00 + (c10 - c00) * fy;
   const T c1 = c01 + (c11 - c01) * fy;
   return c0 + (c1 - c0) * fz;
+}
+
+// Trilinear interpolation at a continuous voxel index; border voxels repeat outside.
+template <typename T>
+T sample_linear_ijk(const Volume<T>& volume, const glm::dvec3& ijk) {
+  return sample_linear_ijk(volume.geometry, volume.voxels.data(), ijk);
 }
 
 // Trilinear interpolation at a physical point; border voxels repeat outside.
