@@ -104,6 +104,7 @@ add_subdirectory(libs/log)       # MCAP logs: writer and reader
 add_subdirectory(libs/program)   # what every executable shares: checked flags, output
 add_subdirectory(libs/config)    # TOML files with located errors
 add_subdirectory(libs/spirometer)  # breathing devices' register maps, calibration, traces
+add_subdirectory(libs/haptic)    # the needle force model, the serial haptic protocol
 add_subdirectory(tools/tidal)    # the `tidal` command
 add_subdirectory(services/model) # tidal-model: surrogate samples to motion fields
 add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to surrogate samples
