@@ -6,6 +6,7 @@ float64[4] orientation       # unit quaternion w, x, y, z
 float64[3] force_n           # force commanded to the device
 uint32 buttons               # one bit per button, pressed = 1
 uint32 status                # bit set of STATUS_*
+uint64 device_seq            # the device's own sequence number of this reading; 0: it has none
 
 uint32 STATUS_CONNECTED=1
 uint32 STATUS_FORCE_ENABLED=2
