@@ -108,6 +108,7 @@ add_subdirectory(libs/haptic)    # the needle force model, the serial haptic pro
 add_subdirectory(tools/tidal)    # the `tidal` command
 add_subdirectory(services/model) # tidal-model: surrogate samples to motion fields
 add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to surrogate samples
+add_subdirectory(services/haptics)   # tidal-haptics: the needle at 1 kHz
 if(TIDAL_HAVE_MODBUS)
   add_subdirectory(tools/device_emulator) # tidal-device-emulator: a Modbus breathing device
 endif()

@@ -150,6 +150,21 @@ std::vector<std::int64_t> Section::integers(std::string_view key, std::size_t co
   return values;
 }
 
+std::vector<double> Section::numbers(std::string_view key, std::size_t count, double min,
+                                     double max, std::string_view example) const {
+  const toml::node* node = table_.get(key);
+  const toml::array* array = node ? node->as_array() : nullptr;
+  std::vector<double> values;
+  if (array && array->size() == count)
+    for (const toml::node& element : *array)
+      if (element.is_number() && *element.value<double>() >= min && *element.value<double>() <= max)
+        values.push_back(*element.value<double>());
+  if (values.size() != count)
+    fail(key,
+         fmt::format("must be {} numbers {} … {}, e.g. {} = {}", count, min, max, key, example));
+  return values;
+}
+
 const toml::table* Section::table(std::string_view key) const {
   const toml::node* node = table_.get(key);
   if (!node) return nullptr;

@@ -1,0 +1,253 @@
+#include "services/haptics/haptics.hpp"
+
+#include <fmt/format.h>
+#include <fmt/std.h>
+#include <sys/mman.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <ctime>
+
+#include "base/clock.hpp"
+#include "base/thread_team.hpp"
+#include "volume/displaced.hpp"
+#include "volume/patient.hpp"
+#include "volume/sampling.hpp"
+
+namespace tidal::services::haptics {
+
+namespace {
+
+constexpr std::uint64_t kPeriodNs = 1'000'000;  // 1 kHz
+constexpr double kDtS = 1e-3;
+
+void copy3(std::array<double, 3>& to, const glm::dvec3& from) {
+  for (int axis = 0; axis < 3; ++axis) to[std::size_t(axis)] = from[axis];
+}
+
+}  // namespace
+
+void LoopStatistics::add(double period_us, double compute_us) {
+  if (count_ == kWindow) return;
+  periods_[count_] = period_us;
+  computes_[count_] = compute_us;
+  ++count_;
+}
+
+void LoopStatistics::summarise(msg::HapticsStats& stats) {
+  // Nearest rank, as bench/common/percentile.hpp: the smallest value with q of all at or below.
+  const auto rank = [&](const std::array<double, kWindow>& values, double q) {
+    std::copy(values.begin(), values.begin() + long(count_), scratch_.begin());
+    const std::size_t k = std::min(count_ - 1, std::size_t(std::ceil(q * double(count_))) - 1);
+    std::nth_element(scratch_.begin(), scratch_.begin() + long(k), scratch_.begin() + long(count_));
+    return scratch_[k];
+  };
+  if (count_ > 0) {
+    stats.period_p50_us = rank(periods_, 0.5);
+    stats.period_p99_us = rank(periods_, 0.99);
+    stats.period_max_us = *std::max_element(periods_.begin(), periods_.begin() + long(count_));
+    stats.compute_p99_us = rank(computes_, 0.99);
+  }
+  count_ = 0;
+}
+
+HapticsService::HapticsService(const HapticsConfig& config, std::unique_ptr<Device> device)
+    : config_(config),
+      device_(std::move(device)),
+      needle_(config.tissues, config.needle),
+      fields_(config.field_topic),
+      needles_(config.needle_topic),
+      stats_(config.stats_topic) {
+  volume::PatientPackage patient = volume::read_patient(config.patient);  // IoError says why
+  ct_ = std::move(patient.ct);
+  labels_ = std::move(patient.labels);
+  // Replaying DeviceState from the device topic: that topic is the log's, not ours.
+  const auto* replay = std::get_if<TopicSettings>(&config.device);
+  if (!replay || replay->topic != config.device_topic)
+    device_states_ = std::make_unique<bus::Publisher<msg::DeviceState>>(config.device_topic);
+}
+
+HapticsService::~HapticsService() {
+  if (device_open_) device_->close();
+}
+
+HapticsService::DeviceStep HapticsService::read_device(std::uint64_t now_ns) {
+  if (!device_open_) {
+    if (now_ns < next_open_ns_) return {};
+    next_open_ns_ = now_ns + std::uint64_t(config_.reconnect_ms) * 1'000'000u;
+    try {  // a fault path: reopening is the device's I/O, allowed to allocate and throw
+      device_->open();
+      device_open_ = true;
+      if (counters_.device_faults > 0) ++counters_.reconnects;
+      if (reported_fault_) fmt::print(stderr, "tidal-haptics: {} is back\n", device_->describe());
+      reported_fault_ = false;
+    } catch (const DeviceError& error) {
+      if (!reported_fault_) fmt::print(stderr, "tidal-haptics: {}\n", error.what());
+      reported_fault_ = true;
+      return {};
+    }
+  }
+  const Result<std::optional<DeviceReading>> reading = device_->read();
+  if (!reading) {
+    if (!reported_fault_) fmt::print(stderr, "tidal-haptics: {}\n", reading.error());
+    reported_fault_ = true;
+    device_->close();
+    device_open_ = false;
+    next_open_ns_ = now_ns + std::uint64_t(config_.reconnect_ms) * 1'000'000u;
+    return {};
+  }
+  if (*reading) {
+    last_device_.ok = !(*reading)->motor_fault;
+    last_device_.position_mm = (*reading)->position_mm;
+    last_device_.buttons = (*reading)->buttons;
+    last_device_.seq = (*reading)->seq;
+  }
+  return last_device_;
+}
+
+void HapticsService::borrow_field() {
+  // While the topic is absent, look for it every 250th tick only (each look is a shm_open).
+  if (fields_.status() != bus::SubscriberStatus::Connected && counters_.ticks % 250 != 0) return;
+  bus::Sample<msg::MotionField> newest = fields_.latest();
+  if (newest && (!field_ || newest->header.seq != field_->header.seq ||
+                 newest.publish_ns() != field_.publish_ns())) {
+    field_ = std::move(newest);  // the older one goes back to the publisher
+    field_tick_ = counters_.ticks;
+  }
+}
+
+void HapticsService::tick(std::uint64_t now_ns) {
+  DeviceStep device = read_device(now_ns);
+  borrow_field();
+  std::uint32_t flags = 0;
+  volume::DisplacementView field;
+  if (field_) {
+    field = volume::view_of(*field_);
+    if (counters_.ticks - field_tick_ > std::uint64_t(config_.field_stale_ms)) {
+      flags |= msg::NeedleState::FLAG_FIELD_STALE;
+      ++counters_.stale_ticks;
+    }
+  } else {
+    flags |= msg::NeedleState::FLAG_NO_FIELD;
+  }
+  const glm::dvec3 tip_mm = config_.calibration.to_patient(device.position_mm);
+  const glm::dvec3 tip_reference_mm = volume::displaced(field, tip_mm);
+  const std::int32_t label = volume::sample_nearest(labels_, tip_reference_mm, 0);
+  const float hu = volume::sample_linear(ct_, tip_reference_mm, -1000.0f);
+  const haptic::NeedleOutput out =
+      needle_.step({tip_mm, tip_reference_mm, label, &field, kDtS, device.ok});
+  if (!device.ok) {
+    flags |= msg::NeedleState::FLAG_DEVICE_FAULT;
+    ++counters_.device_faults;
+  }
+  if (out.clamped) flags |= msg::NeedleState::FLAG_FORCE_CLAMPED;
+  if (device_open_ && device_->has_force()) {
+    const glm::dvec3 force =
+        device.ok ? config_.calibration.force_to_device(out.force_n) : glm::dvec3(0.0);
+    if (const Status sent = device_->command_force(force, device.seq); !sent) {
+      if (!reported_fault_) fmt::print(stderr, "tidal-haptics: {}\n", sent.error());
+      reported_fault_ = true;
+    }
+  }
+  publish(device, out, tip_mm, tip_reference_mm, label, hu, flags);
+  ++counters_.ticks;
+}
+
+void HapticsService::publish(const DeviceStep& device, const haptic::NeedleOutput& out,
+                             const glm::dvec3& tip_mm, const glm::dvec3& tip_reference_mm,
+                             std::int32_t label, float hu, std::uint32_t flags) {
+  const std::uint64_t stamp = realtime_ns();
+  if (device_states_) {
+    if (bus::Loan<msg::DeviceState> state = device_states_->loan()) {
+      state->header = {stamp, device_states_->published() + 1};
+      state->device = std::string_view(config_.device_name);
+      copy3(state->position_mm, device.position_mm);
+      state->orientation = {1, 0, 0, 0};
+      copy3(state->force_n,
+            device.ok ? config_.calibration.force_to_device(out.force_n) : glm::dvec3(0.0));
+      state->buttons = device.buttons;
+      state->device_seq = device.seq;
+      state->status =
+          (device_open_ ? msg::DeviceState::STATUS_CONNECTED : 0u) |
+          (device_->has_force() && device.ok ? msg::DeviceState::STATUS_FORCE_ENABLED : 0u) |
+          (out.clamped ? msg::DeviceState::STATUS_FORCE_CLAMPED : 0u) |
+          (device.ok ? 0u : msg::DeviceState::STATUS_FAULT);
+      device_states_->publish(std::move(state));
+    }
+  }
+  if (bus::Loan<msg::NeedleState> needle = needles_.loan()) {
+    needle->header = {stamp, needles_.published() + 1};
+    copy3(needle->tip_mm, tip_reference_mm);
+    copy3(needle->tip_patient_mm, tip_mm);
+    copy3(needle->direction, needle_.settings().direction);
+    needle->depth_mm = out.depth_mm;
+    copy3(needle->force_n, device.ok ? out.force_n : glm::dvec3(0.0));
+    needle->axial_force_n = out.axial_force_n;
+    needle->tissue_label = label;
+    needle->tissue_hu = hu;
+    needle->field_seq = field_ ? field_->header.seq : 0;
+    needle->phase = std::uint8_t(out.phase);
+    needle->layers = std::uint8_t(out.layers);
+    needle->flags = flags;
+    needles_.publish(std::move(needle));
+  }
+}
+
+void HapticsService::publish_stats() {
+  msg::HapticsStats stats;
+  stats.header = {realtime_ns(), stats_.published() + 1};
+  statistics_.summarise(stats);
+  stats.ticks = counters_.ticks;
+  stats.overruns = counters_.overruns;
+  stats.device_faults = counters_.device_faults;
+  stats.field_seq = field_ ? field_->header.seq : 0;
+  stats.realtime = realtime_problem_.empty() && config_.realtime_priority > 0;
+  stats.priority = stats.realtime ? config_.realtime_priority : 0;
+  stats.memory_locked = memory_locked_;
+  stats_.publish(stats);
+}
+
+void HapticsService::run(const std::atomic<bool>& stop) {
+  if (config_.realtime_priority > 0) {
+    realtime_problem_ = set_realtime_priority(config_.realtime_priority);
+    if (!realtime_problem_.empty())
+      fmt::print(stderr,
+                 "tidal-haptics: warning: {}; the loop runs at normal priority and its period "
+                 "will jitter (HapticsStats.realtime = false)\n",
+                 realtime_problem_);
+  }
+  memory_locked_ = ::mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
+  if (!memory_locked_)
+    fmt::print(stderr,
+               "tidal-haptics: warning: mlockall failed ({}): page faults may delay ticks\n",
+               std::strerror(errno));
+  timespec deadline{};
+  ::clock_gettime(CLOCK_MONOTONIC, &deadline);
+  while (!stop.load(std::memory_order_relaxed)) {
+    deadline.tv_nsec += long(kPeriodNs);
+    if (deadline.tv_nsec >= 1'000'000'000) {
+      deadline.tv_nsec -= 1'000'000'000;
+      ++deadline.tv_sec;
+    }
+    while (::clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &deadline, nullptr) == EINTR) {
+    }
+    const std::uint64_t start = monotonic_ns();
+    const std::uint64_t deadline_ns =
+        std::uint64_t(deadline.tv_sec) * 1'000'000'000u + std::uint64_t(deadline.tv_nsec);
+    if (start > deadline_ns + kPeriodNs) {  // a whole period late: count it, do not burst
+      ++counters_.overruns;
+      deadline.tv_sec = time_t(start / 1'000'000'000u);
+      deadline.tv_nsec = long(start % 1'000'000'000u);
+    }
+    tick(start);
+    const std::uint64_t end = monotonic_ns();
+    if (previous_start_ns_ != 0)
+      statistics_.add(double(start - previous_start_ns_) * 1e-3, double(end - start) * 1e-3);
+    previous_start_ns_ = start;
+    if (statistics_.full()) publish_stats();
+  }
+}
+
+}  // namespace tidal::services::haptics
