@@ -61,3 +61,7 @@ tidal_integration_test(spirometry_tests spirometry_chain.cpp
 # `tidal model build | transfer | eval` on small phantoms.
 tidal_integration_test(model_tool_tests tidal_model.cpp
   LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
+# tidal-haptics (services/haptics) as a real process: the scripted hand into the phantom's
+# liver on fields this test publishes.
+tidal_integration_test(haptics_tests haptics_loop.cpp
+  LIBS tidal_haptic tidal_motion tidal_volume tidal_bus tidal_msg RUNS TIDAL_HAPTICS_EXE=tidal-haptics)
