@@ -18,7 +18,7 @@ add_executable(unit_tests ${unit_sources})
 target_include_directories(unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(unit_tests PRIVATE seccomp tidal_base tidal_bus tidal_msg tidal_volume tidal_motion
                                          tidal_registration tidal_log tidal_config tidal_spirometer tidal_haptic
-                                         tidal_spirometry_service tidal_msggen_core tidal_test_msgs
+                                         tidal_spirometry_service tidal_haptics_service tidal_msggen_core tidal_test_msgs
                                          PkgConfig::ZSTD PkgConfig::LZ4
                                          GTest::gtest_main GTest::gmock)
 tidal_part_definitions(unit_tests MODBUS HID V4L2 DICOM)  # for the tests of what a build lacks
@@ -28,3 +28,11 @@ add_subdirectory(integration)
 add_subdirectory(conformance)
 add_subdirectory(layering)       # a library or tool that includes what it must not fails
 add_subdirectory(fuzz)           # libFuzzer targets, built with Clang only
+
+# The haptic tick allocates nothing: its own binary, as it replaces the global operator new.
+add_executable(haptics_allocation_tests allocation/haptics_tick.cpp)
+# GCC sees free() meet operator new once the replacement is inlined: that is the point here.
+target_compile_options(haptics_allocation_tests PRIVATE -Wno-mismatched-new-delete)
+target_include_directories(haptics_allocation_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(haptics_allocation_tests PRIVATE tidal_haptics_service GTest::gtest_main fmt::fmt)
+gtest_discover_tests(haptics_allocation_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)

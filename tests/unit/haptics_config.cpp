@@ -1,0 +1,114 @@
+// tidal-haptics' TOML (services/haptics/config.cpp): a full file read back, and the mistakes a
+// station makes named by file, line, column and key.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <string>
+
+#include "services/haptics/config.hpp"
+#include "support/scratch_folder.hpp"
+
+namespace tidal::services::haptics {
+namespace {
+
+class HapticsConfig_ : public testing::ScratchFolder {
+ protected:
+  void SetUp() override {
+    ScratchFolder::SetUp();
+    std::ofstream(file("patient.vdb")) << "not read by load_config";
+  }
+  std::filesystem::path write(const std::string& text) {
+    std::ofstream(file("haptics.toml")) << text;
+    return file("haptics.toml");
+  }
+  std::string error_of(const std::string& text) {
+    try {
+      load_config(write(text));
+    } catch (const ConfigError& error) {
+      return error.what();
+    }
+    ADD_FAILURE() << "no ConfigError for:\n" << text;
+    return {};
+  }
+  std::string at(int line, int column) const {
+    return path("haptics.toml") + ":" + std::to_string(line) + ":" + std::to_string(column) + ": ";
+  }
+};
+
+constexpr const char* kSim = R"(patient = "patient.vdb"
+[device]
+backend = "sim"
+start_mm = [0, -10, 0]
+[[device.move]]
+to_mm = [0, 40, 0]
+speed_mm_s = 10
+pause_s = 1
+)";
+
+TEST_F(HapticsConfig_, ReadsTheHandTheCalibrationTheNeedleAndTheTissues) {
+  const HapticsConfig config = load_config(write(std::string(kSim) + R"(
+[calibration]
+rotation = [0, -1, 0, 1, 0, 0, 0, 0, 1]
+translation_mm = [10, 20, 30]
+scale = 2
+[needle]
+direction = [0, 0, -2]
+max_force_n = 4
+[tissue.liver]
+puncture_force_n = 1.25
+)"));
+  EXPECT_EQ(config.patient, file("patient.vdb"));
+  const auto& sim = std::get<SimSettings>(config.device);
+  ASSERT_EQ(sim.moves.size(), 1u);
+  EXPECT_EQ(sim.moves[0].to_mm, glm::dvec3(0, 40, 0));
+  EXPECT_EQ(sim.moves[0].pause_s, 1);
+  // Row-major: device x goes to patient y; scale, then rotate, then translate.
+  EXPECT_EQ(config.calibration.to_patient({1, 0, 0}), glm::dvec3(10, 22, 30));
+  EXPECT_EQ(config.calibration.force_to_device({0, 1, 0}), glm::dvec3(1, 0, 0));
+  EXPECT_EQ(config.needle.max_force_n, 4);
+  EXPECT_EQ(config.tissues.at(4).puncture_force_n, 1.25);
+  EXPECT_EQ(config.tissues.at(4).cutting_force_n, haptic::default_tissues().at(4).cutting_force_n);
+}
+
+TEST_F(HapticsConfig_, NamesAnUnknownKey) {
+  const std::string error = error_of(std::string(kSim) + "[needle]\nmax_forse_n = 3\n");
+  EXPECT_TRUE(error.starts_with(at(10, 1) + "[needle] key \"max_forse_n\" is unknown")) << error;
+}
+
+TEST_F(HapticsConfig_, NamesAnUnknownTissueLabel) {
+  const std::string error = error_of(std::string(kSim) + "[tissue.livr]\nfriction_n_mm = 0.1\n");
+  EXPECT_TRUE(error.starts_with(at(9, 9) + "[tissue] key \"livr\" is unknown")) << error;
+  EXPECT_NE(error.find("liver"), std::string::npos) << "lists the labels: " << error;
+}
+
+TEST_F(HapticsConfig_, NamesARotationThatIsNotOrthonormal) {
+  const std::string error =
+      error_of(std::string(kSim) + "[calibration]\nrotation = [1, 0, 0, 0, 0.9, 0, 0, 0, 1]\n");
+  EXPECT_TRUE(error.starts_with(at(10, 12) + "[calibration] key \"rotation\" is not orthonormal"))
+      << error;
+  const std::string mirror =
+      error_of(std::string(kSim) + "[calibration]\nrotation = [-1, 0, 0, 0, 1, 0, 0, 0, 1]\n");
+  EXPECT_NE(mirror.find("is a reflection"), std::string::npos) << mirror;
+}
+
+TEST_F(HapticsConfig_, NamesAMissingSerialPort) {
+  const std::string gone = error_of(
+      "patient = \"patient.vdb\"\n[device]\nbackend = \"serial\"\nport = \"/dev/ttyNONE9\"\n");
+  EXPECT_TRUE(gone.starts_with(at(4, 8) + "[device] key \"port\" names /dev/ttyNONE9, which does "
+                                          "not exist"))
+      << gone;
+  const std::string missing =
+      error_of("patient = \"patient.vdb\"\n[device]\nbackend = \"serial\"\nbaud = 9600\n");
+  EXPECT_TRUE(missing.starts_with(at(2, 1) + "[device] key \"port\" is missing")) << missing;
+}
+
+TEST_F(HapticsConfig_, NamesAMissingPatientAndAnUnknownBackend) {
+  EXPECT_NE(error_of("patient = \"nobody.vdb\"\n[device]\nbackend = \"sim\"\n")
+                .find("key \"patient\" names"),
+            std::string::npos);
+  EXPECT_TRUE(error_of("patient = \"patient.vdb\"\n[device]\nbackend = \"falcon\"\n")
+                  .starts_with(at(3, 11) + "[device] key \"backend\" is \"falcon\""));
+}
+
+}  // namespace
+}  // namespace tidal::services::haptics
