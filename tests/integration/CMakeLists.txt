@@ -62,6 +62,11 @@ tidal_integration_test(spirometry_tests spirometry_chain.cpp
 tidal_integration_test(model_tool_tests tidal_model.cpp
   LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
 # tidal-haptics (services/haptics) as a real process: the scripted hand into the phantom's
-# liver on fields this test publishes.
+# liver on fields this test publishes; the serial backend over a pty with the emulator
+# (TIDAL_MODBUS builds it).
+set(haptics_runs TIDAL_HAPTICS_EXE=tidal-haptics)
+if(TIDAL_HAVE_MODBUS)
+  list(APPEND haptics_runs TIDAL_EMULATOR_EXE=tidal-device-emulator)
+endif()
 tidal_integration_test(haptics_tests haptics_loop.cpp
-  LIBS tidal_haptic tidal_motion tidal_volume tidal_bus tidal_msg RUNS TIDAL_HAPTICS_EXE=tidal-haptics)
+  LIBS tidal_haptic tidal_motion tidal_volume tidal_bus tidal_msg RUNS ${haptics_runs})

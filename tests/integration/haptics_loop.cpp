@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <sstream>
 #include <thread>
 #include <vector>
 
@@ -146,19 +147,20 @@ class HapticsLoop : public testing::PrivateDomain {
     return child;
   }
 
-  // Reads NeedleStates in order until `enough` says so or 60 s pass; none may be missed.
+  // Reads NeedleStates in order until `enough` says so or 60 s pass; none may be missed meanwhile.
   std::vector<NeedleState> read_needle(
       bus::Subscriber<NeedleState>& needles,
       const std::function<bool(const std::vector<NeedleState>&)>& enough,
       const std::function<void()>& meanwhile = {}) {
     std::vector<NeedleState> seen;
+    const std::uint64_t missed_before = needles.missed();
     const auto deadline = std::chrono::steady_clock::now() + 60s;
     while (std::chrono::steady_clock::now() < deadline && !enough(seen)) {
       while (auto sample = needles.next()) seen.push_back(*sample);
       if (meanwhile) meanwhile();
       needles.wait(5ms);
     }
-    EXPECT_EQ(needles.missed(), 0u);
+    EXPECT_EQ(needles.missed(), missed_before);
     return seen;
   }
 
@@ -350,6 +352,129 @@ TEST_F(HapticsLoop, KeepsTickingOnAStaleFieldAndTakesTheNextOne) {
       int(last->memory_locked));
   haptics->signal(SIGINT);
   EXPECT_EQ(haptics->wait(), 0);
+}
+
+// The serial backend's closed loop over a real pty pair (socat) with tidal-device-emulator's
+// haptic device: the hand pushes the stylus into bone (a wall), the wall holds it without the
+// device gaining energy, forces come back within 2 ticks, and an unplugged device is flagged
+// with zero force and taken back when it returns.
+class SerialLoop : public HapticsLoop {
+ protected:
+  void SetUp() override {
+    testing::PrivateDomain::SetUp();
+    folder_ = std::filesystem::temp_directory_path() /
+              fmt::format("tidal-haptics-{}-{}", ::getpid(), domain_);
+    std::filesystem::create_directories(folder_);
+    volume::Geometry g;  // bone for y >= 0, air before it
+    g.size = {20, 20, 20};
+    g.spacing_mm = glm::dvec3(2);
+    g.origin_mm = glm::dvec3(-19);
+    package_.ct = volume::Image(g, -1000.0f);
+    package_.labels = volume::Labels(g);
+    for (int k = 0; k < 20; ++k)
+      for (int j = 10; j < 20; ++j)
+        for (int i = 0; i < 20; ++i)
+          package_.labels.at(i, j, k) = std::int32_t(motion::Tissue::ribs);
+    volume::write_patient(folder_ / "patient.vdb", package_);
+  }
+  std::string path(const std::string& name) const { return (folder_ / name).string(); }
+  std::unique_ptr<ChildProcess> start_pty_pair() {
+    auto socat = std::make_unique<ChildProcess>(
+        std::vector<std::string>{"/usr/bin/socat", "-d", "-d", "pty,raw,echo=0,link=" + path("a"),
+                                 "pty,raw,echo=0,link=" + path("b")});
+    for (int i = 0;
+         i < 200 && !(std::filesystem::exists(path("a")) && std::filesystem::exists(path("b")));
+         ++i)
+      std::this_thread::sleep_for(10ms);
+    EXPECT_TRUE(std::filesystem::exists(path("b"))) << "socat made no pty pair";
+    return socat;
+  }
+#ifdef TIDAL_EMULATOR_EXE
+  std::unique_ptr<ChildProcess> start_device() {
+    auto device = std::make_unique<ChildProcess>(
+        std::vector<std::string>{TIDAL_EMULATOR_EXE, "haptic", "--pty", path("a"), "--from",
+                                 "0,-10,0", "--to", "0,10,0", "--speed", "20"});
+    EXPECT_EQ(device->read_line(10s).value_or(""), "ready");
+    return device;
+  }
+#endif
+  // The emulator's report lines: key=value pairs.
+  static std::map<std::string, double> report(const std::string& line) {
+    std::map<std::string, double> values;
+    std::istringstream words(line);
+    for (std::string word; words >> word;)
+      if (const auto eq = word.find('='); eq != std::string::npos)
+        values[word.substr(0, eq)] = std::stod(word.substr(eq + 1));
+    return values;
+  }
+};
+
+TEST_F(SerialLoop, AWallStaysStableForcesArriveWithinTwoTicksAndAnUnplugIsSurvived) {
+#ifndef TIDAL_EMULATOR_EXE
+  GTEST_SKIP() << "needs tidal-device-emulator (TIDAL_MODBUS)";
+#else
+  if (!std::filesystem::exists("/usr/bin/socat"))
+    GTEST_SKIP() << "needs socat for a pty pair (scripts/install-deps.sh installs it)";
+  auto socat = start_pty_pair();
+  std::ofstream(folder_ / "haptics.toml") << fmt::format(
+      "patient = \"patient.vdb\"\nreconnect_ms = 50\n[device]\nbackend = \"serial\"\n"
+      "port = \"{}\"\n[needle]\ndirection = [0, 1, 0]\nramp_s = 0.05\n",
+      path("b"));
+  bus::Subscriber<NeedleState> needles{"/haptics/needle"};
+  auto haptics = start_haptics(path("haptics.toml"));  // first, so that it feels the contact
+  auto device = start_device();
+  // 3 s: the hand reaches the wall at 0.5 s and pushes on towards y = 10 mm.
+  std::vector<std::map<std::string, double>> reports;
+  while (reports.size() < 30)
+    if (auto line = device->read_line(10s))
+      reports.push_back(report(*line));
+    else
+      break;
+  ASSERT_EQ(reports.size(), 30u);
+  // The grip's spring 0.5 N/mm against bone's 5 N/mm (docs/haptics.md): it settles at
+  // 10·0.5/5.5 mm into the wall, and stays there without its kinetic energy growing.
+  const double approach_uj = reports[2]["energy_uj"];  // moving at 20 mm/s: 20 µJ
+  EXPECT_NEAR(approach_uj, 0.5 * 0.1 * 20 * 20, 1.0);
+  double settled_max_uj = 0;
+  for (std::size_t r = 15; r < reports.size(); ++r) {
+    EXPECT_NEAR(reports[r]["y_mm"], 10 * 0.5 / 5.5, 0.05) << "at " << reports[r]["t_ms"] << " ms";
+    settled_max_uj = std::max(settled_max_uj, reports[r]["energy_uj"]);
+  }
+  EXPECT_LT(settled_max_uj, approach_uj / 1000) << "the wall gives the device energy";
+  const auto& last = reports.back();
+  std::printf("serial loop: latency max %g ticks, %g of %g force frames later than 2 ticks\n",
+              last.at("latency_max_ticks"), last.at("late_frames"), last.at("force_frames"));
+  EXPECT_GT(last.at("force_frames"), 2500);
+  EXPECT_LE(last.at("late_frames"), 0.01 * last.at("force_frames")) << "p99 latency over 2 ticks";
+
+  // Unplugged: force zero and flagged; back in, taken back without a restart.
+  while (needles.next()) {
+  }
+  device->signal(SIGKILL);
+  device->wait();
+  socat->signal(SIGTERM);
+  socat->wait();
+  std::vector<NeedleState> seen = read_needle(needles, [](const auto& s) {
+    return s.size() > 200 && (s.back().flags & NeedleState::FLAG_DEVICE_FAULT) != 0;
+  });
+  ASSERT_FALSE(seen.empty());
+  EXPECT_NE(seen.back().flags & NeedleState::FLAG_DEVICE_FAULT, 0u);
+  EXPECT_EQ(glm::length(
+                glm::dvec3(seen.back().force_n[0], seen.back().force_n[1], seen.back().force_n[2])),
+            0.0);
+  socat = start_pty_pair();
+  device = start_device();
+  seen = read_needle(needles, [](const auto& s) {
+    return !s.empty() && (s.back().flags & NeedleState::FLAG_DEVICE_FAULT) == 0 &&
+           s.back().phase == NeedleState::PHASE_TOUCHING && s.back().force_n[1] < -1;
+  });
+  EXPECT_EQ(seen.back().flags & NeedleState::FLAG_DEVICE_FAULT, 0u);
+  EXPECT_LT(seen.back().force_n[1], -1) << "the wall pushes back again";
+  haptics->signal(SIGINT);
+  EXPECT_EQ(haptics->wait(), 0);
+  device->signal(SIGINT);
+  device->wait();
+#endif
 }
 
 }  // namespace

@@ -5,6 +5,8 @@
 //   tidal-device-emulator modbus (--rtu PTY [--baud B] | --tcp PORT) --trace CSV
 //                        [--map STATION.toml | --address A --function F --type T ...]
 //                        [--fault silent@5s+2s ...]
+//   tidal-device-emulator haptic --pty PTY [--from X,Y,Z --to X,Y,Z --speed MM_S ...]
+//                        (a force-feedback device: haptic.cpp, docs/haptics.md)
 //
 // The trace advances with real time from "ready" (zero-order hold, looping). Over RTU, every
 // answer waits as long as the request and the answer take on a real line at the baud rate
@@ -33,6 +35,7 @@
 #include "spirometer/modbus_map.hpp"
 #include "spirometer/trace.hpp"
 #include "tools/device_emulator/faults.hpp"
+#include "tools/device_emulator/haptic.hpp"
 
 namespace {
 
@@ -328,14 +331,19 @@ Options ModbusFlags::options() const {
 
 int main(int argc, char** argv) {
   tidal::program::survive_lost_readers();  // ignores SIGPIPE too: a client gone mid-answer
-  CLI::App app{"tidal-device-emulator: a breathing device for testing tidal-spirometry",
+  CLI::App app{"tidal-device-emulator: breathing and haptic devices for testing the station",
                "tidal-device-emulator"};
   app.require_subcommand(1);
-  ModbusFlags flags(*app.add_subcommand("modbus", "a Modbus RTU or TCP slave serving a trace"));
+  CLI::App* modbus = app.add_subcommand("modbus", "a Modbus RTU or TCP slave serving a trace");
+  ModbusFlags flags(*modbus);
+  HapticOptions haptic;
+  CLI::App* haptic_verb = app.add_subcommand(
+      "haptic", "a 3-axis force-feedback device on a pty (the serial haptic protocol)");
+  add_haptic_flags(*haptic_verb, haptic);
   Options options;
   try {
     app.parse(argc, argv);
-    options = flags.options();
+    if (modbus->parsed()) options = flags.options();
   } catch (const CLI::ParseError& error) {
     const int code = app.exit(error);
     return code == 0 ? 0 : 2;
@@ -348,6 +356,7 @@ int main(int argc, char** argv) {
   }
   std::signal(SIGINT, [](int) { stop_requested = true; });
   std::signal(SIGTERM, [](int) { stop_requested = true; });
+  if (haptic_verb->parsed()) return run_haptic(haptic, stop_requested);
   try {
     Emulator emulator(options);
     return emulator.run();
