@@ -54,7 +54,7 @@ TEST(Descriptor, FindsTypesByShortFullAndRos1Names) {
 
 TEST(Descriptor, ListsEveryTypeSortedByName) {
   const auto types = all_descriptors();
-  EXPECT_EQ(types.size(), 10u);
+  EXPECT_EQ(types.size(), 11u);  // the files in messages/
   EXPECT_TRUE(std::is_sorted(types.begin(), types.end(),
                              [](auto* a, auto* b) { return a->name < b->name; }));
 }
