@@ -147,12 +147,10 @@ class HapticsLoop : public testing::PrivateDomain {
     return child;
   }
 
-  // Reads NeedleStates in order until `enough` says so or 60 s pass; none may be missed meanwhile.
-  std::vector<NeedleState> read_needle(
-      bus::Subscriber<NeedleState>& needles,
-      const std::function<bool(const std::vector<NeedleState>&)>& enough,
-      const std::function<void()>& meanwhile = {}) {
-    std::vector<NeedleState> seen;
+  // Appends NeedleStates to `seen`, in order, until `enough(seen)` or 60 s; none may be missed.
+  void read_needle(bus::Subscriber<NeedleState>& needles, std::vector<NeedleState>& seen,
+                   const std::function<bool(const std::vector<NeedleState>&)>& enough,
+                   const std::function<void()>& meanwhile = {}) {
     const std::uint64_t missed_before = needles.missed();
     const auto deadline = std::chrono::steady_clock::now() + 60s;
     while (std::chrono::steady_clock::now() < deadline && !enough(seen)) {
@@ -160,8 +158,8 @@ class HapticsLoop : public testing::PrivateDomain {
       if (meanwhile) meanwhile();
       needles.wait(5ms);
     }
+    EXPECT_TRUE(enough(seen)) << "not within 60 s";
     EXPECT_EQ(needles.missed(), missed_before);
-    return seen;
   }
 
   static double lateral_n(const NeedleState& s) {
@@ -185,7 +183,8 @@ TEST_F(HapticsLoop, InsertionIntoTheLiverFeelsSkinThenCapsuleAndFriction) {
   // In to y = -40 (26 mm past the liver's surface) at 25 mm/s, then back out of the skin.
   auto haptics = start_haptics(config(0.8, {{-40, 25, 0.3}, {-125, 25, 5}}));
   bool went_in = false;
-  const std::vector<NeedleState> seen = read_needle(needles, [&](const auto& seen) {
+  std::vector<NeedleState> seen;
+  read_needle(needles, seen, [&](const auto& seen) {
     went_in = went_in || (!seen.empty() && seen.back().tip_patient_mm[1] >= -40.01);
     return went_in && seen.back().tip_patient_mm[1] <= -124.99;
   });
@@ -266,7 +265,8 @@ TEST_F(HapticsLoop, HeldNeedleFeelsTheBreathingSidewaysAndNothingInABreathHold) 
   publish(hold);
   bus::Subscriber<NeedleState> needles{"/haptics/needle"};
   auto haptics = start_haptics(config(0.3, {{-50, 30, 600}}));  // in, then held
-  std::vector<NeedleState> seen = read_needle(needles, [](const auto& seen) {
+  std::vector<NeedleState> seen;
+  read_needle(needles, seen, [](const auto& seen) {
     return seen.size() > 500 && seen.back().tip_patient_mm[1] >= -50 &&
            seen[seen.size() - 300].tip_patient_mm[1] >= -50;
   });
@@ -282,14 +282,14 @@ TEST_F(HapticsLoop, HeldNeedleFeelsTheBreathingSidewaysAndNothingInABreathHold) 
     for (std::size_t b = 0; b < breath.size(); ++b) {
       volume_of_seq[publish(breath[b])] = breath_ml[b];
       const std::size_t from = seen.size();
-      seen = read_needle(needles, [&](const auto& s) { return s.size() >= from + 300; });
+      read_needle(needles, seen, [&](const auto& s) { return s.size() >= from + 300; });
       for (std::size_t i = from + 20; i < seen.size(); ++i)  // past the speed filter
         if (volume_of_seq.count(seen[i].field_seq))
           lateral_by_volume[volume_of_seq.at(seen[i].field_seq)].push_back(lateral_n(seen[i]));
     }
   volume_of_seq[publish(hold)] = hold_ml;  // a breath-hold again, where it went in
   const std::size_t from = seen.size();
-  seen = read_needle(needles, [&](const auto& s) { return s.size() >= from + 300; });
+  read_needle(needles, seen, [&](const auto& s) { return s.size() >= from + 300; });
   haptics->signal(SIGINT);
   EXPECT_EQ(haptics->wait(), 0);
   const auto mean = [](const std::vector<double>& v) {
@@ -319,14 +319,15 @@ TEST_F(HapticsLoop, KeepsTickingOnAStaleFieldAndTakesTheNextOne) {
     publish(hold);
     last_publish = std::chrono::steady_clock::now();
   };
-  std::vector<NeedleState> seen = read_needle(
-      needles, [](const auto& s) { return s.size() > 500; }, model_running);
+  std::vector<NeedleState> seen;
+  read_needle(
+      needles, seen, [](const auto& s) { return s.size() > 500; }, model_running);
   EXPECT_EQ(seen.back().flags & NeedleState::FLAG_FIELD_STALE, 0u);
   const std::uint64_t last_field = seen.back().field_seq;
   EXPECT_GT(last_field, 1u);
   fields_.reset();  // the model service stops: its topic goes away
   const std::size_t stopped = seen.size();
-  seen = read_needle(needles, [&](const auto& s) { return s.size() >= stopped + 1500; });
+  read_needle(needles, seen, [&](const auto& s) { return s.size() >= stopped + 1500; });
   // Every tick still came (their seq runs on without a gap), on the field last seen, stale.
   for (std::size_t i = stopped; i < seen.size(); ++i)
     ASSERT_EQ(seen[i].header.seq, seen[i - 1].header.seq + 1);
@@ -334,8 +335,8 @@ TEST_F(HapticsLoop, KeepsTickingOnAStaleFieldAndTakesTheNextOne) {
   EXPECT_EQ(seen.back().field_seq, last_field);
   // A new model service: its fields count from seq 1 again.
   const std::size_t resumed = seen.size();
-  seen = read_needle(
-      needles, [&](const auto& s) { return s.size() > resumed + 400; }, model_running);
+  read_needle(
+      needles, seen, [&](const auto& s) { return s.size() > resumed + 400; }, model_running);
   EXPECT_EQ(seen.back().flags & NeedleState::FLAG_FIELD_STALE, 0u);
   EXPECT_NE(seen.back().field_seq, last_field);  // the new service's field, not the held one
   // Once a second: the loop's own account, with ticks that match what was seen.
@@ -454,7 +455,8 @@ TEST_F(SerialLoop, AWallStaysStableForcesArriveWithinTwoTicksAndAnUnplugIsSurviv
   device->wait();
   socat->signal(SIGTERM);
   socat->wait();
-  std::vector<NeedleState> seen = read_needle(needles, [](const auto& s) {
+  std::vector<NeedleState> seen;
+  read_needle(needles, seen, [](const auto& s) {
     return s.size() > 200 && (s.back().flags & NeedleState::FLAG_DEVICE_FAULT) != 0;
   });
   ASSERT_FALSE(seen.empty());
@@ -464,7 +466,7 @@ TEST_F(SerialLoop, AWallStaysStableForcesArriveWithinTwoTicksAndAnUnplugIsSurviv
             0.0);
   socat = start_pty_pair();
   device = start_device();
-  seen = read_needle(needles, [](const auto& s) {
+  read_needle(needles, seen, [](const auto& s) {
     return !s.empty() && (s.back().flags & NeedleState::FLAG_DEVICE_FAULT) == 0 &&
            s.back().phase == NeedleState::PHASE_TOUCHING && s.back().force_n[1] < -1;
   });
