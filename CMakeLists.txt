@@ -105,9 +105,11 @@ add_subdirectory(libs/recording) # recording topics into logs, playing logs back
 add_subdirectory(libs/program)   # what every executable shares: checked flags, output
 add_subdirectory(libs/config)    # TOML files with located errors
 add_subdirectory(libs/spirometer)  # breathing devices' register maps, calibration, traces
+add_subdirectory(libs/haptic)    # the needle force model, the serial haptic protocol
 add_subdirectory(tools/tidal)    # the `tidal` command
 add_subdirectory(services/model) # tidal-model: surrogate samples to motion fields
 add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to surrogate samples
+add_subdirectory(services/haptics)   # tidal-haptics: the needle at 1 kHz
 if(TIDAL_HAVE_MODBUS)
   add_subdirectory(tools/device_emulator) # tidal-device-emulator: a Modbus breathing device
 endif()
