@@ -1,13 +1,6 @@
 # Benchmarks: plain programs that print tables. docs/performance.md says how to read them.
 include(GoogleTest)
 
-# bench/common: what every benchmark shares (the percentile of every table).
-add_library(tidal_bench_common INTERFACE)
-target_include_directories(tidal_bench_common INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
-add_executable(bench_common_tests common/percentile_test.cpp)
-target_link_libraries(bench_common_tests PRIVATE tidal_bench_common GTest::gtest_main)
-gtest_discover_tests(bench_common_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
-
 # tidal_bench_rows_test(<name> <target> ARGS … KEYS … [POSITIVE …] [ORDERED …] [NUMBER_WHEN …]
 #                       ROW_ID … ROWS … TIMEOUT <s>)
 # The smoke test bench.<name>.rows: check_rows.cmake runs the target with ARGS and passes only
@@ -34,7 +27,7 @@ add_executable(bus_latency
   bus_latency/harness.cpp
   bus_latency/tidal_transport.cpp
   bus_latency/uds_transport.cpp)
-target_link_libraries(bus_latency PRIVATE tidal_bus tidal_msg tidal_bench_common fmt::fmt)
+target_link_libraries(bus_latency PRIVATE tidal_bus tidal_msg tidal_base fmt::fmt)
 
 if(TIDAL_HAVE_ICEORYX)  # TIDAL_PEERS
   message(STATUS "bus_latency: with iceoryx ${iceoryx_posh_VERSION}")
@@ -90,7 +83,7 @@ tidal_bench_rows_test(model_eval model_eval
 # surrogate_to_field: surrogate publish → tidal-model's field published → a third process holds it.
 add_executable(surrogate_to_field surrogate_to_field/main.cpp)
 target_link_libraries(surrogate_to_field PRIVATE tidal_bus tidal_msg tidal_motion tidal_volume
-                                                 tidal_bench_common fmt::fmt)
+                                                 tidal_base fmt::fmt)
 add_dependencies(surrogate_to_field tidal-model)  # it runs build/bin/tidal-model
 # Smoke test: a short run at 64³, normal scheduling (no SCHED_FIFO on a shared machine), exits 0
 # with the station's row and the floor's, p50 ≤ p99 ≤ max; no timing is checked.

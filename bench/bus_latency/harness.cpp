@@ -23,7 +23,7 @@
 #include <span>
 #include <thread>
 
-#include "common/percentile.hpp"
+#include "base/percentile.hpp"
 
 namespace tidal::bench {
 namespace {

@@ -35,10 +35,10 @@
 #include <vector>
 
 #include "base/clock.hpp"
+#include "base/percentile.hpp"
 #include "base/thread_team.hpp"
 #include "bus/publisher.hpp"
 #include "bus/subscriber.hpp"
-#include "common/percentile.hpp"
 #include "motion/regression_model.hpp"
 #include "msg/motion_field.hpp"
 #include "msg/surrogate_sample.hpp"
@@ -51,7 +51,7 @@ namespace {
 using namespace std::chrono_literals;
 using tidal::realtime_ns;
 namespace fs = std::filesystem;
-using tidal::bench::percentile;
+using tidal::percentile;
 
 constexpr int kWarmUp = 5;  // first samples (page faults, thread start-up) are not counted
 constexpr int kMaxSamples = 4096;

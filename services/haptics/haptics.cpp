@@ -11,6 +11,7 @@
 #include <ctime>
 
 #include "base/clock.hpp"
+#include "base/percentile.hpp"
 #include "base/thread_team.hpp"
 #include "volume/displaced.hpp"
 #include "volume/patient.hpp"
@@ -37,12 +38,10 @@ void LoopStatistics::add(double period_us, double compute_us) {
 }
 
 void LoopStatistics::summarise(msg::HapticsStats& stats) {
-  // Nearest rank, as bench/common/percentile.hpp: the smallest value with q of all at or below.
+  // The one percentile (base/percentile.hpp), in place on a scratch copy: no allocation.
   const auto rank = [&](const std::array<double, kWindow>& values, double q) {
     std::copy(values.begin(), values.begin() + long(count_), scratch_.begin());
-    const std::size_t k = std::min(count_ - 1, std::size_t(std::ceil(q * double(count_))) - 1);
-    std::nth_element(scratch_.begin(), scratch_.begin() + long(k), scratch_.begin() + long(count_));
-    return scratch_[k];
+    return percentile_in_place(std::span<double>(scratch_.data(), count_), q);
   };
   if (count_ > 0) {
     stats.period_p50_us = rank(periods_, 0.5);

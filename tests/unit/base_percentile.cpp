@@ -1,13 +1,14 @@
-// bench/common/percentile.hpp: nearest rank as docs/performance.md states it.
-#include "percentile.hpp"
+// base/percentile.hpp: nearest rank as docs/performance.md states it.
+#include "base/percentile.hpp"
 
 #include <gtest/gtest.h>
 
 #include <cstdint>
 #include <numeric>
+#include <span>
 #include <vector>
 
-namespace tidal::bench {
+namespace tidal {
 namespace {
 
 std::vector<double> one_to(int n) {
@@ -36,9 +37,17 @@ TEST(Percentile, SortsACopyOfValuesInAnyOrder) {
   EXPECT_EQ(shuffled.front(), 30u);  // the caller's values stay as they were
 }
 
+TEST(Percentile, InPlaceIsTheSameNearestRank) {
+  std::vector<double> values = {7, 3, 9, 1, 5, 2, 8, 4, 6, 10};
+  for (const double q : {0.0, 0.07, 0.5, 0.99, 1.0}) {
+    std::vector<double> scratch = values;
+    EXPECT_EQ(percentile_in_place(std::span<double>(scratch), q), percentile(values, q)) << q;
+  }
+}
+
 TEST(Percentile, OfNoValuesIsAnError) {
-  EXPECT_THROW(percentile(std::vector<double>{}, 0.5), std::invalid_argument);
+  EXPECT_THROW(percentile(std::vector<double>{}, 0.5), Error);
 }
 
 }  // namespace
-}  // namespace tidal::bench
+}  // namespace tidal
