@@ -12,7 +12,8 @@
 #      tidal-device-emulator as a Modbus TCP device playing B's breathing trace, read by
 #      tidal-spirometry into /breathing/surrogate at 50 Hz; tidal-model turning each sample into
 #      a /model/field (64³) of patient B; both read back by the topic tools and recorded to
-#      out/station.mcap (tidal record, fields as digests, checked by tidal log); then the bus
+#      out/station.mcap (tidal record, fields as digests, checked by tidal log); tidal-haptics
+#      with a scripted hand pushing the needle into B's liver at 1 kHz; then the bus
 #      latency benchmark.
 # Results go to out/; the summary at the end lists them.
 #
@@ -109,6 +110,25 @@ build/bin/tidal-model --patient "$out/patient-b.vdb" --grid 64 2>"$out/tidal-mod
 model=$!
 build/bin/tidal-spirometry --config "$out/spirometer.toml" 2>"$out/tidal-spirometry.log" &
 spirometry=$!
+# The trainee: a scripted hand pushes the needle through patient B's skin into the liver and
+# back, feeling the breathing field (tidal-haptics, sim backend; docs/haptics.md).
+cat >"$out/haptics.toml" <<EOF
+patient = "$out/patient-b.vdb"
+[device]
+backend = "sim"
+start_mm = [-60, -125, -60]
+[[device.move]]
+to_mm = [-60, -40, -60]
+speed_mm_s = 30
+pause_s = 1
+[[device.move]]
+to_mm = [-60, -125, -60]
+speed_mm_s = 30
+[needle]
+direction = [0, 1, 0]
+EOF
+build/bin/tidal-haptics --config "$out/haptics.toml" 2>"$out/tidal-haptics.log" &
+haptics=$!
 # The whole run recorded: every topic, the fields as digests (docs/recording.md).
 "$tidal" record --all -o "$out/station.mcap" --launch "$out/spirometer.toml" >"$out/record.txt" 2>&1 &
 recorder=$!
@@ -118,8 +138,12 @@ recorder=$!
 "$tidal" topic list --json >"$out/topics.json"
 "$tidal" topic info /breathing/surrogate >"$out/topic-info.txt"
 "$tidal" topic hz /breathing/surrogate --duration 2.5 --json >"$out/surrogate-rate.jsonl"
+"$tidal" topic echo /haptics/stats -n 1 --json --wait 5 >"$out/haptics-stats.json"
+"$tidal" topic echo /haptics/needle -n 1 --json --wait 5 >"$out/needle.json"
 kill -INT $recorder
 wait $recorder
+kill -INT $haptics
+wait $haptics
 kill -INT $spirometry
 wait $spirometry
 kill -INT $model
@@ -141,6 +165,9 @@ echo "model service:  $(tail -n 1 "$out/tidal-model.log")"
 echo "surrogate samples read back: $(wc -l <"$out/surrogate.jsonl") (first: $(head -n 1 "$out/surrogate.jsonl" | cut -c 1-160))"
 echo "surrogate rate: $(tail -n 1 "$out/surrogate-rate.jsonl")"
 echo "field rate:     $(tail -n 1 "$out/field-rate.jsonl")"
+echo "haptics:        $(tail -n 1 "$out/tidal-haptics.log")"
+echo "                loop $(cut -c 1-200 "$out/haptics-stats.json" | sed 's/.*"period_p50_us"/"period_p50_us"/')"
+echo "needle:         $(sed 's/.*"depth_mm"/"depth_mm"/' "$out/needle.json" | cut -c 1-220)"
 echo "recording:      $(cat "$out/station-log-check.txt") (tidal log info: station-log-info.txt)"
 echo "phantom grid:   ${size}³ (bash scripts/station.sh --size 128 for the full 128³ phantom)"
 echo "time:           phantom and model build ${build_seconds} s; with transfer and evaluation ${model_seconds} s"
