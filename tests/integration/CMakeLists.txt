@@ -1,10 +1,11 @@
 # Integration tests: real processes on a private TIDAL_DOMAIN or in a private folder.
 
-# tidal_integration_test(<name> <source> LIBS <libs>... RUNS <MACRO>=<target>...)
+# tidal_integration_test(<name> <source> LIBS <libs>... RUNS <MACRO>=<target>... [ALONE])
 # One gtest binary; each RUNS entry puts the path of an executable it starts in a macro
-# (TIDAL_EXE for `tidal`, ...) and builds that executable first.
+# (TIDAL_EXE for `tidal`, ...) and builds that executable first. ALONE: its tests run with no
+# other test beside them (closed loops in real time, which a second test's load disturbs).
 function(tidal_integration_test name source)
-  cmake_parse_arguments(PARSE_ARGV 2 arg "" "" "LIBS;RUNS")
+  cmake_parse_arguments(PARSE_ARGV 2 arg "ALONE" "" "LIBS;RUNS")
   add_executable(${name} ${source})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_link_libraries(${name} PRIVATE ${arg_LIBS} GTest::gtest_main fmt::fmt)
@@ -15,7 +16,11 @@ function(tidal_integration_test name source)
     target_compile_definitions(${name} PRIVATE ${macro}="$<TARGET_FILE:${target}>")
     add_dependencies(${name} ${target})
   endforeach()
-  gtest_discover_tests(${name} PROPERTIES LABELS integration DISCOVERY_TIMEOUT 60)
+  set(alone "")
+  if(arg_ALONE)
+    set(alone RUN_SERIAL TRUE)
+  endif()
+  gtest_discover_tests(${name} PROPERTIES LABELS integration ${alone} DISCOVERY_TIMEOUT 60)
 endfunction()
 
 # A bus peer for the multi-process bus tests: one role per invocation.
@@ -77,4 +82,4 @@ if(TIDAL_HAVE_MODBUS)
   list(APPEND haptics_runs TIDAL_EMULATOR_EXE=tidal-device-emulator)
 endif()
 tidal_integration_test(haptics_tests haptics_loop.cpp
-  LIBS tidal_haptic tidal_motion tidal_volume tidal_bus tidal_msg RUNS ${haptics_runs})
+  LIBS tidal_haptic tidal_motion tidal_volume tidal_bus tidal_msg RUNS ${haptics_runs} ALONE)
