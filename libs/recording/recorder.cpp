@@ -128,7 +128,10 @@ struct Recorder::State {
   std::size_t file_index = 0;
   std::uint64_t file_start_ns = 0;  // log time of the file's first message; 0: none yet
   std::map<std::pair<std::string, const msg::Descriptor*>, std::uint16_t> channels;
-  std::map<std::string, std::uint64_t> file_missed;   // per source topic, this file
+  // Missed counts per source topic, this file: of the messages in written chunks, and of
+  // those in the open chunk; the newest tidal.missed record written and when.
+  std::map<std::string, std::uint64_t> file_missed, open_chunk_missed, missed_on_file;
+  std::chrono::steady_clock::time_point missed_written_at{};
   std::map<std::string, std::uint64_t> model_hashes;  // per ModelInfo topic, newest
   mutable std::mutex files_mutex;
   std::vector<std::filesystem::path> files;
@@ -166,6 +169,9 @@ struct Recorder::State {
   void open_file();
   void finish_file();
   void write_entry(Entry& entry);
+  void chunk_written();
+  std::map<std::string, std::uint64_t> missed_counts();
+  void write_missed_if_due();
 };
 
 void Recorder::State::read_topic(Reader& reader) {
@@ -277,6 +283,8 @@ void Recorder::State::open_file() {
   }
   channels.clear();
   file_missed.clear();
+  open_chunk_missed.clear();
+  missed_on_file.clear();
   file_start_ns = 0;
   log::Metadata about{.name = "tidal.recording", .metadata = options.about};
   about.metadata["fields"] = field_mode_name(options.fields, options.field_every);
@@ -300,14 +308,43 @@ void Recorder::State::open_file() {
   }
 }
 
-void Recorder::State::finish_file() {
-  if (!writer) return;
-  log::Metadata missed{.name = "tidal.missed", .metadata = {}};
+// The open chunk is on disk now: its messages' missed counts count as written.
+void Recorder::State::chunk_written() {
+  for (const auto& [topic, count] : open_chunk_missed) file_missed[topic] += count;
+  open_chunk_missed.clear();
+}
+
+// Every recorded topic's count of this file (0 for none), of the messages in written chunks.
+std::map<std::string, std::uint64_t> Recorder::State::missed_counts() {
+  std::map<std::string, std::uint64_t> counts;
   {
     std::lock_guard lock(files_mutex);
-    for (const std::string& topic : recorded_topics) missed.metadata[topic] = "0";
+    for (const std::string& topic : recorded_topics) counts[topic] = 0;
   }
-  for (const auto& [topic, count] : file_missed) missed.metadata[topic] = std::to_string(count);
+  for (const auto& [topic, count] : file_missed) counts[topic] = count;
+  return counts;
+}
+
+// A tidal.missed record after the chunks it counts, when the counts changed, at most once a
+// second: a recorder killed with SIGKILL leaves the counts of what it wrote (the last record
+// holds them all; readers take the newest value of each topic).
+void Recorder::State::write_missed_if_due() {
+  const auto now = std::chrono::steady_clock::now();
+  if (now - missed_written_at < 1s) return;
+  std::map<std::string, std::uint64_t> counts = missed_counts();
+  if (counts == missed_on_file) return;
+  log::Metadata missed{.name = "tidal.missed", .metadata = {}};
+  for (const auto& [topic, count] : counts) missed.metadata[topic] = std::to_string(count);
+  writer->write_metadata(missed);
+  missed_on_file = std::move(counts);
+  missed_written_at = now;
+}
+
+void Recorder::State::finish_file() {
+  if (!writer) return;
+  chunk_written();  // close() writes the open chunk before anything can read this record
+  log::Metadata missed{.name = "tidal.missed", .metadata = {}};
+  for (const auto& [topic, count] : missed_counts()) missed.metadata[topic] = std::to_string(count);
   writer->write_metadata(missed);
   writer->close();
   writer.reset();
@@ -330,14 +367,16 @@ void Recorder::State::write_entry(Entry& entry) {
     open_file();
   }
   if (file_start_ns == 0) file_start_ns = entry.log_ns;
-  file_missed[entry.source] += entry.missed_before;
+  open_chunk_missed[entry.source] += entry.missed_before;
   auto [channel, added] = channels.try_emplace({entry.channel, entry.type}, 0);
   if (added) channel->second = writer->add_channel(entry.channel, *entry.type);
+  const std::uint64_t chunks = writer->statistics().chunk_count;
   writer->write({.channel_id = channel->second,
                  .sequence = static_cast<std::uint32_t>(entry.seq),
                  .log_time_ns = entry.log_ns,
                  .publish_time_ns = entry.publish_ns,
                  .data = entry.cdr});
+  if (writer->statistics().chunk_count != chunks) chunk_written();  // this message's chunk too
 }
 
 void Recorder::State::write_loop() {
@@ -355,7 +394,8 @@ void Recorder::State::write_loop() {
       }
       for (Entry& entry : batch) write_entry(entry);
       batch.clear();
-      writer->close_chunk_if_due();
+      if (writer->close_chunk_if_due()) chunk_written();
+      write_missed_if_due();
     }
     finish_file();
   } catch (const std::exception& error) {

@@ -8,7 +8,9 @@
 //   for (const auto& topic : recorder.stop()) print(topic.topic, topic.recorded, topic.missed);
 //
 // Samples a reader could not keep up with (the bus overwrote them first) are counted per topic,
-// by the bus's missed_before(), and stored in each file's "tidal.missed" metadata. A topic that
+// by the bus's missed_before(), and stored in each file's "tidal.missed" metadata, written again
+// after the chunks they count when they change (at most once a second), so that a recorder
+// killed with SIGKILL leaves the counts of what it wrote. A topic that
 // appears while recording is read from its first sample when it was named exactly, else from
 // the one that is newest when discovery finds it (those before it count as missed).
 // Motion fields are recorded as MotionFieldDigest on `<topic>/digest` by default

@@ -407,6 +407,38 @@ TEST_F(Recording, MissedCountsEqualTheGapsInTheFile) {
   EXPECT_TRUE(testing::contains(said, fmt::format("{} {:>8}", seqs.size(), gaps))) << said;
 }
 
+// The recorder writes its missed counts as it goes, so a recorder killed with SIGKILL leaves
+// them in the file: `tidal log recover` keeps them and they equal the gaps of what it kept.
+TEST_F(Recording, MissedCountsSurviveAKill) {
+  ChildProcess& recorder = start_recorder({"-o", path("killed.mcap"), "/test/fast"});
+  {
+    Publishing fast("/test/fast", 6000);
+    while (fast.published < 1000) std::this_thread::sleep_for(1ms);
+    recorder.signal(SIGSTOP);
+    std::this_thread::sleep_for(1500ms);
+    recorder.signal(SIGCONT);
+    // Two seconds on: the chunk after the stall and a tidal.missed record are on disk.
+    while (fast.published < 4500) std::this_thread::sleep_for(1ms);
+    recorder.signal(SIGKILL);
+    EXPECT_EQ(recorder.wait(), -SIGKILL);
+  }
+  const testing::Result recovered =
+      testing::tidal({"log", "recover", path("killed.mcap"), path("recovered.mcap")});
+  ASSERT_EQ(recovered.exit_code, 0) << recovered.output;
+  std::vector<std::uint64_t> seqs;
+  for (const auto& s : messages_of<msg::SurrogateSample>(path("recovered.mcap"), "/test/fast"))
+    seqs.push_back(s.header.seq);
+  ASSERT_FALSE(seqs.empty());
+  EXPECT_GT(seqs.back(), 2000u) << "the chunks after the stall should have been kept";
+  // Named before it existed, the topic is read from sample 1: any before the first kept count.
+  const std::uint64_t missed = (seqs.front() - 1) + gaps_in(seqs);
+  EXPECT_GT(missed, 500u) << "the stall should have cost samples";
+  EXPECT_EQ(metadata_named(path("recovered.mcap"), "tidal.missed")["/test/fast"],
+            std::to_string(missed));
+  const testing::Result info = testing::tidal({"log", "info", path("recovered.mcap")});
+  EXPECT_TRUE(testing::contains(info.output, fmt::format("missed {}\n", missed))) << info.output;
+}
+
 // Seconds of the run without a stall (TIDAL_RECORD_SOAK_S; 10 in ctest, 60 by hand).
 double soak_seconds() {
   const char* text = std::getenv("TIDAL_RECORD_SOAK_S");

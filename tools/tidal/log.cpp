@@ -1,6 +1,7 @@
 // tidal log info | check | recover | cat: looking into MCAP logs (the work is libs/log's).
 #include <fmt/chrono.h>
 #include <fmt/format.h>
+#include <algorithm>
 #include <charconv>
 #include <chrono>
 #include <cstdio>
@@ -79,7 +80,8 @@ std::map<std::uint16_t, std::uint64_t> channel_counts(const log::Reader& reader,
   return counts;
 }
 
-// The recorder's missed counts by topic, if the log has them.
+// The recorder's missed counts by topic, if the log has them: the newest record's value of
+// each (a recorder writes the counts again as they change, each record holding them all).
 std::map<std::string, std::string> missed_counts(const log::Reader& reader) {
   std::map<std::string, std::string> missed;
   for (const log::MetadataIndex& index : reader.metadata_indexes()) {
@@ -172,8 +174,17 @@ void print_info(const json& info) {
     fmt::print("attachment:  {} ({}, {})\n", attachment["name"].get<std::string>(),
                attachment["media_type"].get<std::string>(),
                size_text(attachment["bytes"].get<std::uint64_t>()));
-  for (const auto& name : info["metadata"])
-    fmt::print("metadata:    {}\n", name.get<std::string>());
+  // A recorder writes tidal.missed again whenever its counts change: one line per name.
+  std::vector<std::pair<std::string, int>> metadata;
+  for (const auto& name : info["metadata"]) {
+    const auto same = [&](const auto& seen) { return seen.first == name.get<std::string>(); };
+    if (auto found = std::find_if(metadata.begin(), metadata.end(), same); found != metadata.end())
+      ++found->second;
+    else
+      metadata.emplace_back(name.get<std::string>(), 1);
+  }
+  for (const auto& [name, count] : metadata)
+    fmt::print("metadata:    {}{}\n", name, count > 1 ? fmt::format(" ({} records)", count) : "");
 }
 
 void info(const std::string& file, bool as_json) {
