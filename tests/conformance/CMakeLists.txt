@@ -50,3 +50,10 @@ add_test(NAME conformance.mcap.recover
          COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/mcap_recover.mjs $<TARGET_FILE:tidal>
                  $<TARGET_FILE:mcap_conformance> ${CMAKE_CURRENT_BINARY_DIR}/mcap_recover)
 set_tests_properties(conformance.mcap.recover PROPERTIES LABELS conformance TIMEOUT 900)
+# `tidal record` itself killed with SIGKILL at 24 random moments while `tidal topic pub`
+# publishes: check refuses, recover's logs pass check and @mcap/core, at most 1 s lost.
+add_test(NAME conformance.mcap.recorder_killed
+         COMMAND ${NODE_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/recorder_killed.mjs
+                 $<TARGET_FILE:tidal> $<TARGET_FILE:mcap_conformance>
+                 ${CMAKE_CURRENT_BINARY_DIR}/recorder_killed)
+set_tests_properties(conformance.mcap.recorder_killed PROPERTIES LABELS conformance TIMEOUT 300)
