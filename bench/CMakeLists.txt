@@ -8,15 +8,15 @@ add_executable(bench_common_tests common/percentile_test.cpp)
 target_link_libraries(bench_common_tests PRIVATE tidal_bench_common GTest::gtest_main)
 gtest_discover_tests(bench_common_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 
-# tidal_bench_rows_test(<name> <target> ARGS … KEYS … [POSITIVE …] [ORDERED …] [NUMBER_WHEN …]
-#                       ROW_ID … ROWS … TIMEOUT <s>)
+# tidal_bench_rows_test(<name> <target> ARGS … KEYS … [OTHER_KEYS …] [POSITIVE …] [ORDERED …]
+#                       [NUMBER_WHEN …] ROW_ID … ROWS … TIMEOUT <s>)
 # The smoke test bench.<name>.rows: check_rows.cmake runs the target with ARGS and passes only
 # on exit 0 with exactly the rows ROWS, each with exactly the keys KEYS and sane values.
 function(tidal_bench_rows_test name target)
   cmake_parse_arguments(PARSE_ARGV 2 arg "" "TIMEOUT"
-                        "ARGS;KEYS;POSITIVE;ORDERED;NUMBER_WHEN;ROW_ID;ROWS")
+                        "ARGS;KEYS;OTHER_KEYS;POSITIVE;ORDERED;NUMBER_WHEN;ROW_ID;ROWS")
   set(defines "")
-  foreach(list IN ITEMS ARGS KEYS POSITIVE ORDERED NUMBER_WHEN ROW_ID ROWS)
+  foreach(list IN ITEMS ARGS KEYS OTHER_KEYS POSITIVE ORDERED NUMBER_WHEN ROW_ID ROWS)
     list(JOIN arg_${list} " " joined)  # ctest splits a `;`: the script splits at spaces
     list(APPEND defines "-D${list}=${joined}")
   endforeach()
@@ -102,6 +102,26 @@ tidal_bench_rows_test(surrogate_to_field surrogate_to_field
   ORDERED p50_ms,p99_ms,max_ms publish_p50_ms,publish_p99_ms
   ROW_ID grid scheduling path
   ROWS 64/normal/station 64/normal/evaluation_alone
+  TIMEOUT 120)
+
+# recorder_bench: the recorder's throughput beside raw writes to the same file system, drops of
+# small topics while fields flow, and `tidal play`'s lateness beside a bare clock_nanosleep loop.
+add_executable(recorder_bench recorder/main.cpp)
+target_link_libraries(recorder_bench PRIVATE tidal_recording tidal_log tidal_bus tidal_msg
+                                             tidal_bench_common fmt::fmt)
+add_dependencies(recorder_bench tidal)  # the playback row runs build/bin/tidal play
+# Smoke test: `--quick --json` exits 0 with every row of both shapes, p50 ≤ p99 ≤ max; no
+# timing or drop count is checked.
+tidal_bench_rows_test(recorder recorder_bench
+  ARGS --quick --json
+  KEYS case:STRING msgs_per_s:NUMBER mb_per_s:NUMBER|NULL raw_mb_per_s:NUMBER|NULL
+       dropped:NUMBER
+  OTHER_KEYS case:STRING p50_ms:NUMBER p99_ms:NUMBER max_ms:NUMBER
+  POSITIVE msgs_per_s raw_mb_per_s max_ms
+  ORDERED p50_ms,p99_ms,max_ms
+  ROW_ID case
+  ROWS small small_zstd 1MiB 24MiB all:1kHz all:50Hz all:field digest:1kHz digest:50Hz
+       digest:field playback playback_floor
   TIMEOUT 120)
 
 # registration_bench: Tidal's registration beside elastix and plastimatch on the phantom pair.

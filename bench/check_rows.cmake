@@ -3,16 +3,18 @@
 #
 #   cmake -DBENCH=<program> -DARGS="--quick --json"
 #         -DKEYS="tool:STRING grid:NUMBER pleura_mean_mm:NUMBER|NULL ..."  every key a row has
+#         -DOTHER_KEYS="case:STRING p50_ms:NUMBER ..."  optional: a second shape a row may have
 #         -DPOSITIVE="seconds ..."             numbers that must be > 0
 #         -DORDERED="p50_us,p99_us,max_us ..."  each chain non-decreasing (nulls skipped)
 #         -DNUMBER_WHEN="msgs_per_s@payload_bytes=64"  a number in those rows, null elsewhere
 #         -DROW_ID="transport payload_bytes mode" -DROWS="tidal/64/event ..."
 #         -P check_rows.cmake
 # Lists are separated by spaces (ctest would split a `;` into arguments). Each row of ROWS
-# must come exactly once and no other row may come. A row's keys are exactly KEYS; NUMBER
-# means a JSON number (fmt prints inf and nan, which no JSON parser takes).
+# must come exactly once and no other row may come. A row's keys are exactly KEYS (or exactly
+# OTHER_KEYS); NUMBER means a JSON number (fmt prints inf and nan, which no JSON parser takes).
+# POSITIVE, ORDERED and NUMBER_WHEN look at the keys a row has.
 cmake_minimum_required(VERSION 3.25)
-foreach(list ARGS KEYS POSITIVE ORDERED NUMBER_WHEN ROW_ID ROWS)
+foreach(list ARGS KEYS OTHER_KEYS POSITIVE ORDERED NUMBER_WHEN ROW_ID ROWS)
   separate_arguments(${list} UNIX_COMMAND "${${list}}")
 endforeach()
 
@@ -24,7 +26,37 @@ if(NOT rc EQUAL 0)
   message(FATAL_ERROR "${name} ${shown} exited with ${rc} (0 expected); stderr:\n${err}")
 endif()
 
-list(LENGTH KEYS key_count)
+# Sets `fault` to why `line` lacks exactly the keys of `keys` with their types ("" if it has
+# them), and type_of_<key> / value_of_<key> for each.
+function(match_keys line keys)
+  list(LENGTH keys key_count)
+  string(JSON length LENGTH "${line}")
+  if(NOT length EQUAL key_count)
+    set(fault "${length} keys where ${key_count} are documented" PARENT_SCOPE)
+    return()
+  endif()
+  foreach(key_type IN LISTS keys)
+    string(REPLACE ":" ";" pair "${key_type}")
+    list(GET pair 0 key)
+    list(GET pair 1 allowed)
+    string(REPLACE "|" ";" allowed "${allowed}")
+    string(JSON type ERROR_VARIABLE missing TYPE "${line}" ${key})
+    if(missing OR NOT type IN_LIST allowed)
+      set(fault "${key} is missing or not ${allowed}" PARENT_SCOPE)
+      return()
+    endif()
+    string(JSON value GET "${line}" ${key})
+    set(type_of_${key} ${type} PARENT_SCOPE)
+    set(value_of_${key} ${value} PARENT_SCOPE)
+  endforeach()
+  set(fault "" PARENT_SCOPE)
+endfunction()
+
+set(all_keys "")
+foreach(key_type IN LISTS KEYS OTHER_KEYS)
+  string(REGEX REPLACE ":.*" "" key "${key_type}")
+  list(APPEND all_keys ${key})
+endforeach()
 string(REPLACE "\n" ";" lines "${out}")
 set(seen "")
 foreach(line IN LISTS lines)
@@ -35,22 +67,21 @@ foreach(line IN LISTS lines)
   if(bad OR NOT kind STREQUAL "OBJECT")
     message(FATAL_ERROR "${name}: not a JSON object: ${line}")
   endif()
-  string(JSON length LENGTH "${line}")
-  if(NOT length EQUAL key_count)
-    message(FATAL_ERROR "${name}: ${length} keys where ${key_count} are documented: ${line}")
-  endif()
-  foreach(key_type IN LISTS KEYS)
-    string(REPLACE ":" ";" pair "${key_type}")
-    list(GET pair 0 key)
-    list(GET pair 1 allowed)
-    string(REPLACE "|" ";" allowed "${allowed}")
-    string(JSON type ERROR_VARIABLE missing TYPE "${line}" ${key})
-    if(missing OR NOT type IN_LIST allowed)
-      message(FATAL_ERROR "${name}: ${key} is missing or not ${allowed}: ${line}")
-    endif()
-    set(type_of_${key} ${type})
-    string(JSON value_of_${key} GET "${line}" ${key})
+  foreach(key IN LISTS all_keys)  # nothing left from the row before
+    unset(type_of_${key})
+    unset(value_of_${key})
   endforeach()
+  match_keys("${line}" "${KEYS}")
+  if(NOT fault STREQUAL "" AND OTHER_KEYS)
+    set(first_fault "${fault}")
+    match_keys("${line}" "${OTHER_KEYS}")
+    if(NOT fault STREQUAL "")
+      set(fault "${first_fault}; as the other shape: ${fault}")
+    endif()
+  endif()
+  if(NOT fault STREQUAL "")
+    message(FATAL_ERROR "${name}: ${fault}: ${line}")
+  endif()
   foreach(key IN LISTS POSITIVE)
     if(type_of_${key} STREQUAL "NUMBER" AND NOT value_of_${key} GREATER 0)
       message(FATAL_ERROR "${name}: ${key} is not above 0: ${line}")
@@ -72,6 +103,9 @@ foreach(line IN LISTS lines)
   foreach(rule IN LISTS NUMBER_WHEN)
     string(REGEX MATCH "^([^@]+)@([^=]+)=(.*)$" matched "${rule}")
     set(key ${CMAKE_MATCH_1})
+    if(NOT DEFINED type_of_${key})  # a row of the other shape
+      continue()
+    endif()
     set(expected NULL)
     if(value_of_${CMAKE_MATCH_2} STREQUAL CMAKE_MATCH_3)
       set(expected NUMBER)

@@ -237,6 +237,7 @@ void Writer::close() {
   write_data(scratch_);
   write_summary_and_footer();
   try {
+    if (options_.sync_on_close) out_.sync();
     out_.close();
   } catch (const Error&) {
     failed_ = true;

@@ -47,6 +47,8 @@ struct WriterOptions {
   std::size_t chunk_bytes = 4 * 1024 * 1024;
   // ... or once it has been open this long, so a killed writer loses at most this much.
   std::chrono::nanoseconds chunk_max_age = std::chrono::seconds(1);
+  // close() flushes the file to the storage device (fdatasync) before it returns.
+  bool sync_on_close = false;
   // The clock chunk_max_age is measured on (tests give their own).
   std::function<std::chrono::steady_clock::time_point()> now = std::chrono::steady_clock::now;
 

@@ -276,6 +276,7 @@ void Recorder::State::open_file() {
   log::WriterOptions writer_options;
   writer_options.compression = options.compression;
   writer_options.chunk_max_age = options.chunk_max_age;
+  writer_options.sync_on_close = true;  // a file the recorder says it wrote is on the disk
   writer = std::make_unique<log::Writer>(path, writer_options);
   {
     std::lock_guard lock(files_mutex);
