@@ -131,7 +131,6 @@ struct Recorder::State {
   // Missed counts per source topic, this file: of the messages in written chunks, and of
   // those in the open chunk; the newest tidal.missed record written and when.
   std::map<std::string, std::uint64_t> file_missed, open_chunk_missed, missed_on_file;
-  std::chrono::steady_clock::time_point missed_written_at{};
   std::map<std::string, std::uint64_t> model_hashes;  // per ModelInfo topic, newest
   mutable std::mutex files_mutex;
   std::vector<std::filesystem::path> files;
@@ -171,7 +170,6 @@ struct Recorder::State {
   void write_entry(Entry& entry);
   void chunk_written();
   std::map<std::string, std::uint64_t> missed_counts();
-  void write_missed_if_due();
 };
 
 void Recorder::State::read_topic(Reader& reader) {
@@ -309,10 +307,19 @@ void Recorder::State::open_file() {
   }
 }
 
-// The open chunk is on disk now: its messages' missed counts count as written.
+// The open chunk is on disk now: its messages' missed counts count as written, and when they
+// changed a tidal.missed record after it says so. A recorder killed with SIGKILL thus leaves
+// the counts of every chunk it wrote (the last record holds them all; readers take the newest
+// value of each topic). Records come at most as often as chunks, and only when counts change.
 void Recorder::State::chunk_written() {
   for (const auto& [topic, count] : open_chunk_missed) file_missed[topic] += count;
   open_chunk_missed.clear();
+  std::map<std::string, std::uint64_t> counts = missed_counts();
+  if (counts == missed_on_file) return;
+  log::Metadata missed{.name = "tidal.missed", .metadata = {}};
+  for (const auto& [topic, count] : counts) missed.metadata[topic] = std::to_string(count);
+  writer->write_metadata(missed);
+  missed_on_file = std::move(counts);
 }
 
 // Every recorded topic's count of this file (0 for none), of the messages in written chunks.
@@ -326,27 +333,16 @@ std::map<std::string, std::uint64_t> Recorder::State::missed_counts() {
   return counts;
 }
 
-// A tidal.missed record after the chunks it counts, when the counts changed, at most once a
-// second: a recorder killed with SIGKILL leaves the counts of what it wrote (the last record
-// holds them all; readers take the newest value of each topic).
-void Recorder::State::write_missed_if_due() {
-  const auto now = std::chrono::steady_clock::now();
-  if (now - missed_written_at < 1s) return;
-  std::map<std::string, std::uint64_t> counts = missed_counts();
-  if (counts == missed_on_file) return;
-  log::Metadata missed{.name = "tidal.missed", .metadata = {}};
-  for (const auto& [topic, count] : counts) missed.metadata[topic] = std::to_string(count);
-  writer->write_metadata(missed);
-  missed_on_file = std::move(counts);
-  missed_written_at = now;
-}
-
 void Recorder::State::finish_file() {
   if (!writer) return;
-  chunk_written();  // close() writes the open chunk before anything can read this record
-  log::Metadata missed{.name = "tidal.missed", .metadata = {}};
-  for (const auto& [topic, count] : missed_counts()) missed.metadata[topic] = std::to_string(count);
-  writer->write_metadata(missed);
+  writer->close_chunk();
+  chunk_written();
+  if (missed_on_file.empty()) {  // nothing was ever missed: the file still says so
+    log::Metadata missed{.name = "tidal.missed", .metadata = {}};
+    for (const auto& [topic, count] : missed_counts())
+      missed.metadata[topic] = std::to_string(count);
+    writer->write_metadata(missed);
+  }
   writer->close();
   writer.reset();
 }
@@ -396,7 +392,6 @@ void Recorder::State::write_loop() {
       for (Entry& entry : batch) write_entry(entry);
       batch.clear();
       if (writer->close_chunk_if_due()) chunk_written();
-      write_missed_if_due();
     }
     finish_file();
   } catch (const std::exception& error) {

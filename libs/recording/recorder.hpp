@@ -60,7 +60,8 @@ struct RecorderOptions {
   std::map<std::string, std::string> about{};          // more "tidal.recording" metadata
   // Samples read but not yet written; a reader waits (and may then miss samples, counted) past it.
   std::size_t queue_bytes = std::size_t{512} << 20;
-  std::chrono::nanoseconds chunk_max_age = std::chrono::milliseconds(900);
+  // Half a second, so that a recorder delayed by a busy machine still loses less than one.
+  std::chrono::nanoseconds chunk_max_age = std::chrono::milliseconds(500);
 };
 
 // The name of file `index` of a recording split into several: run.mcap -> run_0.mcap.

@@ -100,7 +100,8 @@ try {
         const sequences = messages.filter((m) => m.topic === topic).map((m) => m.sequence);
         let gaps = 0;
         for (let i = 1; i < sequences.length; i++) gaps += sequences[i] - sequences[i - 1] - 1;
-        const missed = byTopic.get(topic)?.missed;
+        // A topic the counts do not name (none missed when they were written) missed none.
+        const missed = byTopic.get(topic)?.missed ?? 0;
         if (sequences.length > 0 && missed !== gaps)
           problems.push(`${where}: ${topic}: the recovered log says missed ${missed}, its sequences have ${gaps} gaps`);
       }
