@@ -96,8 +96,8 @@ spirometer_config 0.1 0 502 >"$out/spirometer-device.toml"
 build/bin/tidal-device-emulator modbus --tcp 0 --trace "$b/spirometry.csv" --map "$out/spirometer-device.toml" \
   >"$out/emulator.log" 2>&1 &
 emulator=$!
-spirometry="" model=""
-trap 'kill $emulator $spirometry $model 2>/dev/null || true; "$tidal" doctor --clean >/dev/null 2>&1 || true' EXIT
+spirometry="" model="" haptics="" recorder=""
+trap 'kill $emulator $spirometry $model $haptics $recorder 2>/dev/null || true; "$tidal" doctor --clean >/dev/null 2>&1 || true' EXIT
 for _ in $(seq 100); do grep -q '^ready' "$out/emulator.log" && break; sleep 0.1; done
 port=$(sed -n 's/^port=//p' "$out/emulator.log")
 # The station's configuration: the same device, its register read in the model's ml.
@@ -111,16 +111,16 @@ model=$!
 build/bin/tidal-spirometry --config "$out/spirometer.toml" 2>"$out/tidal-spirometry.log" &
 spirometry=$!
 # The trainee: a scripted hand pushes the needle through patient B's skin into the liver and
-# back, feeling the breathing field (tidal-haptics, sim backend; docs/haptics.md).
+# holds it there, feeling the breathing field (tidal-haptics, sim backend; docs/haptics.md).
 cat >"$out/haptics.toml" <<EOF
-patient = "$out/patient-b.vdb"
+patient = "patient-b.vdb"  # relative to this file
 [device]
 backend = "sim"
 start_mm = [-60, -125, -60]
 [[device.move]]
 to_mm = [-60, -40, -60]
 speed_mm_s = 30
-pause_s = 1
+pause_s = 60  # held in the liver while B breathes, for the rest of the run
 [[device.move]]
 to_mm = [-60, -125, -60]
 speed_mm_s = 30
