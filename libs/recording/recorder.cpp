@@ -258,9 +258,14 @@ void Recorder::State::entries_of(Reader& reader, const msg::Descriptor& type,
 void Recorder::State::push(std::vector<Entry>& entries) {
   std::size_t bytes = 0;
   for (const Entry& entry : entries) bytes += entry.cdr.size() + 256;
+  // Small samples may use a reserve beyond the limit, so that whole fields filling the queue
+  // make the field reader fall behind, not the 1 kHz topics beside it (the reserve holds
+  // minutes of small samples; the writer empties the queue each time it takes a batch).
+  constexpr std::size_t kSmall = 64 << 10, kReserve = 64 << 20;
+  const std::size_t limit = options.queue_bytes + (bytes <= kSmall ? kReserve : 0);
   std::unique_lock lock(queue_mutex);
   // Waiting here makes this reader fall behind the bus, which then counts what it misses.
-  queue_drained.wait(lock, [&] { return writer_done || queued_bytes < options.queue_bytes; });
+  queue_drained.wait(lock, [&] { return writer_done || queued_bytes < limit; });
   if (writer_done) return;
   for (Entry& entry : entries) queue.push_back(std::move(entry));
   queued_bytes += bytes;
