@@ -152,13 +152,7 @@ void Checker::in_chunk(const Record& record) {
         first ? message->log_time_ns : std::min(chunk_first_ns_, message->log_time_ns);
     chunk_last_ns_ = first ? message->log_time_ns : std::max(chunk_last_ns_, message->log_time_ns);
     chunk_messages_[message->channel_id].push_back({message->log_time_ns, place});
-    counted_.message_start_time_ns =
-        counted_.message_count == 0
-            ? message->log_time_ns
-            : std::min(counted_.message_start_time_ns, message->log_time_ns);
-    counted_.message_end_time_ns = std::max(counted_.message_end_time_ns, message->log_time_ns);
-    ++counted_.message_count;
-    ++counted_.channel_message_counts[message->channel_id];
+    counted_.count_message(message->channel_id, message->log_time_ns);
   }
 }
 
@@ -185,13 +179,7 @@ void Checker::in_data(const Record& record) {
     if (!channels_.contains(message->channel_id))
       fail(offset_, "a Message on channel " + to_string(message->channel_id) +
                         ", which no Channel record before it defines");
-    counted_.message_start_time_ns =
-        counted_.message_count == 0
-            ? message->log_time_ns
-            : std::min(counted_.message_start_time_ns, message->log_time_ns);
-    counted_.message_end_time_ns = std::max(counted_.message_end_time_ns, message->log_time_ns);
-    ++counted_.message_count;
-    ++counted_.channel_message_counts[message->channel_id];
+    counted_.count_message(message->channel_id, message->log_time_ns);
   } else if (const auto* chunk = std::get_if<Chunk>(&record)) {
     start_chunk(*chunk);
   } else if (const auto* attachment = std::get_if<Attachment>(&record)) {

@@ -189,13 +189,7 @@ void Reader::scan() {
       if (!channels_.contains(message->channel_id))
         fail(offset, "a Message on channel " + std::to_string(message->channel_id) +
                          " before any Channel record defines it");
-      counted.message_start_time_ns =
-          counted.message_count == 0
-              ? message->log_time_ns
-              : std::min(counted.message_start_time_ns, message->log_time_ns);
-      counted.message_end_time_ns = std::max(counted.message_end_time_ns, message->log_time_ns);
-      ++counted.message_count;
-      ++counted.channel_message_counts[message->channel_id];
+      counted.count_message(message->channel_id, message->log_time_ns);
       if (stream.offset_in_chunk()) {
         chunk_channels.insert(message->channel_id);
       } else {

@@ -13,6 +13,7 @@
 // throws but for std::bad_alloc.
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <map>
@@ -155,6 +156,16 @@ struct Statistics {
   std::uint64_t message_start_time_ns = 0;  // 0 when the file holds no message
   std::uint64_t message_end_time_ns = 0;
   std::map<std::uint16_t, std::uint64_t> channel_message_counts;
+
+  // One more message of `channel_id` logged at `log_time_ns`: counts and time range.
+  void count_message(std::uint16_t channel_id, std::uint64_t log_time_ns) {
+    message_start_time_ns =
+        message_count == 0 ? log_time_ns : std::min(message_start_time_ns, log_time_ns);
+    message_end_time_ns =
+        message_count == 0 ? log_time_ns : std::max(message_end_time_ns, log_time_ns);
+    ++message_count;
+    ++channel_message_counts[channel_id];
+  }
 };
 
 struct Metadata {

@@ -116,16 +116,7 @@ void Writer::write(const Message& message) {
   check_open("write");
   if (!channel_by_id_.contains(message.channel_id))
     throw Error(file(), "write: no channel has id " + std::to_string(message.channel_id));
-  if (statistics_.message_count == 0) {
-    statistics_.message_start_time_ns = statistics_.message_end_time_ns = message.log_time_ns;
-  } else {
-    statistics_.message_start_time_ns =
-        std::min(statistics_.message_start_time_ns, message.log_time_ns);
-    statistics_.message_end_time_ns =
-        std::max(statistics_.message_end_time_ns, message.log_time_ns);
-  }
-  ++statistics_.message_count;
-  ++statistics_.channel_message_counts[message.channel_id];
+  statistics_.count_message(message.channel_id, message.log_time_ns);
   if (!options_.chunked) {
     scratch_.clear();
     append_record(scratch_, message);

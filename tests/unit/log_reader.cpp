@@ -8,6 +8,7 @@
 #include "log/error.hpp"
 #include "log/stream.hpp"
 #include "log/writer.hpp"
+#include "support/log_files.hpp"
 #include "support/message_filler.hpp"
 #include "support/scratch_folder.hpp"
 
@@ -26,18 +27,8 @@ std::string error_of(Call call) {
   return "";
 }
 
-std::vector<std::byte> read_bytes(const std::filesystem::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  std::vector<char> chars((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const auto bytes = std::as_bytes(std::span(chars));
-  return {bytes.begin(), bytes.end()};
-}
-
-void write_bytes(const std::filesystem::path& file, std::span<const std::byte> bytes) {
-  std::ofstream(file, std::ios::binary | std::ios::trunc)
-      .write(reinterpret_cast<const char*>(bytes.data()),
-             static_cast<std::streamsize>(bytes.size()));
-}
+using testing::read_log_bytes;
+using testing::write_log_bytes;
 
 std::vector<std::byte> payload(std::size_t size, std::uint32_t seed) {
   std::vector<std::byte> out(size);
@@ -124,11 +115,11 @@ TEST_F(LogReader, FiltersByTimeAndTopic) {
 // Damages the compressed records of the chunks that `damage` picks, so reading them fails.
 void damage_chunks(const std::filesystem::path& file, const Reader& reader,
                    const std::function<bool(const ChunkIndex&)>& damage) {
-  auto bytes = read_bytes(file);
+  auto bytes = read_log_bytes(file);
   for (const ChunkIndex& chunk : reader.chunk_indexes()) {
     if (damage(chunk)) bytes[chunk.chunk_start_offset + chunk.chunk_length - 3] ^= std::byte{0x5a};
   }
-  write_bytes(file, bytes);
+  write_log_bytes(file, bytes);
 }
 
 TEST_F(LogReader, ReadsOnlyTheChunksInTheTimeRange) {
@@ -203,11 +194,11 @@ TEST_F(LogReader, ScansAFileWithoutASummary) {
 
 TEST_F(LogReader, TheScanChecksTheDataSectionCrc) {
   write_log(file("crc.mcap"), {.chunked = false, .statistics = false}, {1, 2, 3});
-  auto bytes = read_bytes(file("crc.mcap"));
+  auto bytes = read_log_bytes(file("crc.mcap"));
   const auto message = payload(60, 1);
   const auto at = std::ranges::search(bytes, message).begin();
   *(at + 30) ^= std::byte{1};
-  write_bytes(file("crc.mcap"), bytes);
+  write_log_bytes(file("crc.mcap"), bytes);
   const std::string fault = error_of([&] { Reader reader(file("crc.mcap")); });
   EXPECT_NE(fault.find("data section CRC mismatch"), std::string::npos) << fault;
 }
@@ -215,7 +206,7 @@ TEST_F(LogReader, TheScanChecksTheDataSectionCrc) {
 TEST_F(LogReader, BadFilesAreErrorsNamingTheFileAndTheFault) {
   const std::string name = path("bad.mcap");
   const auto read = [&](std::span<const std::byte> bytes) {
-    write_bytes(file("bad.mcap"), bytes);
+    write_log_bytes(file("bad.mcap"), bytes);
     return error_of([&] { Reader reader(file("bad.mcap")); });
   };
   EXPECT_EQ(read({}), name + ": at byte 0: empty file (0 bytes), not an MCAP log");
@@ -228,7 +219,7 @@ TEST_F(LogReader, BadFilesAreErrorsNamingTheFileAndTheFault) {
             path("missing.mcap") + ": cannot open the file: No such file or directory");
   // Every truncation of a valid log.
   write_log(file("good.mcap"), {.chunk_bytes = 300}, shuffled_times(10));
-  const auto good = read_bytes(file("good.mcap"));
+  const auto good = read_log_bytes(file("good.mcap"));
   for (std::size_t size = 1; size < good.size(); ++size) {
     const std::string fault = read(std::span(good).first(size));
     ASSERT_EQ(fault.rfind(name + ": at byte ", 0), 0u) << size << ": " << fault;
@@ -255,7 +246,7 @@ TEST_F(LogReader, ReportsEveryCorruptionAsAnError) {
     writer.write_metadata({"m", {{"x", "y"}}});
     writer.close();
   }
-  const auto valid = read_bytes(file("valid.mcap"));
+  const auto valid = read_log_bytes(file("valid.mcap"));
   const auto read_everything = [&](const std::filesystem::path& path) {
     const Reader reader(path, {.max_chunk_bytes = 1 << 20});
     std::size_t messages = 0;
@@ -285,7 +276,7 @@ TEST_F(LogReader, ReportsEveryCorruptionAsAnError) {
     } else {
       bytes.resize(random.below(static_cast<std::uint32_t>(bytes.size())));
     }
-    write_bytes(file("fuzzed.mcap"), bytes);
+    write_log_bytes(file("fuzzed.mcap"), bytes);
     try {
       read_everything(file("fuzzed.mcap"));
     } catch (const Error& error) {

@@ -7,6 +7,7 @@
 
 #include "log/error.hpp"
 #include "log/writer.hpp"
+#include "support/log_files.hpp"
 #include "support/scratch_folder.hpp"
 
 namespace tidal::log {
@@ -24,18 +25,8 @@ std::string error_of(Call call) {
   return "";
 }
 
-std::vector<std::byte> read_bytes(const std::filesystem::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  std::vector<char> chars((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const auto bytes = std::as_bytes(std::span(chars));
-  return {bytes.begin(), bytes.end()};
-}
-
-void write_bytes(const std::filesystem::path& file, std::span<const std::byte> bytes) {
-  std::ofstream(file, std::ios::binary | std::ios::trunc)
-      .write(reinterpret_cast<const char*>(bytes.data()),
-             static_cast<std::streamsize>(bytes.size()));
-}
+using testing::read_log_bytes;
+using testing::write_log_bytes;
 
 // Reads every record; the number of messages.
 int count_messages(const std::filesystem::path& file) {
@@ -102,7 +93,7 @@ TEST_F(LogStream, SkipsUnknownRecordsAndBytesAfterKnownFields) {
   const std::vector<std::byte> padding = {std::byte{0x01}, std::byte{0xff}};
   append_record(records, Channel{1, 0, "/a", "json", {}}, padding);
   append_record(records, Message{1, 0, 5, 5, {}});
-  write_bytes(file("b.mcap"), file_of(records));
+  write_log_bytes(file("b.mcap"), file_of(records));
   EXPECT_EQ(count_messages(file("b.mcap")), 1);
 }
 
@@ -113,19 +104,19 @@ TEST_F(LogStream, ChecksTheDataSectionCrc) {
     writer.write({writer.add_channel("/a", 0, "x-raw"), 0, 1, 1, data});
     writer.close();
   }
-  auto bytes = read_bytes(file("c.mcap"));
+  auto bytes = read_log_bytes(file("c.mcap"));
   const auto at = std::ranges::search(bytes, std::vector{std::byte{0x55}, std::byte{0x66}}).begin();
   *at ^= std::byte{1};
-  write_bytes(file("c.mcap"), bytes);
+  write_log_bytes(file("c.mcap"), bytes);
   const std::string fault = error_of([&] { count_messages(file("c.mcap")); });
   EXPECT_NE(fault.find("data section CRC mismatch"), std::string::npos) << fault;
 }
 
 TEST_F(LogStream, ChecksTheSummaryCrc) {
   { Writer writer(file("d.mcap")); }
-  auto bytes = read_bytes(file("d.mcap"));
+  auto bytes = read_log_bytes(file("d.mcap"));
   bytes[bytes.size() - kFooterRecordBytes - 8 - 1] ^= std::byte{1};  // the last summary byte
-  write_bytes(file("d.mcap"), bytes);
+  write_log_bytes(file("d.mcap"), bytes);
   const std::string fault = error_of([&] { count_messages(file("d.mcap")); });
   EXPECT_NE(fault.find("summary CRC mismatch"), std::string::npos) << fault;
 }
@@ -136,7 +127,7 @@ TEST_F(LogStream, RefusesARecordLongerThanTheFile) {
   const std::uint64_t length = std::uint64_t{1} << 60;
   const auto* length_bytes = reinterpret_cast<const std::byte*>(&length);
   bytes.insert(bytes.end(), length_bytes, length_bytes + 8);
-  write_bytes(file("e.mcap"), bytes);
+  write_log_bytes(file("e.mcap"), bytes);
   EXPECT_EQ(error_of([&] { count_messages(file("e.mcap")); }),
             path("e.mcap") +
                 ": at byte 8: truncated: a Header record of 1152921504606846976 "
@@ -148,7 +139,7 @@ TEST_F(LogStream, RefusesAFileWithoutDataEnd) {
   append_record(bytes, Header{"", ""});
   append_record(bytes, Footer{0, 0, 0});
   bytes.insert(bytes.end(), std::begin(kMagic), std::end(kMagic));
-  write_bytes(file("f.mcap"), bytes);
+  write_log_bytes(file("f.mcap"), bytes);
   const std::string fault = error_of([&] { count_messages(file("f.mcap")); });
   EXPECT_NE(fault.find("no Data End record"), std::string::npos) << fault;
 }
@@ -158,7 +149,7 @@ TEST_F(LogStream, RefusesRecordsAChunkMustNotHold) {
   append_record(inner, Attachment{1, 1, "a", "b", {}, 0});
   std::vector<std::byte> records;
   append_record(records, Chunk{0, 0, inner.size(), crc32(inner), "", inner});
-  write_bytes(file("g.mcap"), file_of(records));
+  write_log_bytes(file("g.mcap"), file_of(records));
   const std::string fault = error_of([&] { count_messages(file("g.mcap")); });
   EXPECT_NE(fault.find("a chunk holds only Schema, Channel and Message records"), std::string::npos)
       << fault;
