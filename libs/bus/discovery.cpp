@@ -26,7 +26,11 @@ TopicInfo inspect_segment(const std::string& path) {
   info.publisher = describe(publisher);
   info.publisher_alive = segment->publisher_alive();
   info.retired = h.retired.load() != 0;
-  info.published = seq_of(h.latest.load());
+  const std::uint64_t latest = h.latest.load();
+  info.published = seq_of(latest);
+  // Racing the publisher, this may read a newer sample's time: still that of a sample.
+  if (latest != 0 && slot_of(latest) < h.slot_count)
+    info.latest_publish_ns = segment->slot(slot_of(latest)).publish_ns;
   info.readers = segment->reader_count();
   info.dead_readers = segment->dead_reader_count();
   info.slots = h.slot_count;

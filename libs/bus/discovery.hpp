@@ -14,12 +14,13 @@ struct TopicInfo {
   std::string path;
   std::string type_name;
   std::uint64_t schema_hash = 0;
-  pid_t publisher_pid = 0;       // in the publisher's own PID namespace
-  std::string publisher;         // "process 1234", naming another PID namespace if it is one
-  bool publisher_alive = false;  // the kernel still holds its lock
-  bool retired = false;          // its publisher left; readers attach anew by name
-  std::uint64_t published = 0;   // sequence number of the newest sample
-  std::uint32_t readers = 0;     // reader entries in use, dead ones included
+  pid_t publisher_pid = 0;              // in the publisher's own PID namespace
+  std::string publisher;                // "process 1234", naming another PID namespace if it is one
+  bool publisher_alive = false;         // the kernel still holds its lock
+  bool retired = false;                 // its publisher left; readers attach anew by name
+  std::uint64_t published = 0;          // sequence number of the newest sample
+  std::uint64_t latest_publish_ns = 0;  // CLOCK_REALTIME of the newest sample; 0 before any
+  std::uint32_t readers = 0;            // reader entries in use, dead ones included
   std::uint32_t dead_readers = 0;
   std::uint32_t slots = 0;
   std::uint64_t payload_bytes = 0;  // room for one sample

@@ -56,6 +56,47 @@ std::string topic_error(std::string_view topic) {
   return {};
 }
 
+std::string TopicMapping::apply(std::string_view topic) const {
+  for (const auto& [from, to] : remaps)
+    if (topic == from) return to;
+  if (name_space.empty()) return std::string(topic);
+  return name_space + std::string(topic);
+}
+
+TopicMapping parse_topic_mapping(std::string_view remap, std::string_view name_space) {
+  TopicMapping mapping;
+  if (!name_space.empty()) {
+    if (std::string problem = topic_error(name_space); !problem.empty())
+      throw Error(
+          fmt::format("TIDAL_NAMESPACE is '{}': {}; give e.g. /trainee2", name_space, problem));
+    mapping.name_space = std::string(name_space);
+  }
+  while (!remap.empty()) {
+    const std::size_t comma = remap.find(',');
+    const std::string_view rule = remap.substr(0, comma);
+    remap = comma == std::string_view::npos ? std::string_view{} : remap.substr(comma + 1);
+    const std::size_t equals = rule.find('=');
+    const std::string_view from = rule.substr(0, equals);
+    const std::string_view to =
+        equals == std::string_view::npos ? std::string_view{} : rule.substr(equals + 1);
+    std::string problem = equals == std::string_view::npos ? "it has no '='" : topic_error(from);
+    if (problem.empty()) problem = topic_error(to);
+    if (!problem.empty())
+      throw Error(
+          fmt::format("TIDAL_REMAP's rule '{}': {}; give /from=/to rules separated by "
+                      "commas, e.g. /breathing/surrogate=/replay/surrogate",
+                      rule, problem));
+    mapping.remaps.emplace_back(from, to);
+  }
+  return mapping;
+}
+
+TopicMapping topic_mapping() {
+  const char* remap = std::getenv("TIDAL_REMAP");
+  const char* name_space = std::getenv("TIDAL_NAMESPACE");
+  return parse_topic_mapping(remap ? remap : "", name_space ? name_space : "");
+}
+
 std::string segment_prefix(std::string_view domain) {
   return "tidal." + std::string(domain) + ".";
 }

@@ -4,6 +4,8 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
+#include <vector>
 
 namespace tidal::bus {
 
@@ -18,6 +20,29 @@ std::string domain_error(std::string_view domain);
 // Empty when `topic` is valid ("/model/field": '/'-separated words of [A-Za-z0-9_]),
 // otherwise what is wrong with it.
 std::string topic_error(std::string_view topic);
+
+// How a process's topic names map onto the bus, so that a launcher can rename any process's
+// topics without flags: TIDAL_REMAP="/a=/b,/c=/d" renames /a to /b and /c to /d (whole names),
+// and TIDAL_NAMESPACE="/trainee2" puts every other name under /trainee2 (/model/field becomes
+// /trainee2/model/field). A remap's target is taken as it is, never put under the namespace.
+// Publishers and subscribers apply it to the names they are given.
+struct TopicMapping {
+  std::vector<std::pair<std::string, std::string>> remaps;  // from, to
+  std::string name_space;                                   // empty, or a valid topic name
+
+  // The bus name of `topic`.
+  std::string apply(std::string_view topic) const;
+};
+
+// The mapping of these variables' values; throws Error naming TIDAL_REMAP or TIDAL_NAMESPACE
+// and what to write when a value is not a comma-separated list of /from=/to or a topic name.
+TopicMapping parse_topic_mapping(std::string_view remap, std::string_view name_space);
+// The mapping of this process's environment (empty when neither variable is set).
+TopicMapping topic_mapping();
+// The bus name of `topic` under this process's TIDAL_REMAP and TIDAL_NAMESPACE.
+inline std::string mapped_topic(std::string_view topic) {
+  return topic_mapping().apply(topic);
+}
 
 // Where the segment of `topic` lives: /dev/shm/tidal.<domain>.<words joined by '.'>.
 std::string segment_path(std::string_view topic, std::string_view domain);

@@ -29,6 +29,9 @@ RawPublisher::RawPublisher(std::string topic, const msg::Descriptor& type, Publi
     : topic_(std::move(topic)), type_(type) {
   if (std::string problem = topic_error(topic_); !problem.empty())
     throw Error(fmt::format("cannot publish on '{}': {}", topic_, problem));
+  topic_ = mapped_topic(topic_);  // TIDAL_REMAP, TIDAL_NAMESPACE
+  if (std::string problem = topic_error(topic_); !problem.empty())
+    throw Error(fmt::format("cannot publish on '{}' (TIDAL_NAMESPACE): {}", topic_, problem));
   if (type.trailing != nullptr && options.trailing_capacity == 0)
     throw Error(
         fmt::format("cannot publish {} on {}: it ends in the array '{}', so say how many "

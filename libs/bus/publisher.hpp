@@ -7,6 +7,8 @@
 //
 // One publisher per topic and domain: a second one, in any process, is refused while the
 // first lives. A publisher that died is taken over by the next one, whose readers go on.
+// The topic is renamed by TIDAL_REMAP and TIDAL_NAMESPACE (names.hpp: how a launcher renames
+// a process's topics); topic() is the name on the bus.
 // A Publisher, and its loans, belong to one thread. Only the constructor throws.
 #pragma once
 

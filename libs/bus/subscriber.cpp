@@ -102,6 +102,9 @@ RawSubscriber::RawSubscriber(std::string topic, const msg::Descriptor* expected)
     : topic_(std::move(topic)), expected_(expected), constructed_ns_(realtime_ns()) {
   if (std::string problem = topic_error(topic_); !problem.empty())
     throw Error(fmt::format("cannot subscribe to '{}': {}", topic_, problem));
+  topic_ = mapped_topic(topic_);  // TIDAL_REMAP, TIDAL_NAMESPACE
+  if (std::string problem = topic_error(topic_); !problem.empty())
+    throw Error(fmt::format("cannot subscribe to '{}' (TIDAL_NAMESPACE): {}", topic_, problem));
   path_ = segment_path(topic_);
   connect();
 }

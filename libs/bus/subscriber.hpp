@@ -7,6 +7,7 @@
 //
 // A subscriber may come before its publisher: it attaches when the topic appears, and again
 // when a new publisher replaces the topic. A late subscriber gets the last sample (latched).
+// The topic is renamed by TIDAL_REMAP and TIDAL_NAMESPACE as a publisher's is (names.hpp).
 // A Subscriber and its Samples belong to one thread; a Sample may outlive its Subscriber.
 // Nothing here throws after construction; failures are a state (status(), error()).
 #pragma once

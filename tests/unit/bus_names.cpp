@@ -64,5 +64,38 @@ TEST(Domain, RefusesWhatIsNotADomainNameNamingTheVariable) {
   EXPECT_NE(domain_error(""), "");
 }
 
+TEST(TopicMapping, RenamesWholeNamesAndPutsTheRestUnderTheNamespace) {
+  const TopicMapping mapping =
+      parse_topic_mapping("/breathing/surrogate=/replay/surrogate,/a=/b/c", "/trainee2");
+  EXPECT_EQ(mapping.apply("/breathing/surrogate"), "/replay/surrogate");  // not namespaced
+  EXPECT_EQ(mapping.apply("/a"), "/b/c");
+  EXPECT_EQ(mapping.apply("/model/field"), "/trainee2/model/field");
+  EXPECT_EQ(mapping.apply("/breathing/surrogate/x"), "/trainee2/breathing/surrogate/x");
+  EXPECT_EQ(parse_topic_mapping("", "").apply("/model/field"), "/model/field");
+}
+
+TEST(TopicMapping, ComesFromTheEnvironment) {
+  ::setenv("TIDAL_REMAP", "/a=/b", 1);
+  ::setenv("TIDAL_NAMESPACE", "/n", 1);
+  EXPECT_EQ(mapped_topic("/a"), "/b");
+  EXPECT_EQ(mapped_topic("/c"), "/n/c");
+  ::unsetenv("TIDAL_REMAP");
+  ::unsetenv("TIDAL_NAMESPACE");
+  EXPECT_EQ(mapped_topic("/a"), "/a");
+}
+
+TEST(TopicMapping, RefusesMalformedRulesNamingTheVariableAndTheRule) {
+  for (const char* bad : {"/a", "/a=", "a=/b", "/a=/b,,/c=/d", "/a=/b c", "/a=/b=/c"}) {
+    try {
+      parse_topic_mapping(bad, "");
+      ADD_FAILURE() << "TIDAL_REMAP=" << bad << " was taken";
+    } catch (const Error& error) {
+      EXPECT_NE(std::string(error.what()).find("TIDAL_REMAP"), std::string::npos) << error.what();
+    }
+  }
+  for (const char* bad : {"trainee2", "/trainee2/", "/a b"})
+    EXPECT_THROW(parse_topic_mapping("", bad), Error) << bad;
+}
+
 }  // namespace
 }  // namespace tidal::bus

@@ -233,5 +233,46 @@ TEST_F(PublisherTest, DomainsAreIsolated) {
   ::setenv("TIDAL_DOMAIN", domain_.c_str(), 1);
 }
 
+// TIDAL_REMAP and TIDAL_NAMESPACE, as `tidal launch` sets them for one process.
+TEST_F(PublisherTest, PublishesUnderTheNamesTheEnvironmentMapsItsTopicsTo) {
+  ::setenv("TIDAL_REMAP", "/station/clock=/replay/clock", 1);
+  ::setenv("TIDAL_NAMESPACE", "/trainee2", 1);
+  Publisher<Clock> remapped{"/station/clock"};
+  Publisher<SurrogateSample> under_namespace{"/breathing/surrogate"};
+  ::unsetenv("TIDAL_REMAP");
+  ::unsetenv("TIDAL_NAMESPACE");
+  EXPECT_EQ(remapped.topic(), "/replay/clock");
+  EXPECT_EQ(under_namespace.topic(), "/trainee2/breathing/surrogate");
+  remapped.publish(Clock{});
+  under_namespace.publish(SurrogateSample{});
+  Subscriber<Clock> clock{"/replay/clock"};
+  Subscriber<SurrogateSample> surrogate{"/trainee2/breathing/surrogate"};
+  Subscriber<Clock> original{"/station/clock"};
+  EXPECT_TRUE(clock.latest());
+  EXPECT_TRUE(surrogate.latest());
+  EXPECT_EQ(original.status(), SubscriberStatus::NoPublisher);
+}
+
+TEST_F(PublisherTest, ASubscriberReadsTheNameItsEnvironmentMapsTo) {
+  Publisher<Clock> replay{"/replay/clock"};
+  replay.publish(Clock{});
+  ::setenv("TIDAL_REMAP", "/station/clock=/replay/clock", 1);
+  Subscriber<Clock> clock{"/station/clock"};
+  ::unsetenv("TIDAL_REMAP");
+  EXPECT_EQ(clock.topic(), "/replay/clock");
+  EXPECT_TRUE(clock.latest());
+}
+
+TEST_F(PublisherTest, RefusesAMalformedRemapNamingTheVariable) {
+  ::setenv("TIDAL_REMAP", "/station/clock", 1);
+  try {
+    Publisher<Clock> clock{"/station/clock"};
+    ADD_FAILURE() << "a rule without '=' was taken";
+  } catch (const Error& error) {
+    EXPECT_NE(std::string(error.what()).find("TIDAL_REMAP"), std::string::npos) << error.what();
+  }
+  ::unsetenv("TIDAL_REMAP");
+}
+
 }  // namespace
 }  // namespace tidal::bus
