@@ -106,6 +106,7 @@ add_subdirectory(libs/program)   # what every executable shares: checked flags, 
 add_subdirectory(libs/config)    # TOML files with located errors
 add_subdirectory(libs/spirometer)  # breathing devices' register maps, calibration, traces
 add_subdirectory(libs/haptic)    # the needle force model, the serial haptic protocol
+add_subdirectory(launch)         # the launcher's library: launch files, supervision
 add_subdirectory(tools/tidal)    # the `tidal` command
 add_subdirectory(services/model) # tidal-model: surrogate samples to motion fields
 add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to surrogate samples

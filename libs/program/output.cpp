@@ -6,6 +6,7 @@
 #include <cerrno>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 
 namespace tidal::program {
 namespace {
@@ -48,7 +49,10 @@ void survive_lost_readers() {
   std::fflush(stderr);
   // glibc lets a program replace its standard streams (they are plain variables), so that
   // every printf and fmt::print in the program, libraries included, goes through the cookie.
-  if (std::FILE* file = open_stream(out, ::isatty(STDOUT_FILENO) ? _IOLBF : _IOFBF)) stdout = file;
+  // By line under `tidal launch` too (it sets TIDAL_LINE_BUFFERED), so that its per-process
+  // output and log files show each line when it is written.
+  const bool by_line = ::isatty(STDOUT_FILENO) || std::getenv("TIDAL_LINE_BUFFERED") != nullptr;
+  if (std::FILE* file = open_stream(out, by_line ? _IOLBF : _IOFBF)) stdout = file;
   if (std::FILE* file = open_stream(err, _IONBF)) stderr = file;
 }
 

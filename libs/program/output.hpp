@@ -14,7 +14,8 @@
 namespace tidal::program {
 
 // Ignores SIGPIPE and makes stdout and stderr drop what their gone reader would have read.
-// stdout keeps its buffering (by line on a terminal, else by block); stderr is unbuffered.
+// stdout keeps its buffering (by line on a terminal or when TIDAL_LINE_BUFFERED is set, as
+// `tidal launch` does, else by block); stderr is unbuffered.
 void survive_lost_readers();
 
 // Whether stdout's reader went away: a command whose output is its result (tidal topic echo)
