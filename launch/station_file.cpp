@@ -746,9 +746,12 @@ std::string describe(const Station& station) {
                   station.file.string(), station.domain.empty() ? "(TIDAL_DOMAIN)" : station.domain,
                   station.run_dir.string());
   toml::table args;
-  for (const auto& [name, value] : station.args) args.insert(name, value);
-  toml::table top{{"args", std::move(args)},
-                  {"station", toml::table{{"name", station.name}, {"domain", station.domain}}}};
+  for (const auto& [name, value] : station.args)
+    if (std::find(kBuiltIns.begin(), kBuiltIns.end(), name) == kBuiltIns.end())
+      args.insert(name, value);
+  toml::table about{{"name", station.name}};
+  if (!station.domain.empty()) about.insert("domain", station.domain);
+  toml::table top{{"args", std::move(args)}, {"station", std::move(about)}};
   toml::array tasks, processes;
   for (const Process& task : station.tasks) {
     toml::table table = table_of(task, true);
