@@ -33,6 +33,7 @@ enum class ReadyWhen {
   Topic,        // it published on ready_topic (a name before its remaps, as its code says it)
   Started,      // it is running
   Exited,       // it exited with 0 ("exited 0": a one-shot step)
+  Output,       // a line of its output holds ready_text ("output:TEXT": a program off the bus)
 };
 
 enum class Respawn { Never, OnFailure, Always };
@@ -56,6 +57,7 @@ struct Process {
   std::vector<std::string> after;          // processes that must be ready before it starts
   ReadyWhen ready = ReadyWhen::FirstSample;
   std::string ready_topic;
+  std::string ready_text;
   bool required = false;  // the station stops when it ends for good
   RespawnPolicy respawn;
   Milliseconds sigint_timeout{5000};                        // after SIGINT, until SIGTERM

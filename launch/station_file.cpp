@@ -421,6 +421,7 @@ class Loader {
       Arguments passed = args;  // the includer's values for the arguments both declare
       for (const std::string& builtin : kBuiltIns) passed.erase(builtin);
       for (auto& [key, value] : include.pairs("args")) passed[key] = value;
+      for (const auto& [key, value] : given_) passed[key] = value;  // the command line's, above all
       load_file(path, passed, false, own);
     }
     // From here on, a name met again in `own` is this file's twice; before, an include's.
@@ -493,6 +494,9 @@ class Loader {
       process.ready = ReadyWhen::Started;
     } else if (ready == "exited 0") {
       process.ready = ReadyWhen::Exited;
+    } else if (ready.starts_with("output:") && ready.size() > 7) {
+      process.ready = ReadyWhen::Output;
+      process.ready_text = ready.substr(7);
     } else if (ready.starts_with("/")) {
       if (const std::string problem = bus::topic_error(ready); !problem.empty())
         table.fail("ready", fmt::format("is \"{}\": {}", ready, problem));
@@ -500,7 +504,8 @@ class Loader {
       process.ready_topic = ready;
     } else {
       table.fail("ready", fmt::format("is \"{}\": give \"first-sample\", a topic such as "
-                                      "\"/model/field\", \"started\" or \"exited 0\"",
+                                      "\"/model/field\", \"started\", \"exited 0\" or "
+                                      "\"output:TEXT\"",
                                       ready));
     }
   }
@@ -685,7 +690,7 @@ double seconds_of(Milliseconds duration) {
   return duration.count() / 1000.0;
 }
 
-std::string_view ready_name(const Process& process) {
+std::string ready_name(const Process& process) {
   switch (process.ready) {
     case ReadyWhen::FirstSample:
       return "first-sample";
@@ -695,6 +700,8 @@ std::string_view ready_name(const Process& process) {
       return "started";
     case ReadyWhen::Exited:
       return "exited 0";
+    case ReadyWhen::Output:
+      return "output:" + process.ready_text;
   }
   return "";
 }

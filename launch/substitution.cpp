@@ -66,6 +66,10 @@ Result<std::string> substitute(std::string_view text, const Arguments& args) {
 }
 
 Result<bool> truth_of(std::string_view text) {
+  for (const std::string_view op : {" == ", " != "}) {
+    if (const std::size_t at = text.find(op); at != std::string_view::npos)
+      return (text.substr(0, at) == text.substr(at + op.size())) == (op == " == ");
+  }
   for (const char* yes : {"true", "1", "yes"})
     if (text == yes) return true;
   for (const char* no : {"false", "0", "no", ""})

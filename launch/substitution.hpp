@@ -21,7 +21,8 @@ using Arguments = std::map<std::string, std::string, std::less<>>;
 // `text` with every `${...}` replaced; a failure names the argument or variable and what to do.
 Result<std::string> substitute(std::string_view text, const Arguments& args);
 
-// "true"/"false" (also "1"/"0", "yes"/"no", and "" for false), as `if` and `unless` read it.
+// "true"/"false" (also "1"/"0", "yes"/"no", and "" for false), or a comparison "A == B" /
+// "A != B" of two words ("${spirometer} == modbus"), as `if` and `unless` read it.
 Result<bool> truth_of(std::string_view text);
 
 }  // namespace tidal::launch

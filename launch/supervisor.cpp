@@ -144,6 +144,9 @@ struct Supervisor::State {
   void emit_line(Watched& w, std::string_view line) {
     fmt::print(w.log, "{}\n", line);
     w.last_line = std::string(line.substr(0, 200));
+    if (w.state == ProcessEntry::STATE_STARTING && w.spec->ready == ReadyWhen::Output &&
+        line.find(w.spec->ready_text) != std::string_view::npos)
+      become_ready(w, Clock::now());
     if (!options.table) {
       fmt::print(options.out, "[{}] {}\n", w.spec->name, line);
       std::fflush(options.out);
@@ -351,6 +354,7 @@ struct Supervisor::State {
     stop_started = now;
     say("stopping the station");
     for (Watched& w : processes) {
+      if (w.restart_pending && w.exit_code != 0) failed = true;  // it was failing, not stopped
       w.restart_pending = false;
       if (!w.running() && !w.done) {
         w.done = true;

@@ -86,6 +86,10 @@ name = "a"
 executable = "sh"
 ready = "started"
 [[process]]
+name = "c"
+executable = "sh"
+ready = "output:listening on"
+[[process]]
 name = "b"
 executable = "sh"
 cwd = "."
@@ -102,9 +106,11 @@ sigterm_timeout_s = "2"
 remap = { "/breathing/surrogate" = "/replay/surrogate" }
 namespace = "/trainee2"
 )");
-  ASSERT_EQ(station.processes.size(), 2u);
+  ASSERT_EQ(station.processes.size(), 3u);
   EXPECT_EQ(station.processes[0].ready, ReadyWhen::Started);
-  const Process& b = station.processes[1];
+  EXPECT_EQ(station.processes[1].ready, ReadyWhen::Output);
+  EXPECT_EQ(station.processes[1].ready_text, "listening on");
+  const Process& b = station.processes[2];
   EXPECT_EQ(b.after, std::vector<std::string>{"a"});
   EXPECT_EQ(b.ready, ReadyWhen::Topic);
   EXPECT_EQ(b.ready_topic, "/model/field");
@@ -119,7 +125,7 @@ namespace = "/trainee2"
   ASSERT_EQ(b.remaps.size(), 1u);
   EXPECT_EQ(b.remaps[0].second, "/replay/surrogate");
   EXPECT_EQ(b.name_space, "/trainee2");
-  EXPECT_EQ(start_order(station), (std::vector<std::size_t>{0, 1}));
+  EXPECT_EQ(start_order(station), (std::vector<std::size_t>{0, 1, 2}));
 }
 
 TEST_F(LaunchFile, IfAndUnlessLeaveTablesOutAndAnAfterOnALeftOutProcessIsDropped) {
@@ -195,6 +201,10 @@ executable = "sh"
   EXPECT_EQ(replay.processes[0].name, "model");
   EXPECT_EQ(replay.processes[0].args, std::vector<std::string>{"replaced"});
   EXPECT_EQ(replay.processes[1].name, "play");
+  // The command line's arguments reach every file that declares them, over an include's.
+  const Station given = load_station(file("station.toml"), {{"devices", "true"}}, options());
+  ASSERT_EQ(given.processes.size(), 3u);
+  EXPECT_EQ(given.processes[0].name, "spirometry");
 }
 
 TEST_F(LaunchFile, ATaskIsUpToDateWhenWhatItCreatesIsNewerThanItsInputs) {

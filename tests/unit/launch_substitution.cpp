@@ -34,6 +34,9 @@ TEST(Substitution, TruthIsTrueOrFalse) {
   EXPECT_FALSE(*truth_of("false"));
   EXPECT_FALSE(*truth_of(""));
   EXPECT_FALSE(truth_of("maybe"));
+  EXPECT_TRUE(*truth_of("modbus == modbus"));
+  EXPECT_FALSE(*truth_of("file == modbus"));
+  EXPECT_TRUE(*truth_of("file != modbus"));
 }
 
 }  // namespace

@@ -63,6 +63,11 @@ void run_launch(const LaunchFlags& flags) {
   // The launcher's own topic (/station/status) and its look at the bus are on the station's
   // domain, as its children are.
   ::setenv("TIDAL_DOMAIN", station.domain.c_str(), 1);
+  // Its children find this build's programs first too (a task's script calling `tidal`).
+  if (const std::filesystem::path bin = own_bin_dir(); !bin.empty()) {
+    const char* path = std::getenv("PATH");
+    ::setenv("PATH", (bin.string() + (path ? ":" + std::string(path) : "")).c_str(), 1);
+  }
   launch::SupervisorOptions options;
   options.table = !flags.lines && ::isatty(STDOUT_FILENO) != 0;
   options.duration = launch::Milliseconds(static_cast<long long>(flags.duration_s * 1000));
