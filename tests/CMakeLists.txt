@@ -26,6 +26,7 @@ tidal_part_definitions(unit_tests MODBUS HID V4L2 DICOM)  # for the tests of wha
 gtest_discover_tests(unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 
 add_subdirectory(integration)
+add_subdirectory(e2e)            # the demo station run by tidal launch
 add_subdirectory(conformance)
 add_subdirectory(layering)       # a library or tool that includes what it must not fails
 add_subdirectory(fuzz)           # libFuzzer targets, built with Clang only
