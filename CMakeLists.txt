@@ -126,8 +126,8 @@ install(FILES README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
 install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR})
 install(DIRECTORY messages/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tidal/messages)
 if(EXISTS ${PROJECT_SOURCE_DIR}/launch)
-  install(DIRECTORY launch/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tidal/launch
-          FILES_MATCHING PATTERN "*.toml")
+  install(DIRECTORY launch/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tidal/launch USE_SOURCE_PERMISSIONS
+          FILES_MATCHING PATTERN "*.toml" PATTERN "*.sh")
 endif()
 
 # `cpack -G DEB` in the build folder: tidal_<version>_<arch>.deb, its dependencies found by

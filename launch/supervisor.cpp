@@ -435,7 +435,9 @@ struct Supervisor::State {
                         "RESTARTS", "UPTIME", "TOPICS (samples/s)");
     for (const Watched& w : processes) {
       std::string topics;
-      for (const auto& [topic, rate] : w.topics) topics += fmt::format("{} {:.0f}  ", topic, rate);
+      if (w.running())
+        for (const auto& [topic, rate] : w.topics)
+          topics += fmt::format("{} {:.0f}  ", topic, rate);
       text += fmt::format("{:<16} {:<9} {:>8} {:>8} {:>8.1f}s  {}\n", w.spec->name,
                           state_name(w.state), w.running() ? std::to_string(w.child.pid) : "-",
                           w.restarts, w.running() ? seconds_since(w.started, now) : 0.0, topics);
