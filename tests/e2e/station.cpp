@@ -165,6 +165,7 @@ TEST_F(Station, ReachesReadyInDependencyOrderAndStopsInReverseWithExitZero) {
   auto position = [&](const std::string& name) {
     return std::find(ready.begin(), ready.end(), name) - ready.begin();
   };
+  EXPECT_LT(position("record"), position("emulator"));  // it records from the start to the end
   EXPECT_LT(position("emulator"), position("spirometry"));
   EXPECT_LT(position("spirometry"), position("model"));
   EXPECT_LT(position("model"), position("haptics"));
