@@ -106,6 +106,7 @@ add_subdirectory(libs/program)   # what every executable shares: checked flags, 
 add_subdirectory(libs/config)    # TOML files with located errors
 add_subdirectory(libs/spirometer)  # breathing devices' register maps, calibration, traces
 add_subdirectory(libs/haptic)    # the needle force model, the serial haptic protocol
+add_subdirectory(launch)         # the launcher's library: launch files, supervision
 add_subdirectory(tools/tidal)    # the `tidal` command
 add_subdirectory(services/model) # tidal-model: surrogate samples to motion fields
 add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to surrogate samples
@@ -125,8 +126,8 @@ install(FILES README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
 install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR})
 install(DIRECTORY messages/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tidal/messages)
 if(EXISTS ${PROJECT_SOURCE_DIR}/launch)
-  install(DIRECTORY launch/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tidal/launch
-          FILES_MATCHING PATTERN "*.toml")
+  install(DIRECTORY launch/ DESTINATION ${CMAKE_INSTALL_DATADIR}/tidal/launch USE_SOURCE_PERMISSIONS
+          FILES_MATCHING PATTERN "*.toml" PATTERN "*.sh")
 endif()
 
 # `cpack -G DEB` in the build folder: tidal_<version>_<arch>.deb, its dependencies found by

@@ -18,7 +18,7 @@ add_executable(unit_tests ${unit_sources})
 target_include_directories(unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(unit_tests PRIVATE seccomp tidal_base tidal_bus tidal_msg tidal_volume tidal_motion
                                          tidal_registration tidal_log tidal_recording tidal_config tidal_spirometer
-                                         tidal_haptic tidal_spirometry_service tidal_haptics_service
+                                         tidal_haptic tidal_launch tidal_spirometry_service tidal_haptics_service
                                          tidal_msggen_core tidal_test_msgs
                                          PkgConfig::ZSTD PkgConfig::LZ4
                                          GTest::gtest_main GTest::gmock)
@@ -26,6 +26,7 @@ tidal_part_definitions(unit_tests MODBUS HID V4L2 DICOM)  # for the tests of wha
 gtest_discover_tests(unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 
 add_subdirectory(integration)
+add_subdirectory(e2e)            # the demo station run by tidal launch
 add_subdirectory(conformance)
 add_subdirectory(layering)       # a library or tool that includes what it must not fails
 add_subdirectory(fuzz)           # libFuzzer targets, built with Clang only
