@@ -21,6 +21,7 @@ packages=(
   libmodbus-dev libhidapi-dev libv4l-dev   # spirometry backends
   libtomlplusplus-dev                      # service configuration files
   libzstd-dev liblz4-dev                   # MCAP log chunks (zstd, LZ4 frames)
+  libisal-dev                              # MCAP CRC-32 at ~35 GB/s (zlib's: ~2.5 GB/s)
   libxxhash-dev                            # tidal record: the hash of a motion field (XXH3)
   libseccomp-dev                           # tests: the publish path makes no system call
   elastix                                  # peer in bench/registration

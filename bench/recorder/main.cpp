@@ -12,7 +12,7 @@
 //               its lateness against the schedule, beside a bare clock_nanosleep loop sleeping
 //               to the same schedule (the floor).
 //
-//   recorder_bench [--json] [--quick] [--dir DIR]
+//   recorder_bench [--json] [--quick] [--dir DIR] [--case NAME ...]
 #include <fcntl.h>
 #include <fmt/format.h>
 #include <spawn.h>
@@ -165,14 +165,21 @@ struct Offer {
   log::Compression compression = log::Compression::None;
 };
 
-Row throughput(const Offer& offer, const fs::path& dir, double seconds) {
+// One round: the recorder for `seconds`, then the raw write of as many bytes.
+Row throughput_round(const Offer& offer, const fs::path& dir, double seconds, int round,
+                     std::chrono::seconds pause) {
   const fs::path file = dir / (offer.name + ".mcap");
-  const std::string topic = "/bench/" + offer.name;
+  const std::string topic = fmt::format("/bench/{}_{}", offer.name, round);
   std::atomic<bool> stop{false};
   recording::RecorderOptions options{.file = file, .topics = {topic}};
   options.compression = offer.compression;
   options.fields = recording::FieldMode::All;
   const std::size_t voxels = std::size_t(offer.size[0]) * offer.size[1] * offer.size[2];
+  // Memory freed moments ago (an earlier round's files) is quick to reuse; memory free for a
+  // while costs the virtual machine a fault to the host per page (free page reporting after
+  // 2 s). Both writers of a round get the latter: the pause here, and the recorder's file
+  // kept until the raw write is done.
+  std::this_thread::sleep_for(pause);
   const auto start = Clock::now();  // the recorder's file is opened from here
   recording::Recorder recorder(options);
   std::thread publisher = voxels == 0 ? std::thread(publish_small, topic, 1e6, 1000,
@@ -186,13 +193,30 @@ Row throughput(const Offer& offer, const fs::path& dir, double seconds) {
   const std::vector<recording::TopicCount> counts = recorder.stop();  // written, synced, closed
   const double elapsed = seconds_since(start);
   const std::uint64_t bytes = fs::file_size(file);
-  fs::remove(file);
   const std::size_t block = std::max<std::size_t>(4u << 20, voxels * 12);  // the recorder's chunks
   Row row{.name = offer.name};
   row.msgs_per_s = double(counts.at(0).recorded) / elapsed;
   row.mb_per_s = double(bytes) / 1e6 / elapsed;
   row.raw_mb_per_s = raw_write_mb_per_s(dir / (offer.name + ".raw"), bytes, block);
   row.dropped = counts.at(0).missed;
+  fs::remove(file);
+  return row;
+}
+
+// The median of `rounds` rounds, for the recorder and apart for the raw write: on a shared
+// virtual machine other processes take bandwidth away, and also free memory that the next
+// writer reuses quickly. --quick has one round and no pause: a smoke test, not a measurement.
+Row throughput(const Offer& offer, const fs::path& dir, double seconds, int rounds) {
+  const auto pause = rounds > 1 ? 3s : 0s;
+  std::vector<Row> rows;
+  for (int round = 0; round < rounds; ++round)
+    rows.push_back(throughput_round(offer, dir, seconds, round, pause));
+  const auto median = [&](auto by) {
+    std::sort(rows.begin(), rows.end(), [&](const Row& a, const Row& b) { return by(a) < by(b); });
+    return rows[rows.size() / 2];
+  };
+  Row row = median([](const Row& r) { return *r.mb_per_s; });
+  row.raw_mb_per_s = median([](const Row& r) { return *r.raw_mb_per_s; }).raw_mb_per_s;
   return row;
 }
 
@@ -306,6 +330,10 @@ struct Flags {
   bool json = false;
   bool quick = false;
   fs::path dir = "/tmp";
+  std::vector<std::string> cases{};  // throughput, drops or playback rows to run; none: all
+  bool runs(const std::string& name) const {
+    return cases.empty() || std::find(cases.begin(), cases.end(), name) != cases.end();
+  }
 };
 
 std::optional<Flags> parse(int argc, char** argv) {
@@ -318,10 +346,21 @@ std::optional<Flags> parse(int argc, char** argv) {
       flags.quick = true;
     } else if (arg == "--dir" && i + 1 < argc) {
       flags.dir = argv[++i];
+    } else if (arg == "--case" && i + 1 < argc) {
+      const std::string name = argv[++i];
+      if (!std::regex_match(name, std::regex("small|small_zstd|1MiB|24MiB|drops|playback"))) {
+        std::fprintf(stderr,
+                     "recorder_bench: --case %s: no such case (small, small_zstd, 1MiB, 24MiB, "
+                     "drops, playback)\n",
+                     name.c_str());
+        return std::nullopt;
+      }
+      flags.cases.push_back(name);
     } else {
       std::fprintf(stderr,
                    "recorder_bench: unknown argument '%s'\n"
-                   "usage: recorder_bench [--json] [--quick] [--dir DIR (default /tmp)]\n",
+                   "usage: recorder_bench [--json] [--quick] [--dir DIR (default /tmp)]\n"
+                   "       [--case small|small_zstd|1MiB|24MiB|drops|playback ...]\n",
                    arg.c_str());
       return std::nullopt;
     }
@@ -346,6 +385,7 @@ int main(int argc, char** argv) {
   const fs::path folder = folder_name;
   const fs::path tidal = fs::read_symlink("/proc/self/exe").parent_path() / "tidal";
   const double throughput_s = flags->quick ? 0.3 : 3.0;
+  const int throughput_rounds = flags->quick ? 1 : 3;
   const double drops_s = flags->quick ? 1.0 : 10.0;
   int failures = 0;
   const auto attempt = [&](const std::string& what, auto&& measure) {
@@ -361,20 +401,26 @@ int main(int argc, char** argv) {
                "DROPPED");
   for (const Offer& offer : {Offer{"small"}, Offer{"small_zstd", {}, log::Compression::Zstd},
                              Offer{"1MiB", {32, 32, 85}}, Offer{"24MiB", {128, 128, 128}}})
-    attempt(offer.name, [&] { print_row(throughput(offer, folder, throughput_s), flags->json); });
+    if (flags->runs(offer.name))
+      attempt(offer.name, [&] {
+        print_row(throughput(offer, folder, throughput_s, throughput_rounds), flags->json);
+      });
   const std::vector<float> field = smooth_field(3 * 128 * 128 * 128);
-  attempt("drops", [&] {
-    for (const Row& row : drops(recording::FieldMode::All, folder / "all.mcap", drops_s, field))
-      print_row(row, flags->json);
-    fs::remove(folder / "all.mcap");
-    for (const Row& row :
-         drops(recording::FieldMode::Digest, folder / "digest.mcap", drops_s, field))
-      print_row(row, flags->json);
-  });
-  attempt("playback", [&] {
-    print_row(play(tidal, folder / "digest.mcap", folder / "play.txt"), flags->json);
-    print_row(sleep_floor(folder / "digest.mcap"), flags->json);
-  });
+  // Playback plays the digest recording: it needs the drops rows.
+  if (flags->runs("drops") || flags->runs("playback"))
+    attempt("drops", [&] {
+      for (const Row& row : drops(recording::FieldMode::All, folder / "all.mcap", drops_s, field))
+        print_row(row, flags->json);
+      fs::remove(folder / "all.mcap");
+      for (const Row& row :
+           drops(recording::FieldMode::Digest, folder / "digest.mcap", drops_s, field))
+        print_row(row, flags->json);
+    });
+  if (flags->runs("playback"))
+    attempt("playback", [&] {
+      print_row(play(tidal, folder / "digest.mcap", folder / "play.txt"), flags->json);
+      print_row(sleep_floor(folder / "digest.mcap"), flags->json);
+    });
   fs::remove_all(folder);
   return failures == 0 ? 0 : 1;
 }

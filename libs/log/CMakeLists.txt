@@ -7,6 +7,10 @@ tidal_include_root(tidal_log log)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET GLOBAL libzstd)  # the unit tests too
 pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET GLOBAL liblz4)
-find_package(ZLIB REQUIRED)  # crc32: CRC-32 as MCAP computes it
-target_link_libraries(tidal_log PUBLIC tidal_base tidal_msg PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)
+# CRC-32 as MCAP computes it: ISA-L's crc32_gzip_refl (zlib's crc32 is 15x slower, the chunk
+# CRC of a 25 MB field took 10 ms of the writer thread), zlib's crc32_combine.
+pkg_check_modules(ISAL REQUIRED IMPORTED_TARGET GLOBAL libisal)
+find_package(ZLIB REQUIRED)
+target_link_libraries(tidal_log PUBLIC tidal_base tidal_msg
+                      PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 PkgConfig::ISAL ZLIB::ZLIB)
 target_compile_definitions(tidal_log PRIVATE TIDAL_VERSION="${PROJECT_VERSION}")  # Header.library

@@ -5,9 +5,12 @@
 #include <sys/uio.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <climits>
 #include <cstring>
 #include <string>
+#include <vector>
 
 #include "log/error.hpp"
 
@@ -32,18 +35,21 @@ OutputFile::~OutputFile() {
 }
 
 void OutputFile::write(std::span<const std::byte> first, std::span<const std::byte> second) {
+  const std::span<const std::byte> parts[2] = {first, second};
+  write(parts);
+}
+
+void OutputFile::write(std::span<const std::span<const std::byte>> parts) {
   if (fd_ < 0) throw Error(path_, "write after close");
-  iovec parts[2] = {{const_cast<std::byte*>(first.data()), first.size()},
-                    {const_cast<std::byte*>(second.data()), second.size()}};
-  iovec* part = parts;
-  int count = 2;
+  std::vector<iovec> vectors;
+  vectors.reserve(parts.size());
+  for (const std::span<const std::byte> part : parts)
+    if (!part.empty()) vectors.push_back({const_cast<std::byte*>(part.data()), part.size()});
+  iovec* part = vectors.data();
+  std::size_t count = vectors.size();
   while (count > 0) {
-    if (part->iov_len == 0) {
-      ++part;
-      --count;
-      continue;
-    }
-    const ssize_t written = ::writev(fd_, part, count);
+    const ssize_t written =
+        ::writev(fd_, part, static_cast<int>(std::min<std::size_t>(count, IOV_MAX)));
     if (written < 0 && errno == EINTR) continue;
     if (written < 0) {
       const int error = errno;

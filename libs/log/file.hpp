@@ -26,6 +26,8 @@ class OutputFile {
 
   // Writes every byte of `first` then `second` (one system call where the kernel takes them).
   void write(std::span<const std::byte> first, std::span<const std::byte> second = {});
+  // Writes every byte of every part, in order, gathered (writev), copying none of them.
+  void write(std::span<const std::span<const std::byte>> parts);
   // Flushes the file to the storage device (fdatasync).
   void sync();
   void close();

@@ -1,5 +1,6 @@
 #include "log/records.hpp"
 
+#include <isa-l/crc.h>
 #include <zlib.h>
 
 #include <bit>
@@ -23,17 +24,12 @@ std::string opcode_name(std::uint8_t opcode) {
 }
 
 std::uint32_t crc32(std::span<const std::byte> bytes, std::uint32_t crc) {
-  // zlib takes a uInt length: feed large spans in pieces.
-  const auto* data = reinterpret_cast<const Bytef*>(bytes.data());
-  std::size_t left = bytes.size();
-  uLong value = crc;
-  while (left > 0) {
-    const auto piece = static_cast<uInt>(std::min<std::size_t>(left, 1u << 30));
-    value = ::crc32(value, data, piece);
-    data += piece;
-    left -= piece;
-  }
-  return static_cast<std::uint32_t>(value);
+  // ISA-L's reflected IEEE CRC is zlib's crc32, continued the same way.
+  return ::crc32_gzip_refl(crc, reinterpret_cast<const unsigned char*>(bytes.data()), bytes.size());
+}
+
+std::uint32_t crc32_combine(std::uint32_t crc_a, std::uint32_t crc_b, std::uint64_t length_b) {
+  return static_cast<std::uint32_t>(::crc32_combine(crc_a, crc_b, static_cast<z_off_t>(length_b)));
 }
 
 namespace {
@@ -224,14 +220,21 @@ std::size_t append_record(std::vector<std::byte>& out, const Channel& record,
   return end_record(out, start, padding);
 }
 
-std::size_t append_record(std::vector<std::byte>& out, const Message& record) {
-  const std::size_t start = begin_record(out, Opcode::Message);
+std::size_t append_message_prefix(std::vector<std::byte>& out, const Message& record) {
+  const std::size_t start = out.size();
+  put(out, static_cast<std::uint8_t>(Opcode::Message));
+  put(out, std::uint64_t{2 + 4 + 8 + 8 + record.data.size()});
   put(out, record.channel_id);
   put(out, record.sequence);
   put(out, record.log_time_ns);
   put(out, record.publish_time_ns);
+  return out.size() - start;
+}
+
+std::size_t append_record(std::vector<std::byte>& out, const Message& record) {
+  const std::size_t prefix = append_message_prefix(out, record);
   put_bytes(out, record.data);
-  return end_record(out, start);
+  return prefix + record.data.size();
 }
 
 void append_chunk_prefix(std::vector<std::byte>& out, const Chunk& record,

@@ -56,6 +56,8 @@ inline constexpr std::size_t kFooterRecordBytes = kRecordPrefixBytes + kFooterCo
 
 // CRC-32 (IEEE, as zlib computes it) of `bytes`, continuing from `crc` (0 to start).
 std::uint32_t crc32(std::span<const std::byte> bytes, std::uint32_t crc = 0);
+// The CRC of bytes A then B from crc32(A), crc32(B) and B's length, without reading them.
+std::uint32_t crc32_combine(std::uint32_t crc_a, std::uint32_t crc_b, std::uint64_t length_b);
 
 using StringMap = std::map<std::string, std::string>;
 
@@ -221,6 +223,10 @@ std::size_t append_record(std::vector<std::byte>& out, const SummaryOffset& reco
                           std::span<const std::byte> padding = {});
 std::size_t append_record(std::vector<std::byte>& out, const DataEnd& record);
 
+// Appends a Message record up to its data, for the record.data.size() bytes that the caller
+// writes next (so a large message is not copied); record.data is not read. Returns the bytes
+// appended.
+std::size_t append_message_prefix(std::vector<std::byte>& out, const Message& record);
 // Appends a Chunk record up to its `records` bytes, for `records_size` bytes that the caller
 // writes next (so a large chunk is not copied); record.records is not read.
 void append_chunk_prefix(std::vector<std::byte>& out, const Chunk& record,

@@ -37,13 +37,19 @@ void Writer::check_open(const char* call) const {
 }
 
 void Writer::write_data(std::span<const std::byte> first, std::span<const std::byte> second) {
+  const std::span<const std::byte> parts[2] = {first, second};
+  write_parts(parts, crc32(second, crc32(first, data_crc_)));
+}
+
+void Writer::write_parts(std::span<const std::span<const std::byte>> parts,
+                         std::uint32_t crc_after) {
   try {
-    out_.write(first, second);
+    out_.write(parts);
   } catch (const Error&) {
     failed_ = true;
     throw;
   }
-  data_crc_ = crc32(second, crc32(first, data_crc_));
+  data_crc_ = crc_after;
 }
 
 std::uint16_t Writer::add_schema(std::string_view name, std::string_view encoding,
@@ -58,7 +64,7 @@ std::uint16_t Writer::add_schema(std::string_view name, std::string_view encodin
   Schema schema{static_cast<std::uint16_t>(schemas_.size() + 1), std::string(name),
                 std::string(encoding), std::vector<std::byte>(data.begin(), data.end())};
   if (options_.chunked) {
-    append_record(chunk_open_for(), schema);
+    append_to_chunk(schema);
   } else {
     scratch_.clear();
     append_record(scratch_, schema, options_.record_padding);
@@ -85,7 +91,7 @@ std::uint16_t Writer::add_channel(std::string_view topic, std::uint16_t schema_i
   Channel channel{static_cast<std::uint16_t>(channels_.size() + 1), schema_id, std::string(topic),
                   std::string(message_encoding), std::move(metadata)};
   if (options_.chunked) {
-    append_record(chunk_open_for(), channel);
+    append_to_chunk(channel);
     // Every channel of a chunk gets a message index, even one that has no message in it yet.
     if (options_.message_indexes) {
       chunk_index_of_channel_.emplace(channel.id, chunk_message_indexes_.size());
@@ -107,12 +113,24 @@ std::uint16_t Writer::add_channel(std::string_view topic, const msg::Descriptor&
   return add_channel(topic, add_schema(type), "cdr", {{"offered_qos_profiles", ""}});
 }
 
-std::vector<std::byte>& Writer::chunk_open_for() {
-  if (chunk_.empty()) chunk_opened_at_ = options_.now();
-  return chunk_;
+template <typename Record>
+void Writer::append_to_chunk(const Record& record) {
+  const std::size_t start = chunk_.size();
+  append_record(chunk_, record);
+  count_chunk_bytes(std::span(chunk_).subspan(start));
+}
+
+void Writer::count_chunk_bytes(std::span<const std::byte> bytes) {
+  if (chunk_size_ == 0) chunk_opened_at_ = options_.now();
+  chunk_crc_ = crc32(bytes, chunk_crc_);
+  chunk_size_ += bytes.size();
 }
 
 void Writer::write(const Message& message) {
+  write(message, nullptr);
+}
+
+void Writer::write(const Message& message, std::shared_ptr<const void> owner) {
   check_open("write");
   if (!channel_by_id_.contains(message.channel_id))
     throw Error(file(), "write: no channel has id " + std::to_string(message.channel_id));
@@ -123,17 +141,25 @@ void Writer::write(const Message& message) {
     write_data(scratch_);
     return;
   }
-  add_to_chunk(message);
-  if (chunk_.size() >= options_.chunk_bytes) {
+  add_to_chunk(message, std::move(owner));
+  if (chunk_size_ >= options_.chunk_bytes) {
     write_chunk();
   } else {
     close_chunk_if_due();
   }
 }
 
-void Writer::add_to_chunk(const Message& message) {
-  const std::uint64_t offset = chunk_open_for().size();
-  append_record(chunk_, message);
+void Writer::add_to_chunk(const Message& message, std::shared_ptr<const void> owner) {
+  const std::uint64_t offset = chunk_size_;
+  if (owner && options_.compression == Compression::None && message.data.size() >= kBorrowBytes) {
+    const std::size_t start = chunk_.size();
+    append_message_prefix(chunk_, message);
+    count_chunk_bytes(std::span(chunk_).subspan(start));
+    chunk_borrowed_.push_back({chunk_.size(), message.data, std::move(owner)});
+    count_chunk_bytes(message.data);
+  } else {
+    append_to_chunk(message);
+  }
   if (options_.message_indexes) {
     auto [slot, added] =
         chunk_index_of_channel_.emplace(message.channel_id, chunk_message_indexes_.size());
@@ -180,28 +206,46 @@ void Writer::close_chunk() {
 
 bool Writer::close_chunk_if_due() {
   check_open("close_chunk_if_due");
-  if (chunk_.empty() || options_.now() - chunk_opened_at_ < options_.chunk_max_age) return false;
+  if (chunk_size_ == 0 || options_.now() - chunk_opened_at_ < options_.chunk_max_age) return false;
   write_chunk();
   return true;
 }
 
 void Writer::write_chunk() {
-  if (chunk_.empty()) return;
+  if (chunk_size_ == 0) return;
   Chunk chunk;
   chunk.message_start_time_ns = chunk_start_ns_;
   chunk.message_end_time_ns = chunk_end_ns_;
-  chunk.uncompressed_size = chunk_.size();
-  chunk.uncompressed_crc = crc32(chunk_);
+  chunk.uncompressed_size = chunk_size_;
+  chunk.uncompressed_crc = chunk_crc_;
   chunk.compression = compression_name(options_.compression);
-  const std::span<const std::byte> records = compressor_.compress(chunk_);
-  scratch_.clear();
-  append_chunk_prefix(scratch_, chunk, records.size());
   const std::uint64_t chunk_start = out_.position();
-  const std::uint64_t chunk_length = scratch_.size() + records.size();
-  write_data(scratch_, records);
+  std::uint64_t records_size = 0;
+  scratch_.clear();
+  if (options_.compression == Compression::None) {
+    // The records as they are, gathered from chunk_ and the borrowed data: no copy, no CRC
+    // pass (the data section's CRC follows from the chunk's).
+    append_chunk_prefix(scratch_, chunk, chunk_size_);
+    std::vector<std::span<const std::byte>> parts{scratch_};
+    std::size_t copied = 0;
+    for (const Borrowed& borrowed : chunk_borrowed_) {
+      parts.push_back(std::span(chunk_).subspan(copied, borrowed.after - copied));
+      parts.push_back(borrowed.data);
+      copied = borrowed.after;
+    }
+    parts.push_back(std::span(chunk_).subspan(copied));
+    write_parts(parts, crc32_combine(crc32(scratch_, data_crc_), chunk_crc_, chunk_size_));
+    records_size = chunk_size_;
+  } else {
+    const std::span<const std::byte> records = compressor_.compress(chunk_);
+    append_chunk_prefix(scratch_, chunk, records.size());
+    write_data(scratch_, records);
+    records_size = records.size();
+  }
+  const std::uint64_t chunk_length = scratch_.size() + records_size;
 
-  ChunkIndex index{chunk_start_ns_,   chunk_end_ns_,  chunk_start,  chunk_length, {}, 0,
-                   chunk.compression, records.size(), chunk_.size()};
+  ChunkIndex index{chunk_start_ns_,   chunk_end_ns_, chunk_start, chunk_length, {}, 0,
+                   chunk.compression, records_size,  chunk_size_};
   scratch_.clear();
   for (const MessageIndex& message_index : chunk_message_indexes_) {
     index.message_index_offsets[message_index.channel_id] = out_.position() + scratch_.size();
@@ -213,6 +257,9 @@ void Writer::write_chunk() {
   ++statistics_.chunk_count;
 
   chunk_.clear();
+  chunk_borrowed_.clear();  // their owners may reuse the data now
+  chunk_size_ = 0;
+  chunk_crc_ = 0;
   chunk_message_count_ = 0;
   chunk_start_ns_ = chunk_end_ns_ = 0;
   chunk_message_indexes_.clear();

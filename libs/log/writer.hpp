@@ -92,6 +92,11 @@ class Writer {
 
   // Writes a message on a channel added before; message.data is copied.
   void write(const Message& message);
+  // The same, but a large message (kBorrowBytes of data or more) in an uncompressed chunk is
+  // not copied: the writer keeps `owner`, which keeps message.data valid and unchanged, until
+  // the chunk is in the file, and writes the data from there. Other messages are copied.
+  void write(const Message& message, std::shared_ptr<const void> owner);
+  static constexpr std::size_t kBorrowBytes = 64 * 1024;
   // An attachment (a file that explains the log, e.g. the launch file) after the data so far.
   void attach(const Attachment& attachment);
   void write_metadata(const Metadata& metadata);
@@ -111,8 +116,12 @@ class Writer {
  private:
   void check_open(const char* call) const;
   void write_data(std::span<const std::byte> first, std::span<const std::byte> second = {});
-  void add_to_chunk(const Message& message);
-  std::vector<std::byte>& chunk_open_for();  // the open chunk, its clock started
+  // Writes `parts` and takes `crc_after` as the data section's CRC with them.
+  void write_parts(std::span<const std::span<const std::byte>> parts, std::uint32_t crc_after);
+  void add_to_chunk(const Message& message, std::shared_ptr<const void> owner);
+  template <typename Record>
+  void append_to_chunk(const Record& record);                // copied into chunk_
+  void count_chunk_bytes(std::span<const std::byte> bytes);  // the open chunk's size and CRC
   void write_chunk();
   void write_summary_and_footer();
 
@@ -132,8 +141,17 @@ class Writer {
   std::vector<MetadataIndex> metadata_indexes_;
 
   // The open chunk: its records uncompressed, its times, and a message index per channel
-  // in the order the channels appeared in it.
+  // in the order the channels appeared in it. Its records are the bytes of chunk_ with the
+  // borrowed messages' data inserted, each `after` that many bytes of chunk_.
+  struct Borrowed {
+    std::size_t after = 0;
+    std::span<const std::byte> data;
+    std::shared_ptr<const void> owner;
+  };
   std::vector<std::byte> chunk_;
+  std::vector<Borrowed> chunk_borrowed_;
+  std::uint64_t chunk_size_ = 0;  // of the records, borrowed data included
+  std::uint32_t chunk_crc_ = 0;   // of the records
   std::uint64_t chunk_message_count_ = 0;
   std::uint64_t chunk_start_ns_ = 0;
   std::uint64_t chunk_end_ns_ = 0;

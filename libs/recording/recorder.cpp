@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <fmt/std.h>
 #include <fnmatch.h>
+#include <sys/mman.h>
 #include <xxhash.h>
 
 #include <algorithm>
@@ -61,6 +62,82 @@ bool is_glob(const std::string& pattern) {
   return pattern.find_first_of("*?[") != std::string::npos;
 }
 
+// The CDR bytes of one sample. Large ones are mapped with huge pages where the kernel has
+// them: a fresh 25 MB buffer of 4 KiB pages costs ~6000 page faults, 100-200 ms on the
+// reference VM (memory the host hands out page by page), of 2 MiB pages ~2 ms.
+class Bytes {
+ public:
+  explicit Bytes(std::size_t capacity) : capacity_(capacity) {
+    if (capacity_ < log::Writer::kBorrowBytes) {
+      data_ = new std::byte[capacity_];
+      return;
+    }
+    void* mapped =
+        ::mmap(nullptr, capacity_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (mapped == MAP_FAILED) throw std::bad_alloc();
+    ::madvise(mapped, capacity_, MADV_HUGEPAGE);  // a hint: 4 KiB pages where it is refused
+    data_ = static_cast<std::byte*>(mapped);
+  }
+  ~Bytes() {
+    if (capacity_ < log::Writer::kBorrowBytes)
+      delete[] data_;
+    else
+      ::munmap(data_, capacity_);
+  }
+  Bytes(const Bytes&) = delete;
+  Bytes& operator=(const Bytes&) = delete;
+
+  std::size_t capacity() const { return capacity_; }
+  std::span<std::byte> room() { return {data_, capacity_}; }
+  std::span<const std::byte> view() const { return {data_, size}; }
+  std::size_t size = 0;  // of the bytes in use
+
+ private:
+  std::byte* data_ = nullptr;
+  std::size_t capacity_;
+};
+
+// Large samples' buffers, reused once the log writer has them on disk, so that a recording
+// of fields touches new memory only while its queue first fills. Thread-safe.
+class BufferPool {
+ public:
+  explicit BufferPool(std::size_t keep_bytes) : keep_bytes_(keep_bytes) {}
+  // `size` bytes to fill; a large buffer returns to the pool when its last owner lets go.
+  std::shared_ptr<Bytes> take(std::size_t size) {
+    std::unique_ptr<Bytes> bytes;
+    if (size >= log::Writer::kBorrowBytes) {
+      std::lock_guard lock(mutex_);
+      auto best = free_.end();
+      for (auto it = free_.begin(); it != free_.end(); ++it)
+        if ((*it)->capacity() >= size &&
+            (best == free_.end() || (*it)->capacity() < (*best)->capacity()))
+          best = it;
+      if (best != free_.end()) {
+        bytes = std::move(*best);
+        free_.erase(best);
+        free_bytes_ -= bytes->capacity();
+      }
+    }
+    if (!bytes) bytes = std::make_unique<Bytes>(size);
+    bytes->size = size;
+    if (size < log::Writer::kBorrowBytes) return std::shared_ptr<Bytes>(std::move(bytes));
+    return {bytes.release(), [this](Bytes* spent) { give_back(std::unique_ptr<Bytes>(spent)); }};
+  }
+
+ private:
+  void give_back(std::unique_ptr<Bytes> bytes) {
+    std::lock_guard lock(mutex_);
+    if (free_bytes_ + bytes->capacity() > keep_bytes_) return;  // unmapped here
+    free_bytes_ += bytes->capacity();
+    free_.push_back(std::move(bytes));
+  }
+
+  std::mutex mutex_;
+  std::vector<std::unique_ptr<Bytes>> free_;
+  std::size_t free_bytes_ = 0;
+  const std::size_t keep_bytes_;
+};
+
 // One message for the writer thread, or (record == false) only news of a model hash.
 struct Entry {
   std::string source{};   // the bus topic it came from (its missed counts)
@@ -69,11 +146,16 @@ struct Entry {
   std::uint64_t seq = 0;
   std::uint64_t publish_ns = 0;
   std::uint64_t log_ns = 0;
-  std::uint64_t missed_before = 0;  // on the first entry of a sample only
-  std::vector<std::byte> cdr{};
+  std::uint64_t missed_before = 0;            // on the first entry of a sample only
+  std::shared_ptr<Bytes> cdr{};               // null with record == false
   std::optional<std::uint64_t> model_hash{};  // a ModelInfo sample's
   bool record = true;
 };
+
+// What an entry counts against RecorderOptions::queue_bytes.
+std::size_t queue_cost(const Entry& entry) {
+  return (entry.cdr ? entry.cdr->size : 0) + 256;
+}
 
 msg::MotionFieldDigest digest_of(const msg::MotionField& field) {
   msg::MotionFieldDigest digest;
@@ -96,8 +178,11 @@ msg::MotionFieldDigest digest_of(const msg::MotionField& field) {
 }  // namespace
 
 struct Recorder::State {
+  explicit State(RecorderOptions given) : options(std::move(given)), buffers(options.queue_bytes) {}
+
   RecorderOptions options;
   std::string launch_text;
+  BufferPool buffers;  // before the queue and the writer, which hold its buffers
 
   // Readers: one thread per topic.
   struct Reader {
@@ -161,7 +246,7 @@ struct Recorder::State {
 
   void read_topic(Reader& reader);
   void entries_of(Reader& reader, const msg::Descriptor& type, const bus::RawSample& sample,
-                  std::uint64_t& field_count, std::vector<Entry>& out) const;
+                  std::uint64_t& field_count, std::vector<Entry>& out);
   void push(std::vector<Entry>& entries);
 
   void write_loop();
@@ -219,7 +304,7 @@ void Recorder::State::read_topic(Reader& reader) {
 
 void Recorder::State::entries_of(Reader& reader, const msg::Descriptor& type,
                                  const bus::RawSample& sample, std::uint64_t& field_count,
-                                 std::vector<Entry>& out) const {
+                                 std::vector<Entry>& out) {
   const auto make = [&](std::string channel, const msg::Descriptor& as, const void* message) {
     Entry entry{.source = reader.topic,
                 .channel = std::move(channel),
@@ -227,7 +312,8 @@ void Recorder::State::entries_of(Reader& reader, const msg::Descriptor& type,
                 .seq = sample.seq(),
                 .publish_ns = sample.publish_ns(),
                 .log_ns = realtime_ns()};
-    msg::encode_cdr(as, message, entry.cdr);
+    entry.cdr = buffers.take(msg::cdr_size(as, message));
+    msg::encode_cdr(as, message, entry.cdr->room());
     out.push_back(std::move(entry));
   };
   if (type.schema_hash == msg::ModelInfo::descriptor().schema_hash) {
@@ -257,10 +343,10 @@ void Recorder::State::entries_of(Reader& reader, const msg::Descriptor& type,
 
 void Recorder::State::push(std::vector<Entry>& entries) {
   std::size_t bytes = 0;
-  for (const Entry& entry : entries) bytes += entry.cdr.size() + 256;
+  for (const Entry& entry : entries) bytes += queue_cost(entry);
   // Small samples may use a reserve beyond the limit, so that whole fields filling the queue
   // make the field reader fall behind, not the 1 kHz topics beside it (the reserve holds
-  // minutes of small samples; the writer empties the queue each time it takes a batch).
+  // minutes of small samples).
   constexpr std::size_t kSmall = 64 << 10, kReserve = 64 << 20;
   const std::size_t limit = options.queue_bytes + (bytes <= kSmall ? kReserve : 0);
   std::unique_lock lock(queue_mutex);
@@ -373,11 +459,13 @@ void Recorder::State::write_entry(Entry& entry) {
   auto [channel, added] = channels.try_emplace({entry.channel, entry.type}, 0);
   if (added) channel->second = writer->add_channel(entry.channel, *entry.type);
   const std::uint64_t chunks = writer->statistics().chunk_count;
+  const std::span<const std::byte> cdr = entry.cdr->view();
   writer->write({.channel_id = channel->second,
                  .sequence = static_cast<std::uint32_t>(entry.seq),
                  .log_time_ns = entry.log_ns,
                  .publish_time_ns = entry.publish_ns,
-                 .data = entry.cdr});
+                 .data = cdr},
+                std::move(entry.cdr));  // a large one is written from its buffer, not copied
   if (writer->statistics().chunk_count != chunks) chunk_written();  // this message's chunk too
 }
 
@@ -391,10 +479,20 @@ void Recorder::State::write_loop() {
         queue_filled.wait_for(lock, 50ms, [&] { return !queue.empty() || writer_stop.load(); });
         if (queue.empty() && writer_stop.load()) break;
         batch.swap(queue);
-        queued_bytes = 0;
-        queue_drained.notify_all();
       }
-      for (Entry& entry : batch) write_entry(entry);
+      // Entries count against the queue's limit until written (their buffers are in use till
+      // then); readers waiting for room are told every MiB.
+      std::size_t written = 0;
+      for (Entry& entry : batch) {
+        written += queue_cost(entry);
+        write_entry(entry);
+        if (written >= (1u << 20) || &entry == &batch.back()) {
+          std::lock_guard lock(queue_mutex);
+          queued_bytes -= written;
+          written = 0;
+          queue_drained.notify_all();
+        }
+      }
       batch.clear();
       if (writer->close_chunk_if_due()) chunk_written();
     }
@@ -408,9 +506,8 @@ void Recorder::State::write_loop() {
   queue_drained.notify_all();
 }
 
-Recorder::Recorder(RecorderOptions options) : state_(std::make_unique<State>()) {
+Recorder::Recorder(RecorderOptions options) : state_(std::make_unique<State>(std::move(options))) {
   State& s = *state_;
-  s.options = std::move(options);
   if (!s.options.all && s.options.topics.empty())
     throw RecorderError("no topics to record: name some, or give --all");
   for (const std::string& topic : s.options.topics)

@@ -22,6 +22,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
@@ -39,6 +40,7 @@
 #include "msg/buffer.hpp"
 #include "msg/cdr.hpp"
 #include "msg/json.hpp"
+#include "msg/motion_field.hpp"
 #include "support/message_filler.hpp"
 #include "test_msgs/all.hpp"
 
@@ -329,6 +331,22 @@ int write_log(const std::string& path, const std::string& compression_name) {
   Json expected;
   expected["messages"] = Json::array();
   std::uint64_t log_time_ns = 1'700'000'000'000'000'000;
+  // Written with their bytes' owner: the writer copies small ones and keeps large ones.
+  const auto write_message = [&](const msg::Descriptor& type, const void* value, int seed) {
+    const auto cdr = std::make_shared<const std::vector<std::byte>>(msg::encode_cdr(type, value));
+    log_time_ns += 1'000'000;
+    const log::Message message{channel_of[&type], static_cast<std::uint32_t>(seed), log_time_ns,
+                               log_time_ns - 500, *cdr};
+    writer.write(message, cdr);
+    expected["messages"].push_back(
+        {{"topic", std::string("/conformance/") + std::string(type.name)},
+         {"type", type.type_name},
+         {"sequence", seed},
+         {"log_time", number(message.log_time_ns)},
+         {"publish_time", number(message.publish_time_ns)},
+         {"value", msg::to_json(type, value)},
+         {"cdr_hex", hex(*cdr)}});
+  };
   for (int seed = 0; seed < kSeeds; ++seed) {
     for (const msg::Descriptor* type : types) {
       msg::Buffer buffer(*type, testing::kFillTrailingCapacity);
@@ -336,20 +354,18 @@ int write_log(const std::string& path, const std::string& compression_name) {
                              static_cast<std::uint64_t>(seed));
       if (seed > 0)
         testing::fill_message(*type, static_cast<std::byte*>(buffer.data()), seed, random);
-      const std::vector<std::byte> cdr = msg::encode_cdr(*type, buffer.data());
-      log_time_ns += 1'000'000;
-      const log::Message message{channel_of[type], static_cast<std::uint32_t>(seed), log_time_ns,
-                                 log_time_ns - 500, cdr};
-      writer.write(message);
-      expected["messages"].push_back(
-          {{"topic", std::string("/conformance/") + std::string(type->name)},
-           {"type", type->type_name},
-           {"sequence", seed},
-           {"log_time", number(message.log_time_ns)},
-           {"publish_time", number(message.publish_time_ns)},
-           {"value", msg::to_json(*type, buffer.data())},
-           {"cdr_hex", hex(cdr)}});
+      write_message(*type, buffer.data(), seed);
     }
+    // A field large enough that an uncompressed log writes it from the caller's buffer
+    // (Writer::kBorrowBytes), as tidal record does.
+    msg::Buffer field_buffer(msg::MotionField::descriptor(), 20'000);
+    auto& field = *static_cast<msg::MotionField*>(field_buffer.data());
+    field.header.seq = static_cast<std::uint64_t>(seed);
+    field.size = {20, 25, 13};
+    field.displacement_mm.resize(19'500);
+    for (std::size_t i = 0; i < field.displacement_mm.size(); ++i)
+      field.displacement_mm[i] = static_cast<float>(seed) + static_cast<float>(i) * 0.25f;
+    write_message(msg::MotionField::descriptor(), &field, seed);
   }
   const std::string launch = "[station]\nname = \"conformance\"\n";
   const log::Attachment attachment{log_time_ns,

@@ -28,7 +28,7 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   target_include_directories(mcap_reader_fuzz PRIVATE ${log_root} ${base_root})
   target_compile_options(mcap_reader_fuzz PRIVATE ${fuzz_flags})
   target_link_options(mcap_reader_fuzz PRIVATE ${fuzz_flags})
-  target_link_libraries(mcap_reader_fuzz PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)
+  target_link_libraries(mcap_reader_fuzz PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 PkgConfig::ISAL ZLIB::ZLIB)
 
   add_executable(mcap_recover_fuzz mcap_recover_fuzz.cpp ${log}/records.cpp ${log}/compression.cpp
                                    ${log}/file.cpp ${log}/stream.cpp ${log}/writer.cpp
@@ -38,7 +38,7 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   target_compile_definitions(mcap_recover_fuzz PRIVATE TIDAL_VERSION="${PROJECT_VERSION}")
   target_compile_options(mcap_recover_fuzz PRIVATE ${fuzz_flags})
   target_link_options(mcap_recover_fuzz PRIVATE ${fuzz_flags})
-  target_link_libraries(mcap_recover_fuzz PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 ZLIB::ZLIB)
+  target_link_libraries(mcap_recover_fuzz PRIVATE PkgConfig::ZSTD PkgConfig::LZ4 PkgConfig::ISAL ZLIB::ZLIB)
 
   set(msggen ${PROJECT_SOURCE_DIR}/tools/msggen)
   add_executable(msg_parser_fuzz msg_parser_fuzz.cpp ${msggen}/parse.cpp ${msggen}/emit.cpp)

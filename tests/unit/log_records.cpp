@@ -31,6 +31,14 @@ TEST(Records, Crc32IsTheIeeeCrcZlibComputes) {
   EXPECT_EQ(crc32(text_bytes("123456789")), 0xCBF43926u);  // the CRC-32 check value
   EXPECT_EQ(crc32(text_bytes("6789"), crc32(text_bytes("12345"))), 0xCBF43926u);
   EXPECT_EQ(crc32({}), 0u);
+  const auto large = std::vector<std::byte>(3'000'000, std::byte{0x5a});  // beyond any one piece
+  EXPECT_EQ(crc32(large),
+            crc32(std::span(large).subspan(1'000'000), crc32(std::span(large).first(1'000'000))));
+}
+
+TEST(Records, Crc32CombineJoinsTheCrcsOfTwoPartsWithoutTheirBytes) {
+  EXPECT_EQ(crc32_combine(crc32(text_bytes("12345")), crc32(text_bytes("6789")), 4), 0xCBF43926u);
+  EXPECT_EQ(crc32_combine(crc32(text_bytes("123456789")), 0, 0), 0xCBF43926u);
 }
 
 TEST(Records, HeaderHasTheBytesTheSpecificationGives) {

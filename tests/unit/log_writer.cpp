@@ -3,13 +3,16 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <memory>
 
+#include "log/check.hpp"
 #include "log/error.hpp"
 #include "log/reader.hpp"
 #include "log/stream.hpp"
 #include "msg/cdr.hpp"
 #include "msg/motion_field.hpp"
 #include "msg/surrogate_sample.hpp"
+#include "support/log_files.hpp"
 #include "support/scratch_folder.hpp"
 
 namespace tidal::log {
@@ -136,6 +139,41 @@ TEST_F(LogWriter, ClosesAChunkWhenItHoldsChunkBytes) {
   const Reader reader(file("size.mcap"));
   ASSERT_EQ(reader.chunk_indexes().size(), 1u);
   EXPECT_GE(reader.chunk_indexes()[0].uncompressed_size, 1000u);
+}
+
+// Large messages handed over with their owner are written from the owner's bytes (not copied)
+// into the same file, byte for byte, as copied ones; the owner is kept until its chunk is out.
+TEST_F(LogWriter, ABorrowedMessageGivesTheBytesOfACopiedOneAndIsKeptUntilItsChunkIsWritten) {
+  const std::vector<std::size_t> sizes = {100, Writer::kBorrowBytes, 30, 300'000, 5, 200'000};
+  std::vector<std::weak_ptr<const std::vector<std::byte>>> kept;
+  const auto write_log = [&](const std::filesystem::path& path, bool borrow) {
+    Writer writer(path, {.compression = Compression::None, .chunk_bytes = 300'000});
+    const auto channel = writer.add_channel("/model/field", msg::MotionField::descriptor());
+    for (std::size_t i = 0; i < sizes.size(); ++i) {
+      auto data = std::make_shared<const std::vector<std::byte>>(payload(sizes[i], int(i)));
+      const Message message{channel, std::uint32_t(i), 100 + i, 90 + i, *data};
+      if (!borrow) {
+        writer.write(message);
+        continue;
+      }
+      kept.push_back(data);
+      const std::uint64_t chunks = writer.statistics().chunk_count;
+      writer.write(message, std::move(data));
+      // Small ones are copied; a large one stays with the writer until its chunk is written.
+      EXPECT_EQ(kept.back().expired(),
+                sizes[i] < Writer::kBorrowBytes || writer.statistics().chunk_count != chunks)
+          << "message " << i;
+    }
+    writer.close();
+  };
+  write_log(file("copied.mcap"), false);
+  write_log(file("borrowed.mcap"), true);
+  for (const auto& owner : kept) EXPECT_TRUE(owner.expired());
+  EXPECT_EQ(testing::read_log_bytes(file("borrowed.mcap")),
+            testing::read_log_bytes(file("copied.mcap")));
+  const CheckSummary checked = check(file("borrowed.mcap"));  // every CRC and index
+  EXPECT_EQ(checked.messages, sizes.size());
+  EXPECT_EQ(checked.chunks, 2u);  // the 4th message filled the first chunk
 }
 
 TEST_F(LogWriter, ClosesAChunkOlderThanChunkMaxAge) {
