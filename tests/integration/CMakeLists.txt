@@ -71,6 +71,9 @@ tidal_integration_test(model_tool_tests tidal_model.cpp
 tidal_integration_test(record_tool_tests tidal_record.cpp
   LIBS tidal_log tidal_volume tidal_bus tidal_msg
   RUNS TIDAL_EXE=tidal TIDAL_MODEL_EXE=tidal-model TIDAL_SPIROMETRY_EXE=tidal-spirometry)
+# `tidal play` on logs the test writes: --remap, --loop, --clock, --end, --paused and the keys.
+tidal_integration_test(play_tool_tests tidal_play.cpp
+  LIBS tidal_log tidal_bus tidal_msg RUNS TIDAL_EXE=tidal)
 # `tidal log info | check | recover | cat`, and each given bad files.
 tidal_integration_test(log_tool_tests tidal_log.cpp
   LIBS tidal_log tidal_msg nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)

@@ -407,6 +407,31 @@ TEST_F(Recording, MissedCountsEqualTheGapsInTheFile) {
   EXPECT_TRUE(testing::contains(said, fmt::format("{} {:>8}", seqs.size(), gaps))) << said;
 }
 
+// --split-size: a new file once one holds that much, every sample in exactly one of them.
+TEST_F(Recording, SplitSizeStartsANewFileOnceOneHoldsThatMuch) {
+  ChildProcess& recorder = start_recorder(
+      {"-o", path("split.mcap"), "/test/fast", "--split-size", "60KB", "--compression", "none"});
+  constexpr int kCount = 2500;  // ~130 bytes each: ~330 KB, in chunks of 0.5 s (~65 KB)
+  { Publishing fast("/test/fast", kCount); }
+  const std::string said = stop(recorder);
+  std::vector<std::uint64_t> seqs;
+  std::size_t files = 0;
+  for (; std::filesystem::exists(path(fmt::format("split_{}.mcap", files))); ++files) {
+    const std::string file = path(fmt::format("split_{}.mcap", files));
+    EXPECT_TRUE(testing::contains(said, "tidal record: wrote " + file)) << said;
+    EXPECT_EQ(metadata_named(file, "tidal.recording")["file_index"], std::to_string(files));
+    const auto in_file = messages_of<msg::SurrogateSample>(file, "/test/fast");
+    ASSERT_FALSE(in_file.empty()) << file;
+    for (const auto& sample : in_file) seqs.push_back(sample.header.seq);
+    if (std::filesystem::exists(path(fmt::format("split_{}.mcap", files + 1))))
+      EXPECT_GE(std::filesystem::file_size(file), 60'000u) << file << " was split too early";
+  }
+  EXPECT_FALSE(std::filesystem::exists(path("split.mcap")));
+  EXPECT_GE(files, 3u) << said;
+  ASSERT_EQ(seqs.size(), std::size_t(kCount)) << said;
+  for (std::size_t i = 0; i < seqs.size(); ++i) ASSERT_EQ(seqs[i], i + 1) << "sample " << i;
+}
+
 // The recorder writes its missed counts as it goes, so a recorder killed with SIGKILL leaves
 // them in the file: `tidal log recover` keeps them and they equal the gaps of what it kept.
 TEST_F(Recording, MissedCountsSurviveAKill) {

@@ -1,5 +1,6 @@
 // A real child process for integration tests: started with posix_spawn, its stdout read
-// line by line with timeouts, stopped with any signal. The destructor kills what is left.
+// line by line with timeouts, stopped with any signal, its stdin a terminal (a pty) that the
+// test types keys into where asked. The destructor kills what is left.
 #pragma once
 
 #include <fcntl.h>
@@ -9,6 +10,7 @@
 #include <unistd.h>
 #include <chrono>
 #include <csignal>
+#include <cstdlib>
 #include <cstring>
 #include <optional>
 #include <stdexcept>
@@ -23,13 +25,23 @@ namespace tidal::testing {
 class ChildProcess {
  public:
   enum class Stderr { Inherit, IntoStdout };
+  enum class Stdin { Inherit, Terminal };
   // Starts `argv[0]` with the current environment (TIDAL_DOMAIN included). Its stderr goes
   // to the test's stderr (so failures show in ctest's output), or is read with its stdout.
-  explicit ChildProcess(std::vector<std::string> argv, Stderr stderr_to = Stderr::Inherit) {
+  // With Stdin::Terminal its stdin is the far end of a pty, which type() writes to.
+  explicit ChildProcess(std::vector<std::string> argv, Stderr stderr_to = Stderr::Inherit,
+                        Stdin stdin_from = Stdin::Inherit) {
     int fds[2];
     if (::pipe2(fds, O_CLOEXEC) != 0) throw std::runtime_error("pipe failed");
     posix_spawn_file_actions_t actions;
     posix_spawn_file_actions_init(&actions);
+    if (stdin_from == Stdin::Terminal) {
+      terminal_ = ::posix_openpt(O_RDWR | O_NOCTTY | O_CLOEXEC);
+      if (terminal_ < 0 || ::grantpt(terminal_) != 0 || ::unlockpt(terminal_) != 0)
+        throw std::runtime_error("cannot open a pty");
+      posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, ::ptsname(terminal_),
+                                       O_RDWR | O_NOCTTY, 0);
+    }
     posix_spawn_file_actions_adddup2(&actions, fds[1], STDOUT_FILENO);
     if (stderr_to == Stderr::IntoStdout)
       posix_spawn_file_actions_adddup2(&actions, fds[1], STDERR_FILENO);
@@ -48,6 +60,7 @@ class ChildProcess {
       ::waitpid(pid_, nullptr, 0);
     }
     if (out_ >= 0) ::close(out_);
+    if (terminal_ >= 0) ::close(terminal_);
   }
   ChildProcess(const ChildProcess&) = delete;
   ChildProcess& operator=(const ChildProcess&) = delete;
@@ -110,6 +123,12 @@ class ChildProcess {
     out_ = -1;
   }
 
+  // Types `keys` on its terminal (Stdin::Terminal), as a user at the keyboard would.
+  void type(const std::string& keys) {
+    if (terminal_ < 0 || ::write(terminal_, keys.data(), keys.size()) != ssize_t(keys.size()))
+      throw std::runtime_error("cannot type on the child's terminal");
+  }
+
   void signal(int sig) { ::kill(pid_, sig); }
   // Its exit code (as wait() gives it) if it ends within `timeout`; nothing while it runs on.
   std::optional<int> wait_for(std::chrono::milliseconds timeout) {
@@ -135,6 +154,7 @@ class ChildProcess {
  private:
   pid_t pid_ = -1;
   int out_ = -1;
+  int terminal_ = -1;  // our end of its stdin's pty
   std::string buffer_;
 };
 
