@@ -165,7 +165,9 @@ TEST_F(Play, ClockCarriesTheLogTimeOfEachMessage) {
     EXPECT_EQ(tick.rate, 1.0);
     EXPECT_GE(tick.time_ns, kLogStartNs);
     EXPECT_LE(tick.time_ns, kLogStartNs + 190'000'000);
-    if (i > 0) EXPECT_GE(tick.time_ns, clock.samples[i - 1].time_ns) << "tick " << i;
+    if (i > 0) {
+      EXPECT_GE(tick.time_ns, clock.samples[i - 1].time_ns) << "tick " << i;
+    }
     if ((tick.time_ns - kLogStartNs) % 10'000'000 == 0) message_times.push_back(tick.time_ns);
   }
   for (const msg::SurrogateSample& sample : a.samples)

@@ -423,8 +423,9 @@ TEST_F(Recording, SplitSizeStartsANewFileOnceOneHoldsThatMuch) {
     const auto in_file = messages_of<msg::SurrogateSample>(file, "/test/fast");
     ASSERT_FALSE(in_file.empty()) << file;
     for (const auto& sample : in_file) seqs.push_back(sample.header.seq);
-    if (std::filesystem::exists(path(fmt::format("split_{}.mcap", files + 1))))
+    if (std::filesystem::exists(path(fmt::format("split_{}.mcap", files + 1)))) {
       EXPECT_GE(std::filesystem::file_size(file), 60'000u) << file << " was split too early";
+    }
   }
   EXPECT_FALSE(std::filesystem::exists(path("split.mcap")));
   EXPECT_GE(files, 3u) << said;
