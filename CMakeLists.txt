@@ -40,7 +40,7 @@ pkg_check_modules(TOMLPLUSPLUS REQUIRED IMPORTED_TARGET GLOBAL tomlplusplus)
 # when its libraries are found), ON (required) or OFF. The bus, the volumes and the patient
 # package (OpenVDB), the model and its service, and tidal-spirometry's sim and file backends are
 # always built.
-tidal_part(GL "The renderer's GL libraries: GLFW, epoxy, EGL (for tidal-render, to come)")
+tidal_part(GL "tidal-render and its tests: GLFW, epoxy, EGL")
 if(TIDAL_LOOK_GL)
   find_package(glfw3 3.3 CONFIG QUIET)
   pkg_check_modules(EPOXY QUIET IMPORTED_TARGET GLOBAL epoxy)
@@ -110,6 +110,9 @@ add_subdirectory(tools/tidal)    # the `tidal` command
 add_subdirectory(services/model) # tidal-model: surrogate samples to motion fields
 add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to surrogate samples
 add_subdirectory(services/haptics)   # tidal-haptics: the needle at 1 kHz
+if(TIDAL_HAVE_GL)
+  add_subdirectory(services/render)  # tidal-render: the breathing patient in stereo
+endif()
 if(TIDAL_HAVE_MODBUS)
   add_subdirectory(tools/device_emulator) # tidal-device-emulator: a Modbus breathing device
 endif()

@@ -6,7 +6,10 @@ file(GLOB unit_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
 set(unit_part_files
   DICOM volume_dicom.cpp
   HID spirometry_hidapi.cpp
-  V4L2 spirometry_v4l2_camera.cpp)
+  V4L2 spirometry_v4l2_camera.cpp
+  GL render_camera.cpp
+  GL render_transfer.cpp
+  GL render_reference.cpp)
 while(unit_part_files)
   list(POP_FRONT unit_part_files part source)
   if(NOT TIDAL_HAVE_${part})
@@ -22,6 +25,9 @@ target_link_libraries(unit_tests PRIVATE seccomp tidal_base tidal_bus tidal_msg 
                                          tidal_msggen_core tidal_test_msgs
                                          PkgConfig::ZSTD PkgConfig::LZ4
                                          GTest::gtest_main GTest::gmock)
+if(TIDAL_HAVE_GL)
+  target_link_libraries(unit_tests PRIVATE tidal_render_core)
+endif()
 tidal_part_definitions(unit_tests MODBUS HID V4L2 DICOM)  # for the tests of what a build lacks
 gtest_discover_tests(unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 

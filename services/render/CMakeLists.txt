@@ -1,0 +1,8 @@
+# tidal-render: the breathing patient in stereo, rays bent by /model/field (README.md). Built
+# with the GL part (TIDAL_GL) only.
+
+# The camera, transfer function and CPU reference ray caster: no GL, for the tests and the
+# service alike.
+add_library(tidal_render_core STATIC camera.cpp transfer.cpp rays.cpp reference.cpp)
+tidal_include_root(tidal_render_core services/render)
+target_link_libraries(tidal_render_core PUBLIC tidal_base tidal_volume tidal_motion fmt::fmt)
