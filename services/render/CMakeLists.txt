@@ -3,6 +3,10 @@
 
 # The camera, transfer function and CPU reference ray caster: no GL, for the tests and the
 # service alike.
-add_library(tidal_render_core STATIC camera.cpp transfer.cpp rays.cpp reference.cpp)
+add_library(tidal_render_core STATIC camera.cpp transfer.cpp rays.cpp reference.cpp skip_grid.cpp stereo.cpp)
 tidal_include_root(tidal_render_core services/render)
 target_link_libraries(tidal_render_core PUBLIC tidal_base tidal_volume tidal_motion fmt::fmt)
+
+# The GPU renderer: OpenGL 4.5 core through libepoxy, offscreen through EGL surfaceless.
+add_library(tidal_render_gl STATIC gl.cpp shaders.cpp volume_renderer.cpp)
+target_link_libraries(tidal_render_gl PUBLIC tidal_render_core PkgConfig::EPOXY)

@@ -28,6 +28,7 @@ struct RaySettings {
   bool jitter = false;  // first sample offset by a seeded hash of the pixel
   std::uint32_t jitter_seed = 0;
   float termination_opacity = 0.99f;  // early ray termination
+  bool skipping = true;  // GPU only: empty-space skipping changes the speed, not the picture
   CutPlane cut{};
   glm::vec3 background{0.0f};
 

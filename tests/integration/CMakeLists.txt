@@ -83,3 +83,8 @@ if(TIDAL_HAVE_MODBUS)
 endif()
 tidal_integration_test(haptics_tests haptics_loop.cpp
   LIBS tidal_haptic tidal_motion tidal_volume tidal_bus tidal_msg RUNS ${haptics_runs} ALONE)
+# tidal-render's GPU renderer on EGL surfaceless (Mesa llvmpipe here): against the CPU
+# reference, the probe of x + u(x), skipping, breathing, the needle, parallax (TIDAL_GL).
+if(TIDAL_HAVE_GL)
+  tidal_integration_test(render_gpu_tests render_gpu.cpp LIBS tidal_render_gl tidal_motion)
+endif()
