@@ -10,3 +10,11 @@ target_link_libraries(tidal_render_core PUBLIC tidal_base tidal_volume tidal_mot
 # The GPU renderer: OpenGL 4.5 core through libepoxy, offscreen through EGL surfaceless.
 add_library(tidal_render_gl STATIC gl.cpp shaders.cpp volume_renderer.cpp)
 target_link_libraries(tidal_render_gl PUBLIC tidal_render_core PkgConfig::EPOXY)
+
+# The service: the topics, the frame loop's parts, the HUD.
+add_library(tidal_render_service STATIC render_service.cpp hud.cpp window.cpp)
+target_link_libraries(tidal_render_service PUBLIC tidal_render_gl tidal_bus tidal_msg)
+
+add_executable(tidal-render main.cpp)
+target_link_libraries(tidal-render PRIVATE tidal_render_service tidal_program CLI11::CLI11 fmt::fmt)
+install(TARGETS tidal-render RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

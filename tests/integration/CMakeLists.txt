@@ -88,3 +88,9 @@ tidal_integration_test(haptics_tests haptics_loop.cpp
 if(TIDAL_HAVE_GL)
   tidal_integration_test(render_gpu_tests render_gpu.cpp LIBS tidal_render_gl tidal_motion)
 endif()
+# tidal-render as a real process: frames, /render/stats against tidal-haptics, the HUD, errors.
+if(TIDAL_HAVE_GL)
+  tidal_integration_test(render_service_tests render_service.cpp
+    LIBS tidal_bus tidal_msg tidal_volume tidal_motion
+    RUNS TIDAL_RENDER_EXE=tidal-render TIDAL_HAPTICS_EXE=tidal-haptics)
+endif()

@@ -1,0 +1,224 @@
+// tidal-render (services/render) as a real process on EGL surfaceless (llvmpipe): PNG frames and
+// /render/stats, each frame's field_seq against what tidal-haptics used at that moment, the
+// HUD's extrapolation warning in pixels, and its errors.
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <set>
+#include <thread>
+
+#include "base/clock.hpp"
+#include "bus/publisher.hpp"
+#include "bus/subscriber.hpp"
+#include "msg/frame_stats.hpp"
+#include "msg/motion_field.hpp"
+#include "msg/needle_state.hpp"
+#include "support/child_process.hpp"
+#include "support/domain.hpp"
+#include "support/render_patient.hpp"
+#include "volume/patient.hpp"
+#include "volume/picture.hpp"
+
+namespace tidal {
+namespace {
+
+using namespace std::chrono_literals;
+using testing::ChildProcess;
+
+class RenderService : public testing::PrivateDomain {
+ protected:
+  static void SetUpTestSuite() {
+    ::setenv("LP_NUM_THREADS", "2", 0);
+    patient_ = new testing::RenderPatient();
+  }
+  static void TearDownTestSuite() { delete patient_; }
+
+  void SetUp() override {
+    PrivateDomain::SetUp();
+    folder_ = std::filesystem::temp_directory_path() / fmt::format("tidal-render-{}", domain_);
+    std::filesystem::create_directories(folder_);
+    volume::PatientPackage package;
+    package.ct = patient_->ct;
+    package.labels = patient_->labels;
+    package.meta.volume_min_ml = 0;
+    package.meta.volume_max_ml = patient_->patient.breathing.tidal_volume_ml;
+    package.meta.provenance = "render_service test: phantom patient 1, 64³";
+    volume::write_patient(folder_ / "patient.vdb", package);
+  }
+  void TearDown() override {
+    fields_.reset();
+    std::filesystem::remove_all(folder_);
+    PrivateDomain::TearDown();
+  }
+
+  std::uint64_t publish(const testing::RenderPatient::Field& field, double volume_ml,
+                        std::uint32_t flags = 0) {
+    if (!fields_)
+      fields_ = std::make_unique<bus::Publisher<msg::MotionField>>(
+          "/model/field",
+          bus::PublisherOptions{.slots = 8, .trailing_capacity = field.values.size()});
+    auto loan = fields_->loan();
+    loan->header.seq = fields_->published() + 1;
+    loan->header.stamp_ns = realtime_ns();
+    loan->volume_ml = volume_ml;
+    loan->flags = flags;
+    for (int a = 0; a < 3; ++a) {
+      loan->size[a] = std::uint32_t(field.geometry.size[a]);
+      loan->spacing_mm[a] = field.geometry.spacing_mm[a];
+      loan->origin_mm[a] = field.geometry.origin_mm[a];
+    }
+    loan->direction = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    EXPECT_TRUE(loan->displacement_mm.resize(field.values.size()));
+    std::copy(field.values.begin(), field.values.end(), loan->displacement_mm.data());
+    const std::uint64_t seq = loan->header.seq;
+    fields_->publish(std::move(loan));
+    return seq;
+  }
+
+  std::vector<std::string> render_args(std::vector<std::string> more) {
+    std::vector<std::string> args{TIDAL_RENDER_EXE, "--patient", (folder_ / "patient.vdb").string(),
+                                  "--offscreen",    "--out",     (folder_ / "frames").string()};
+    args.insert(args.end(), more.begin(), more.end());
+    return args;
+  }
+
+  static testing::RenderPatient* patient_;
+  std::filesystem::path folder_;
+  std::unique_ptr<bus::Publisher<msg::MotionField>> fields_;
+};
+testing::RenderPatient* RenderService::patient_ = nullptr;
+
+// Reads every sample of `subscriber` into `seen` until `child` exits; returns its exit code.
+template <typename T>
+int collect_until_exit(ChildProcess& child, bus::Subscriber<T>& subscriber, std::vector<T>& seen,
+                       const std::function<void()>& meanwhile = {}) {
+  for (;;) {
+    while (auto sample = subscriber.next()) seen.push_back(*sample);
+    if (meanwhile) meanwhile();
+    if (const auto code = child.wait_for(2ms)) {
+      while (auto sample = subscriber.next()) seen.push_back(*sample);
+      return *code;
+    }
+  }
+}
+
+TEST_F(RenderService, WritesPngFramesAndPublishesTheirStats) {
+  const std::uint64_t seq = publish(patient_->field(patient_->exhale), 0);
+  bus::Subscriber<msg::FrameStats> stats{"/render/stats"};
+  ChildProcess render(
+      render_args({"--frames", "3", "--size", "96x64", "--stereo", "side-by-side"}));
+  std::vector<msg::FrameStats> seen;
+  ASSERT_EQ(collect_until_exit(render, stats, seen), 0);
+  for (int frame = 0; frame < 3; ++frame) {
+    const volume::Picture picture =
+        volume::read_png(folder_ / "frames" / fmt::format("frame-{:04d}.png", frame));
+    EXPECT_EQ(picture.width, 192);
+    EXPECT_EQ(picture.height, 64);
+  }
+  EXPECT_FALSE(std::filesystem::exists(folder_ / "frames" / "frame-0003.png"));
+  ASSERT_FALSE(seen.empty());
+  for (const msg::FrameStats& frame : seen) {
+    EXPECT_EQ(frame.field_seq, seq);
+    EXPECT_EQ(frame.width, 192u);
+    EXPECT_TRUE(frame.stereo);
+    EXPECT_GT(frame.frame_ms, 0.0);
+  }
+  EXPECT_EQ(seen.back().header.seq, 3u);
+}
+
+TEST_F(RenderService, EveryFramesFieldIsOneTheHapticsUsedWithinOneFieldUpdate) {
+  const std::vector<testing::RenderPatient::Field> breaths{
+      patient_->field(patient_->inhale), patient_->field({200, -300}),
+      patient_->field(patient_->exhale), patient_->field({300, 250})};
+  publish(breaths[0], 0);
+  std::ofstream(folder_ / "haptics.toml")
+      << "patient = \"patient.vdb\"\nrealtime_priority = 0\n[device]\nbackend = \"sim\"\n"
+         "start_mm = [-60, -150, -60]\n[[device.move]]\nto_mm = [-60, -150, -60]\n"
+         "pause_s = 600\n[needle]\ndirection = [0, 1, 0]\n";
+  ChildProcess haptics({TIDAL_HAPTICS_EXE, "--config", (folder_ / "haptics.toml").string()});
+  ASSERT_TRUE(haptics.read_line(30s).value_or("").starts_with("tidal-haptics: ready"));
+  bus::Subscriber<msg::FrameStats> stats{"/render/stats"};
+  bus::Subscriber<msg::NeedleState> needles{"/haptics/needle"};
+  std::vector<msg::NeedleState> felt;
+  std::vector<msg::FrameStats> seen;
+  auto next_field = std::chrono::steady_clock::now();
+  int published = 1;
+  ChildProcess render(render_args({"--frames", "40", "--size", "64x64", "--no-hud"}));
+  const auto meanwhile = [&] {  // fields at 50 Hz, the needle states as they come
+    while (auto sample = needles.next()) felt.push_back(*sample);
+    if (std::chrono::steady_clock::now() < next_field) return;
+    publish(breaths[std::size_t(published++ % 4)], 0);
+    next_field += 20ms;
+  };
+  ASSERT_EQ(collect_until_exit(render, stats, seen, meanwhile), 0);
+  haptics.signal(SIGINT);
+  EXPECT_EQ(haptics.wait(), 0);
+  ASSERT_GE(seen.size(), 30u);
+  ASSERT_GT(published, 5);
+  int checked = 0;
+  for (const msg::FrameStats& frame : seen) {
+    // What the haptics felt last before this frame took its field.
+    const msg::NeedleState* before = nullptr;
+    for (const msg::NeedleState& state : felt)
+      if (state.header.stamp_ns <= frame.header.stamp_ns) before = &state;
+    if (before == nullptr) continue;
+    EXPECT_GE(frame.field_seq, before->field_seq) << "frame " << frame.header.seq;
+    EXPECT_LE(frame.field_seq, before->field_seq + 1) << "frame " << frame.header.seq;
+    ++checked;
+  }
+  EXPECT_GE(checked, 25);
+  std::set<std::uint64_t> fields_seen;
+  for (const msg::FrameStats& frame : seen) fields_seen.insert(frame.field_seq);
+  EXPECT_GE(fields_seen.size(), 3u);  // the frames followed the breathing
+}
+
+// Pixels of the HUD's warning red in the HUD's corner of a picture.
+int warning_pixels(const volume::Picture& picture) {
+  int count = 0;
+  for (int y = 0; y < 150 && y < picture.height; ++y)
+    for (int x = 0; x < 300 && x < picture.width; ++x) {
+      const volume::Rgb p = picture.at(x, y);
+      count += p.r > 200 && p.g < 50 && p.b < 50;
+    }
+  return count;
+}
+
+TEST_F(RenderService, TheHudWarnsInRedWhileTheModelExtrapolates) {
+  const auto field = patient_->field(patient_->exhale);
+  int counts[2] = {0, 0};
+  for (const bool flagged : {false, true}) {
+    publish(field, flagged ? 1200 : 0, flagged ? msg::MotionField::FLAG_EXTRAPOLATED : 0);
+    const auto result = testing::run(render_args({"--size", "320x240"}));
+    ASSERT_EQ(result.exit_code, 0) << result.output;
+    counts[flagged] = warning_pixels(volume::read_png(folder_ / "frames" / "frame-0000.png"));
+  }
+  std::printf("warning-red pixels in the HUD: %d without the flag, %d with it\n", counts[0],
+              counts[1]);
+  EXPECT_EQ(counts[0], 0);
+  EXPECT_GT(counts[1], 3000);
+}
+
+TEST_F(RenderService, BadUsageAndMissingFilesAreOneLineErrors) {
+  const auto bad_size = testing::run(render_args({"--size", "64by64"}));
+  EXPECT_EQ(bad_size.exit_code, 2);
+  EXPECT_TRUE(testing::contains(bad_size.output, "--size")) << bad_size.output;
+  const auto bad_mode = testing::run(render_args({"--stereo", "wiggle"}));
+  EXPECT_EQ(bad_mode.exit_code, 2);
+  EXPECT_TRUE(testing::contains(bad_mode.output, "side-by-side")) << bad_mode.output;
+  const auto quad = testing::run(render_args({"--stereo", "quad"}));
+  EXPECT_EQ(quad.exit_code, 2);
+  EXPECT_TRUE(testing::contains(quad.output, "stereo visual")) << quad.output;
+  const auto missing = testing::run({TIDAL_RENDER_EXE, "--patient", (folder_ / "none.vdb").string(),
+                                     "--offscreen", "--out", folder_.string()});
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_TRUE(testing::contains(missing.output, "none.vdb")) << missing.output;
+  EXPECT_EQ(std::count(missing.output.begin(), missing.output.end(), '\n'), 1) << missing.output;
+}
+
+}  // namespace
+}  // namespace tidal
