@@ -25,7 +25,7 @@ packages=(
   libseccomp-dev                           # tests: the publish path makes no system call
   elastix                                  # peer in bench/registration
   libglfw3-dev libepoxy-dev libegl-dev libgl1-mesa-dri   # tidal-render: window, GL loader, EGL
-  xvfb xauth                               # tests: tidal-render's window on a virtual display
+  xvfb xauth xdotool                       # tests: tidal-render's window on a virtual display, keys sent to it
 )
 
 sudo_if_needed() { if [ "$(id -u)" -ne 0 ]; then sudo "$@"; else "$@"; fi; }

@@ -13,7 +13,7 @@ target_link_libraries(tidal_render_gl PUBLIC tidal_render_core PkgConfig::EPOXY)
 
 # The service: the topics, the frame loop's parts, the HUD.
 add_library(tidal_render_service STATIC render_service.cpp hud.cpp window.cpp)
-target_link_libraries(tidal_render_service PUBLIC tidal_render_gl tidal_bus tidal_msg)
+target_link_libraries(tidal_render_service PUBLIC tidal_render_gl tidal_bus tidal_msg PRIVATE glfw)
 
 add_executable(tidal-render main.cpp)
 target_link_libraries(tidal-render PRIVATE tidal_render_service tidal_program CLI11::CLI11 fmt::fmt)

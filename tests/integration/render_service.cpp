@@ -220,5 +220,73 @@ TEST_F(RenderService, BadUsageAndMissingFilesAreOneLineErrors) {
   EXPECT_EQ(std::count(missing.output.begin(), missing.output.end(), '\n'), 1) << missing.output;
 }
 
+// A virtual display for the test's processes (Xvfb picks a free number), gone with the test.
+class VirtualDisplay {
+ public:
+  VirtualDisplay()
+      : xvfb_({"/usr/bin/Xvfb", "-displayfd", "1", "-screen", "0", "640x480x24", "-nolisten",
+               "tcp"}) {
+    const std::string number = xvfb_.read_line(20s).value_or("");
+    if (!number.empty()) ::setenv("DISPLAY", (":" + number).c_str(), 1);
+    ok_ = !number.empty();
+  }
+  ~VirtualDisplay() {
+    ::unsetenv("DISPLAY");
+    xvfb_.signal(SIGTERM);
+    xvfb_.wait_for(5s);
+  }
+  bool ok() const { return ok_; }
+
+ private:
+  ChildProcess xvfb_;
+  bool ok_ = false;
+};
+
+TEST_F(RenderService, AWindowUnderXvfbTakesTheOffscreenPictureAsItsScreenshotAndClosesOnSigint) {
+  publish(patient_->field(patient_->exhale), 0);
+  const std::vector<std::string> view{"--size",   "128x96",    "--stereo", "anaglyph",
+                                      "--no-hud", "--azimuth", "20"};
+  ASSERT_EQ(testing::run(render_args(view)).exit_code, 0);
+  const volume::Picture offscreen = volume::read_png(folder_ / "frames" / "frame-0000.png");
+  VirtualDisplay display;
+  ASSERT_TRUE(display.ok());
+  std::vector<std::string> args{TIDAL_RENDER_EXE, "--patient", (folder_ / "patient.vdb").string(),
+                                "--window",       "--out",     (folder_ / "shots").string()};
+  args.insert(args.end(), view.begin(), view.end());
+  ChildProcess render(args);
+  ASSERT_TRUE(render.read_line(30s).value_or("").starts_with("tidal-render: ready, window"));
+  // The screenshot key, typed into the window by the X test extension.
+  const auto typed = testing::run({"/usr/bin/xdotool", "search", "--sync", "--name", "tidal-render",
+                                   "windowfocus", "--sync", "key", "s"});
+  ASSERT_EQ(typed.exit_code, 0) << typed.output;
+  const std::string shot = render.read_line(30s).value_or("");
+  ASSERT_TRUE(shot.starts_with("tidal-render: screenshot")) << shot;
+  render.signal(SIGINT);
+  EXPECT_EQ(render.wait_for(10s), std::optional<int>(0));
+  const volume::Picture screenshot = volume::read_png(folder_ / "shots" / "screenshot-000.png");
+  ASSERT_EQ(screenshot.width, offscreen.width);
+  ASSERT_EQ(screenshot.height, offscreen.height);
+  int worst = 0;
+  for (std::size_t i = 0; i < offscreen.pixels.size(); ++i) {
+    const volume::Rgb a = offscreen.pixels[i], b = screenshot.pixels[i];
+    worst = std::max({worst, std::abs(a.r - b.r), std::abs(a.g - b.g), std::abs(a.b - b.b)});
+  }
+  EXPECT_LE(worst, 1);
+  // A display without a stereo visual refuses quad-buffered stereo in one line.
+  std::replace(args.begin(), args.end(), std::string("anaglyph"), std::string("quad"));
+  const auto quad = testing::run(args);
+  EXPECT_EQ(quad.exit_code, 1);
+  EXPECT_TRUE(testing::contains(quad.output, "no stereo (quad-buffered) visual")) << quad.output;
+}
+
+TEST_F(RenderService, WithoutADisplayTheWindowSaysToUseOffscreen) {
+  const auto result =
+      testing::run({"/usr/bin/env", "-u", "DISPLAY", "-u", "WAYLAND_DISPLAY", TIDAL_RENDER_EXE,
+                    "--patient", (folder_ / "patient.vdb").string()});
+  EXPECT_EQ(result.exit_code, 1);
+  EXPECT_TRUE(testing::contains(result.output, "--offscreen")) << result.output;
+  EXPECT_EQ(std::count(result.output.begin(), result.output.end(), '\n'), 1) << result.output;
+}
+
 }  // namespace
 }  // namespace tidal
