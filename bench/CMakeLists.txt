@@ -149,3 +149,25 @@ tidal_bench_rows_test(registration registration_bench
   ROW_ID tool labels grid
   ROWS ${registration_bench_rows}
   TIMEOUT 300)
+
+# render_bench: tidal-render's ray caster on llvmpipe or a GPU (TIDAL_GL).
+if(TIDAL_HAVE_GL)
+  add_executable(render_bench render/main.cpp)
+  target_link_libraries(render_bench PRIVATE tidal_render_gl tidal_motion fmt::fmt)
+  set(render_rows "")
+  foreach(stereo IN ITEMS OFF ON)
+    foreach(bent IN ITEMS ON OFF)
+      foreach(skipping IN ITEMS ON OFF)
+        list(APPEND render_rows 128/128/${stereo}/${bent}/${skipping})
+      endforeach()
+    endforeach()
+  endforeach()
+  tidal_bench_rows_test(render render_bench
+    ARGS --quick --json
+    KEYS width:NUMBER height:NUMBER stereo:BOOLEAN bent:BOOLEAN skipping:BOOLEAN fps:NUMBER
+         eye_ms:NUMBER
+    POSITIVE fps eye_ms
+    ROW_ID width height stereo bent skipping
+    ROWS ${render_rows}
+    TIMEOUT 300)
+endif()

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <glm/gtc/type_ptr.hpp>
+#include <utility>
 
 #include "services/render/shaders.hpp"
 
@@ -81,6 +82,22 @@ std::vector<float> needle_mesh(const NeedlePose& needle, int sides = 16) {
 
 }  // namespace
 
+VolumeRenderer::FieldBuffer& VolumeRenderer::FieldBuffer::operator=(FieldBuffer&& other) noexcept {
+  if (this == &other) return *this;
+  if (fence != nullptr) glDeleteSync(fence);
+  if (mapped != nullptr) glUnmapNamedBuffer(buffer);
+  buffer = std::move(other.buffer);
+  mapped = std::exchange(other.mapped, nullptr);
+  bytes = std::exchange(other.bytes, 0);
+  fence = std::exchange(other.fence, nullptr);
+  return *this;
+}
+
+VolumeRenderer::FieldBuffer::~FieldBuffer() {
+  if (fence != nullptr) glDeleteSync(fence);
+  if (mapped != nullptr) glUnmapNamedBuffer(buffer);
+}
+
 PictureTarget::PictureTarget(glm::ivec2 size)
     : size_(size), colour_(texture_2d(GL_RGBA8, size)), framebuffer_(make_framebuffer()) {
   glNamedFramebufferTexture(framebuffer_, GL_COLOR_ATTACHMENT0, colour_, 0);
@@ -127,7 +144,6 @@ VolumeRenderer::VolumeRenderer(const volume::Image& ct, const volume::Labels& la
   styles_ = make_texture(GL_TEXTURE_1D);
   glTextureStorage1D(styles_, 1, GL_RGBA32F, TransferFunction::kLabels);
   set_sampling(styles_, GL_NEAREST, GL_CLAMP_TO_EDGE);
-  for (GlName& buffer : field_buffers_) buffer = make_buffer();
   empty_vertices_ = make_vertex_array();
   needle_vertices_ = make_vertex_array();
   needle_buffer_ = make_buffer();
@@ -147,41 +163,52 @@ void VolumeRenderer::set_look(const TransferFunction& look) {
 void VolumeRenderer::clear_field() {
   field_grid_ = volume::Geometry{};
   field_grid_.size = {1, 1, 1};
-  field_ = texture_3d(GL_RGB32F, field_grid_.size, GL_LINEAR);
-  const float zero[3] = {0, 0, 0};
-  glTextureSubImage3D(field_, 0, 0, 0, 0, 1, 1, 1, GL_RGB, GL_FLOAT, zero);
+  field_ = texture_3d(GL_RGBA32F, field_grid_.size, GL_LINEAR);
+  const float zero[4] = {0, 0, 0, 0};
+  glTextureSubImage3D(field_, 0, 0, 0, 0, 1, 1, 1, GL_RGBA, GL_FLOAT, zero);
   max_displacement_mm_ = 0;
 }
 
 void VolumeRenderer::upload_field(const volume::DisplacementView& field) {
   if (field.displacement_mm == nullptr) return clear_field();
-  const std::size_t values = 3 * field.geometry.voxel_count();
+  const std::size_t voxels = field.geometry.voxel_count();
   if (field.geometry.size != field_grid_.size)
-    field_ = texture_3d(GL_RGB32F, field.geometry.size, GL_LINEAR);
+    field_ = texture_3d(GL_RGBA32F, field.geometry.size, GL_LINEAR);
   field_grid_ = field.geometry;
-  const GLuint buffer = field_buffers_[std::size_t(next_field_buffer_)];
+  FieldBuffer& staging = field_buffers_[std::size_t(next_field_buffer_)];
   next_field_buffer_ = 1 - next_field_buffer_;
-  const std::size_t bytes = values * sizeof(float);
-  // A fresh store each time: the driver need not wait for the texture's last reader.
-  glNamedBufferData(buffer, GLsizeiptr(bytes), nullptr, GL_STREAM_DRAW);
-  auto* mapped = static_cast<float*>(glMapNamedBufferRange(
-      buffer, 0, GLsizeiptr(bytes), GL_MAP_WRITE_BIT | GL_MAP_INVALIDATE_BUFFER_BIT));
-  double largest_squared = 0;
-  for (std::size_t v = 0; v < values; v += 3) {
-    const float x = field.displacement_mm[v], y = field.displacement_mm[v + 1],
-                z = field.displacement_mm[v + 2];
-    largest_squared = std::max(largest_squared, double(x * x + y * y + z * z));
+  const std::size_t bytes = voxels * 4 * sizeof(float);
+  if (staging.bytes != bytes) {
+    // Mapped once for good: fresh pages every field cost more than the copy (a 128³ field
+    // took 250 ms to write into an orphaned buffer here, page faults in a VM).
+    staging = FieldBuffer{};
+    staging.buffer = make_buffer();
+    const GLbitfield flags = GL_MAP_WRITE_BIT | GL_MAP_PERSISTENT_BIT | GL_MAP_COHERENT_BIT;
+    glNamedBufferStorage(staging.buffer, GLsizeiptr(bytes), nullptr, flags);
+    staging.mapped =
+        static_cast<float*>(glMapNamedBufferRange(staging.buffer, 0, GLsizeiptr(bytes), flags));
+    staging.bytes = bytes;
   }
-  if (mapped != nullptr) {
-    std::memcpy(mapped, field.displacement_mm, bytes);
-    glUnmapNamedBuffer(buffer);
+  if (staging.mapped == nullptr) return;
+  if (staging.fence != nullptr) {  // the texture upload that last read this buffer is done
+    glClientWaitSync(staging.fence, GL_SYNC_FLUSH_COMMANDS_BIT, GLuint64(1'000'000'000));
+    glDeleteSync(staging.fence);
+    staging.fence = nullptr;
   }
-  max_displacement_mm_ = std::sqrt(largest_squared);
-  glBindBuffer(GL_PIXEL_UNPACK_BUFFER, buffer);
-  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  // Four floats a texel (RGBA32F, a format every driver filters); the copy also finds max |u|.
+  float largest_squared = 0;
+  const float* u = field.displacement_mm;
+  float* texel = staging.mapped;
+  for (std::size_t v = 0; v < voxels; ++v, u += 3, texel += 4) {
+    texel[0] = u[0], texel[1] = u[1], texel[2] = u[2], texel[3] = 0.0f;
+    largest_squared = std::max(largest_squared, u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+  }
+  max_displacement_mm_ = std::sqrt(double(largest_squared));
+  glBindBuffer(GL_PIXEL_UNPACK_BUFFER, staging.buffer);
   glTextureSubImage3D(field_, 0, 0, 0, 0, field.geometry.size.x, field.geometry.size.y,
-                      field.geometry.size.z, GL_RGB, GL_FLOAT, nullptr);
+                      field.geometry.size.z, GL_RGBA, GL_FLOAT, nullptr);
   glBindBuffer(GL_PIXEL_UNPACK_BUFFER, 0);
+  staging.fence = glFenceSync(GL_SYNC_GPU_COMMANDS_COMPLETE, 0);
 }
 
 void VolumeRenderer::upload_look(float step_mm) {

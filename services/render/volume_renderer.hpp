@@ -105,9 +105,18 @@ class VolumeRenderer {
   SkipGrid skip_grid_;
   double max_displacement_mm_ = 0;
   GlName ct_, labels_texture_, skip_, styles_, field_;
-  std::array<GlName, 2> field_buffers_;  // pixel buffers, used in turn
+  struct FieldBuffer {  // a pixel buffer mapped for good, and the upload that reads it
+    GlName buffer;
+    float* mapped = nullptr;
+    std::size_t bytes = 0;
+    GLsync fence = nullptr;
+    FieldBuffer() = default;
+    FieldBuffer(FieldBuffer&& other) noexcept { *this = std::move(other); }
+    FieldBuffer& operator=(FieldBuffer&& other) noexcept;
+    ~FieldBuffer();
+  };
+  std::array<FieldBuffer, 2> field_buffers_;  // used in turn
   int next_field_buffer_ = 0;
-  std::size_t field_buffer_bytes_ = 0;
   GlName ray_program_, compose_program_, overlay_program_, needle_program_, probe_program_;
   GlName empty_vertices_, needle_vertices_, needle_buffer_, overlay_texture_;
   std::array<EyeBuffers, 2> eyes_;
