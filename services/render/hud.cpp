@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <glm/glm.hpp>
 
 namespace tidal::services::render {
 
@@ -31,15 +32,24 @@ void draw_curve(volume::Picture& picture, const HudState& state) {
   fill(picture, kMargin, row(high), kMargin + plot_width, row(low) + 1, kRange);
   if (state.breathing.empty()) return;
   const double now = state.breathing.back().time_s;
-  int previous = -1;
+  bool first = true;
+  glm::ivec2 previous{0};
   for (const BreathingPoint& point : state.breathing) {
-    const int x =
-        kMargin + int(std::lround((1.0 - (now - point.time_s) / kHudSeconds) * (plot_width - 1)));
-    const int y = row(point.volume_ml);
-    const int from = previous < 0 ? y : std::min(previous, y),
-              to = previous < 0 ? y : std::max(previous, y);
-    fill(picture, x, from, x + 2, to + 2, kCurve);
-    previous = y;
+    const glm::ivec2 at{
+        kMargin + int(std::lround((1.0 - (now - point.time_s) / kHudSeconds) * (plot_width - 1))),
+        row(point.volume_ml)};
+    const glm::ivec2 from = first ? at : previous;
+    // A line from the previous point: per column x, the rows between its y and the one before.
+    const auto y_at = [&](int x) {
+      const double f = at.x == from.x ? 1.0 : double(x - from.x) / double(at.x - from.x);
+      return int(std::lround(from.y + f * (at.y - from.y)));
+    };
+    for (int x = from.x; x <= at.x; ++x) {
+      const int y = y_at(x), before = x == from.x ? from.y : y_at(x - 1);
+      fill(picture, x, std::min(y, before), x + 1, std::max(y, before) + 2, kCurve);
+    }
+    previous = at;
+    first = false;
   }
 }
 
@@ -55,15 +65,16 @@ volume::Picture draw_hud(const HudState& state) {
   volume::Picture picture(kHudWidth, kHudHeight, kPanel);
   const volume::TextStyle text{.size_px = 12, .colour = kText};
   volume::draw_text(picture, kMargin, 15,
-                    fmt::format("breathing, {:.0f} s · training range {:.0f}–{:.0f} ml",
-                                kHudSeconds, state.volume_min_ml, state.volume_max_ml),
+                    fmt::format("breathing {:.0f} s · trained {:.0f}–{:.0f} ml", kHudSeconds,
+                                state.volume_min_ml, state.volume_max_ml),
                     text);
   draw_curve(picture, state);
   const std::string field = state.have_field
-                                ? fmt::format("field {:.0f} ms old", state.field_age_ms)
+                                ? fmt::format("field age {:.0f} ms", state.field_age_ms)
                                 : std::string("no field: reference anatomy");
-  volume::draw_text(picture, kMargin, 86,
-                    fmt::format("{:.1f} fps · {} · {}", state.fps, field, state.window), text);
+  const std::string fps = state.fps > 0 ? fmt::format("{:.1f} fps", state.fps) : "first frame";
+  volume::draw_text(picture, kMargin, 86, fmt::format("{} · {} · {}", fps, field, state.window),
+                    text);
   const std::string needle = state.have_needle
                                  ? fmt::format("needle {:.1f} mm deep · {} · {:.2f} N",
                                                state.depth_mm, state.tissue, state.force_n)
@@ -77,7 +88,7 @@ volume::Picture draw_hud(const HudState& state) {
       fill(picture, t, 0, t + 1, kHudHeight, kHudWarning);
       fill(picture, kHudWidth - 1 - t, 0, kHudWidth - t, kHudHeight, kHudWarning);
     }
-    volume::draw_text(picture, kMargin, 125, "EXTRAPOLATING: breathing outside the training range",
+    volume::draw_text(picture, kMargin, 125, "EXTRAPOLATING: outside the training range",
                       {.size_px = 11, .colour = {255, 255, 255}, .bold = true});
   }
   return picture;

@@ -31,7 +31,7 @@ struct HudState {
 };
 
 inline constexpr double kHudSeconds = 10;  // the breathing curve's length
-inline constexpr int kHudWidth = 280, kHudHeight = 132;
+inline constexpr int kHudWidth = 300, kHudHeight = 132;
 inline constexpr volume::Rgb kHudWarning{220, 30, 30};  // the extrapolation banner and frame
 
 // The HUD as a kHudWidth × kHudHeight picture.

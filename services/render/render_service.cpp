@@ -31,6 +31,7 @@ RenderService::RenderService(const RenderOptions& options)
       renderer_(patient_.ct, patient_.labels, options.look),
       fields_(options.field_topic),
       needles_(options.needle_topic),
+      surrogates_(options.surrogate_topic),
       stats_(options.stats_topic) {
   if (options_.fit_camera) options_.camera = fitted_camera(options_.camera, patient_.ct.geometry);
   hud_.volume_min_ml = patient_.volume_min_ml;
@@ -54,11 +55,24 @@ void RenderService::take_field() {
   renderer_.upload_field(volume::view_of(*field));  // copied: the borrow ends with this scope
   field_seq_ = field->header.seq;
   field_publish_ns_ = field.publish_ns();
-  field_stamp_ns_ = field->header.stamp_ns;
+  // When the breathing it shows was sampled; a field without a stamp counts from its publication.
+  field_stamp_ns_ = field->header.stamp_ns != 0 ? field->header.stamp_ns : field.publish_ns();
   hud_.have_field = true;
   hud_.extrapolated = (field->flags & msg::MotionField::FLAG_EXTRAPOLATED) != 0;
   hud_.field_age_ms = 1e-6 * double(realtime_ns() - field_stamp_ns_);
-  add_breathing(hud_, {1e-9 * double(field_stamp_ns_), field->volume_ml});
+  // Without a surrogate topic the curve has a point per field the frames took.
+  if (surrogates_.status() != bus::SubscriberStatus::Connected)
+    add_breathing(hud_, {1e-9 * double(field_stamp_ns_), field->volume_ml});
+}
+
+void RenderService::take_breathing() {
+  for (int n = 0; n < 10'000; ++n) {  // every sample since the last frame (at most 100 Hz)
+    const bus::Sample<msg::SurrogateSample> sample = surrogates_.next();
+    if (!sample) return;
+    const std::uint64_t stamp_ns =
+        sample->header.stamp_ns != 0 ? sample->header.stamp_ns : sample.publish_ns();
+    add_breathing(hud_, {1e-9 * double(stamp_ns), sample->volume_ml});
+  }
 }
 
 std::optional<NeedlePose> RenderService::take_needle() {
@@ -88,6 +102,7 @@ msg::FrameStats RenderService::frame(GLuint target) {
   msg::FrameStats stats;
   stats.header.stamp_ns = realtime_ns();  // when the field was taken
   take_field();
+  take_breathing();
   const std::optional<NeedlePose> needle = take_needle();
   const std::vector<EyeView> views = eyes();
   renderer_.render(views, options_.stereo, options_.rays, needle, target);

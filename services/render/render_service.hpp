@@ -24,6 +24,7 @@
 #include "msg/frame_stats.hpp"
 #include "msg/motion_field.hpp"
 #include "msg/needle_state.hpp"
+#include "msg/surrogate_sample.hpp"
 #include "services/render/camera.hpp"
 #include "services/render/hud.hpp"
 #include "services/render/rays.hpp"
@@ -47,6 +48,7 @@ struct RenderOptions {
   bool hud = true;
   std::string field_topic = "/model/field";
   std::string needle_topic = "/haptics/needle";
+  std::string surrogate_topic = "/breathing/surrogate";  // the HUD's breathing curve
   std::string stats_topic = "/render/stats";
 };
 
@@ -81,6 +83,7 @@ class RenderService {
 
  private:
   void take_field();
+  void take_breathing();
   std::optional<NeedlePose> take_needle();
   std::vector<EyeView> eyes() const;
 
@@ -89,6 +92,7 @@ class RenderService {
   VolumeRenderer renderer_;
   bus::Subscriber<msg::MotionField> fields_;
   bus::Subscriber<msg::NeedleState> needles_;
+  bus::Subscriber<msg::SurrogateSample> surrogates_;
   bus::Publisher<msg::FrameStats> stats_;
   std::uint64_t field_seq_ = 0, field_publish_ns_ = 0, field_stamp_ns_ = 0;
   HudState hud_;

@@ -181,7 +181,7 @@ TEST_F(RenderService, EveryFramesFieldIsOneTheHapticsUsedWithinOneFieldUpdate) {
 int warning_pixels(const volume::Picture& picture) {
   int count = 0;
   for (int y = 0; y < 150 && y < picture.height; ++y)
-    for (int x = 0; x < 300 && x < picture.width; ++x) {
+    for (int x = 0; x < 320 && x < picture.width; ++x) {
       const volume::Rgb p = picture.at(x, y);
       count += p.r > 200 && p.g < 50 && p.b < 50;
     }
@@ -193,7 +193,7 @@ TEST_F(RenderService, TheHudWarnsInRedWhileTheModelExtrapolates) {
   int counts[2] = {0, 0};
   for (const bool flagged : {false, true}) {
     publish(field, flagged ? 1200 : 0, flagged ? msg::MotionField::FLAG_EXTRAPOLATED : 0);
-    const auto result = testing::run(render_args({"--size", "320x240"}));
+    const auto result = testing::run(render_args({"--size", "340x240"}));
     ASSERT_EQ(result.exit_code, 0) << result.output;
     counts[flagged] = warning_pixels(volume::read_png(folder_ / "frames" / "frame-0000.png"));
   }
