@@ -104,14 +104,22 @@ TEST_F(GpuRenderer, ReadsBackTheCpuHeadersDisplacedPointsToAThousandthOfAVoxel) 
 
 TEST_F(GpuRenderer, SkippingEmptySpaceChangesNoPixel) {
   const EyeView eye = eye_view({.distance_mm = 900, .azimuth_deg = 30}, {}, Eye::centre, 128, 96);
-  for (const auto state : {patient_->inhale, patient_->exhale}) {
-    const auto field = patient_->field(state);
-    renderer_.upload_field(field.view());
-    const volume::Picture naive = gpu(eye, {.skipping = false});
-    const volume::Picture skipped = gpu(eye, {.skipping = true});
-    EXPECT_LE(difference(naive, skipped).max, 1.0);
+  // The whole look, and the liver alone: most blocks empty, the liver moving by centimetres
+  // into blocks that are empty in the reference (only the dilation keeps them).
+  TransferFunction liver;
+  liver.set("liver", look_.at(*label_named("liver")));
+  for (const TransferFunction& look : {look_, liver}) {
+    renderer_.set_look(look);
+    for (const auto state : {patient_->inhale, patient_->exhale}) {
+      const auto field = patient_->field(state);
+      renderer_.upload_field(field.view());
+      const volume::Picture naive = gpu(eye, {.skipping = false});
+      const volume::Picture skipped = gpu(eye, {.skipping = true});
+      EXPECT_LE(difference(naive, skipped).max, 1.0);
+    }
   }
   EXPECT_GT(renderer_.max_displacement_mm(), 10.0);
+  renderer_.set_look(look_);
 }
 
 // Per pixel, the largest channel difference of two pictures.
