@@ -165,8 +165,9 @@ if(TIDAL_HAVE_GL)
   tidal_bench_rows_test(render render_bench
     ARGS --quick --json
     KEYS width:NUMBER height:NUMBER stereo:BOOLEAN bent:BOOLEAN skipping:BOOLEAN fps:NUMBER
-         eye_ms:NUMBER
-    POSITIVE fps eye_ms
+         best_fps:NUMBER eye_ms:NUMBER
+    POSITIVE fps best_fps eye_ms
+    ORDERED fps,best_fps
     ROW_ID width height stereo bent skipping
     ROWS ${render_rows}
     TIMEOUT 300)

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "base/percentile.hpp"
 #include "motion/phantom.hpp"
 #include "services/render/gl.hpp"
 #include "services/render/volume_renderer.hpp"
@@ -24,11 +25,17 @@ using namespace tidal;
 using namespace tidal::services::render;
 using Clock = std::chrono::steady_clock;
 
-struct Row {
-  int width = 0, height = 0;
+struct Config {
+  glm::ivec2 size{0};
   bool stereo = false, bent = false, skipping = false;
-  double fps = 0;     // frames per second: each eye is shown at this rate
-  double eye_ms = 0;  // a frame's time divided by its eyes
+};
+
+struct Row {
+  Config config;
+  std::vector<double> frame_s;  // every timed frame, of every round
+  double fps() const { return 1.0 / percentile(frame_s, 0.5); }       // median frame
+  double best_fps() const { return 1.0 / percentile(frame_s, 0.0); }  // fastest frame
+  double eye_ms() const { return 1e3 * percentile(frame_s, 0.5) / (config.stereo ? 2 : 1); }
 };
 
 struct Patient {
@@ -52,32 +59,29 @@ Patient make_patient(int n) {
   return out;
 }
 
-// Frames until `seconds` have passed (at least `frames`), after one to warm up.
-Row measure(VolumeRenderer& renderer, glm::ivec2 size, bool stereo, bool bent, bool skipping,
-            double seconds, int frames) {
+// One round of a configuration: frames until `seconds` have passed (at least `frames`), after
+// one to warm up; each frame's time to glFinish goes into the row.
+void measure(VolumeRenderer& renderer, Row& row, double seconds, int frames) {
+  const Config& c = row.config;
   const Camera camera{.distance_mm = 900, .azimuth_deg = 20, .elevation_deg = 10};
   std::vector<EyeView> eyes;
   for (const Eye eye :
-       stereo ? std::vector<Eye>{Eye::left, Eye::right} : std::vector<Eye>{Eye::centre})
-    eyes.push_back(eye_view(camera, {}, eye, size.x, size.y));
-  const StereoMode mode = stereo ? StereoMode::side_by_side : StereoMode::mono;
-  PictureTarget target(picture_size(mode, size));
-  RaySettings settings{.bent = bent, .jitter = true, .skipping = skipping};
+       c.stereo ? std::vector<Eye>{Eye::left, Eye::right} : std::vector<Eye>{Eye::centre})
+    eyes.push_back(eye_view(camera, {}, eye, c.size.x, c.size.y));
+  const StereoMode mode = c.stereo ? StereoMode::side_by_side : StereoMode::mono;
+  PictureTarget target(picture_size(mode, c.size));
+  RaySettings settings{.bent = c.bent, .jitter = true, .skipping = c.skipping};
   renderer.render(eyes, mode, settings, std::nullopt, target.framebuffer());
   glFinish();
   const auto start = Clock::now();
-  int done = 0;
-  double elapsed = 0;
-  while (done < frames || elapsed < seconds) {
+  for (int done = 0; done < frames || Clock::now() - start < std::chrono::duration<double>(seconds);
+       ++done) {
     settings.jitter_seed = std::uint32_t(done);
+    const auto frame_start = Clock::now();
     renderer.render(eyes, mode, settings, std::nullopt, target.framebuffer());
     glFinish();
-    ++done;
-    elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+    row.frame_s.push_back(std::chrono::duration<double>(Clock::now() - frame_start).count());
   }
-  const double frame_s = elapsed / done;
-  return {
-      size.x, size.y, stereo, bent, skipping, 1.0 / frame_s, 1e3 * frame_s / double(eyes.size())};
 }
 
 double upload_ms(VolumeRenderer& renderer, const Patient& patient, int repeats) {
@@ -112,31 +116,39 @@ int main(int argc, char** argv) {
     const double field_ms = upload_ms(renderer, patient, quick ? 3 : 20);
     std::vector<glm::ivec2> sizes{{128, 128}};
     if (!quick) sizes.insert(sizes.end(), {{256, 256}, {512, 512}, {640, 480}});
-    if (!json) {
-      fmt::print("render_bench on {}: 128³ patient, 128³ field (upload {:.1f} ms)\n", describe_gl(),
-                 field_ms);
-      fmt::print("{:>9} {:>6} {:>8} {:>8} {:>8} {:>9}\n", "per eye", "eyes", "rays", "skipping",
-                 "fps", "ms/eye");
-    }
+    std::vector<Row> rows;
     for (const glm::ivec2 size : sizes)
       for (const bool stereo : {false, true})
         for (const bool bent : {true, false})
-          for (const bool skipping : {true, false}) {
-            const Row row =
-                measure(renderer, size, stereo, bent, skipping, quick ? 0.2 : 1.5, quick ? 2 : 4);
-            if (json)
-              fmt::print(
-                  "{{\"width\":{},\"height\":{},\"stereo\":{},\"bent\":{},\"skipping\":{},\"fps\":{"
-                  ":.3f},\"eye_ms\":{:.3f}}}\n",
-                  row.width, row.height, row.stereo, row.bent, row.skipping, row.fps, row.eye_ms);
-            else
-              fmt::print("{:>9} {:>6} {:>8} {:>8} {:>8.2f} {:>9.1f}\n",
-                         fmt::format("{}x{}", row.width, row.height), row.stereo ? 2 : 1,
-                         row.bent ? "bent" : "straight", row.skipping ? "on" : "off", row.fps,
-                         row.eye_ms);
-            std::fflush(stdout);
-          }
-    if (json) fmt::print(stderr, "render_bench: a 128³ field uploads in {:.1f} ms\n", field_ms);
+          for (const bool skipping : {true, false})
+            rows.push_back({{size, stereo, bent, skipping}, {}});
+    // Rounds over every configuration, so that a burst of other work on the machine falls on
+    // all of them alike rather than on one.
+    const int rounds = quick ? 1 : 3;
+    for (int round = 0; round < rounds; ++round)
+      for (Row& row : rows) measure(renderer, row, quick ? 0.2 : 0.6, 2);
+    if (!json) {
+      fmt::print("render_bench on {}: 128³ patient, 128³ field (upload {:.1f} ms), {} rounds\n",
+                 describe_gl(), field_ms, rounds);
+      fmt::print("{:>9} {:>5} {:>9} {:>9} {:>8} {:>9} {:>9}\n", "per eye", "eyes", "rays",
+                 "skipping", "fps", "best fps", "ms/eye");
+    } else {
+      fmt::print(stderr, "render_bench: a 128³ field uploads in {:.1f} ms\n", field_ms);
+    }
+    for (const Row& row : rows) {
+      const Config& c = row.config;
+      if (json)
+        fmt::print(
+            "{{\"width\":{},\"height\":{},\"stereo\":{},\"bent\":{},\"skipping\":{},"
+            "\"fps\":{:.3f},\"best_fps\":{:.3f},\"eye_ms\":{:.3f}}}\n",
+            c.size.x, c.size.y, c.stereo, c.bent, c.skipping, row.fps(), row.best_fps(),
+            row.eye_ms());
+      else
+        fmt::print("{:>9} {:>5} {:>9} {:>9} {:>8.2f} {:>9.2f} {:>9.1f}\n",
+                   fmt::format("{}x{}", c.size.x, c.size.y), c.stereo ? 2 : 1,
+                   c.bent ? "bent" : "straight", c.skipping ? "on" : "off", row.fps(),
+                   row.best_fps(), row.eye_ms());
+    }
     return 0;
   } catch (const std::exception& error) {
     std::fprintf(stderr, "render_bench: %s\n", error.what());
