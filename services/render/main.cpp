@@ -91,116 +91,137 @@ int run_offscreen(const RenderOptions& options, const Run& run) {
   return 0;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  namespace program = tidal::program;
-  program::survive_lost_readers();
+// The flags as given; apply_flags turns them into the service's options.
+struct Flags {
   RenderOptions options;
   Run run;
   std::string size = "640x480", stereo = "mono", preset = "abdomen";
   std::vector<double> cut;
   std::vector<std::string> labels;
   bool straight = false, naive = false, no_hud = false;
-  CLI::App app{"tidal-render: the breathing patient in stereo, rays bent by /model/field",
-               "tidal-render"};
-  app.add_option("--patient", options.patient, "patient package (.vdb): CT and labels")->required();
-  auto* offscreen = app.add_flag("--offscreen", run.offscreen,
-                                 "render without a display (EGL surfaceless) into --out");
-  app.add_flag("--window", run.window, "render into a window (GLFW; needs a display)")
-      ->excludes(offscreen);
-  app.add_option("--frames", run.frames,
-                 "frames to render (offscreen default 1; window: until closed)")
-      ->check(program::integer_in(1, 1'000'000));
-  app.add_option("--out", run.out, "folder for PNG frames (offscreen) or screenshots (window)");
-  app.add_option("--size", size, "pixels per eye")->check(size_check())->capture_default_str();
-  app.add_option("--stereo", stereo, stereo_mode_names())
+};
+
+void declare_view_flags(CLI::App& app, Flags& f) {
+  namespace program = tidal::program;
+  app.add_option("--size", f.size, "pixels per eye")->check(size_check())->capture_default_str();
+  app.add_option("--stereo", f.stereo, stereo_mode_names())
       ->capture_default_str()
       ->check([](const std::string& text) -> std::string {
         return stereo_mode_named(text) ? ""
                                        : fmt::format("is {}: give {}", text, stereo_mode_names());
       });
-  app.add_option("--eye-separation", options.rig.eye_separation_mm, "mm between the eyes")
+  app.add_option("--eye-separation", f.options.rig.eye_separation_mm, "mm between the eyes")
       ->check(program::number_in(0, 1000))
       ->capture_default_str();
-  app.add_option("--convergence", options.rig.convergence_mm,
+  app.add_option("--convergence", f.options.rig.convergence_mm,
                  "mm from the eyes to the plane without parallax (0: the orbit centre's)")
       ->check(program::number_in(0, 100000));
-  app.add_option("--azimuth", options.camera.azimuth_deg,
-                 "degrees about the patient's axis (0: from anterior)");
-  app.add_option("--elevation", options.camera.elevation_deg, "degrees above the axial plane")
+  app.add_option("--azimuth", f.options.camera.azimuth_deg,
+                 "degrees about the patient's axis (0: from anterior, 90: from the left)")
+      ->check(program::number_in(-360, 360));
+  app.add_option("--elevation", f.options.camera.elevation_deg, "degrees above the axial plane")
       ->check(program::number_in(-89, 89));
-  app.add_option("--distance", options.camera.distance_mm,
+  app.add_option("--distance", f.options.camera.distance_mm,
                  "mm from the orbit centre (default: fit the CT)")
       ->check(program::number_above(0, 100000));
-  app.add_option("--preset", preset, "CT window: abdomen, liver, lung, bone")
+  app.add_option("--preset", f.preset, "CT window: abdomen, liver, lung, bone")
       ->capture_default_str();
-  app.add_option("--label", labels, "a tissue's look: NAME=R,G,B,OPACITY_MM (repeatable)");
-  app.add_option("--step", options.rays.step_mm,
+  app.add_option("--label", f.labels, "a tissue's look: NAME=R,G,B,OPACITY_MM (repeatable)");
+  app.add_option("--step", f.options.rays.step_mm,
                  "mm between samples (0: the CT's smallest spacing)")
       ->check(program::number_in(0, 100));
-  app.add_flag("--straight", straight, "straight rays: the reference anatomy, the field ignored");
-  app.add_flag("--no-skipping", naive, "no empty-space skipping (for comparison)");
-  app.add_flag("--jitter", options.rays.jitter, "jitter each ray's first sample (seeded)");
-  app.add_option("--seed", options.rays.jitter_seed, "the jitter's seed");
-  app.add_option("--cut", cut,
+  app.add_flag("--straight", f.straight, "straight rays: the reference anatomy, the field ignored");
+  app.add_flag("--no-skipping", f.naive, "no empty-space skipping (for comparison)");
+  app.add_flag("--jitter", f.options.rays.jitter, "jitter each ray's first sample (seeded)");
+  app.add_option("--seed", f.options.rays.jitter_seed, "the jitter's seed");
+  app.add_option("--cut", f.cut,
                  "cut-away plane: X,Y,Z,NX,NY,NZ (mm; removes what the normal points to)")
       ->expected(6)
-      ->delimiter(',');
-  app.add_flag("--no-hud", no_hud, "no heads-up display");
-  app.add_option("--field-topic", options.field_topic, "MotionField topic")
-      ->check(program::topic_name())
-      ->capture_default_str();
-  app.add_option("--needle-topic", options.needle_topic, "NeedleState topic")
-      ->check(program::topic_name())
-      ->capture_default_str();
-  app.add_option("--stats-topic", options.stats_topic, "FrameStats topic to publish")
-      ->check(program::topic_name())
-      ->capture_default_str();
+      ->delimiter(',')
+      ->check(program::number_in(-1e6, 1e6));
+  app.add_flag("--no-hud", f.no_hud, "no heads-up display");
+}
+
+void declare_flags(CLI::App& app, Flags& f) {
+  namespace program = tidal::program;
+  app.add_option("--patient", f.options.patient, "patient package (.vdb): CT and labels")
+      ->required();
+  auto* offscreen = app.add_flag("--offscreen", f.run.offscreen,
+                                 "render without a display (EGL surfaceless) into --out");
+  app.add_flag("--window", f.run.window, "render into a window (GLFW; needs a display; default)")
+      ->excludes(offscreen);
+  app.add_option("--frames", f.run.frames,
+                 "frames to render (offscreen default 1; window: until closed)")
+      ->check(program::integer_in(1, 1'000'000));
+  app.add_option("--out", f.run.out, "folder for PNG frames (offscreen) or screenshots (window)");
+  declare_view_flags(app, f);
+  const auto topic = [&](const char* flag, std::string& value, const char* what) {
+    app.add_option(flag, value, what)->check(program::topic_name())->capture_default_str();
+  };
+  topic("--field-topic", f.options.field_topic, "MotionField topic");
+  topic("--needle-topic", f.options.needle_topic, "NeedleState topic");
+  topic("--surrogate-topic", f.options.surrogate_topic, "SurrogateSample topic (the HUD's curve)");
+  topic("--stats-topic", f.options.stats_topic, "FrameStats topic to publish");
+}
+
+// The options the flags ask for; throws CLI::ValidationError naming a flag that is wrong.
+void apply_flags(Flags& f) {
+  RenderOptions& options = f.options;
+  const auto window = window_preset(f.preset);
+  if (!window)
+    throw CLI::ValidationError("--preset",
+                               fmt::format("is {}: give abdomen, liver, lung or bone", f.preset));
+  options.look.window = *window;
+  options.window_name = f.preset;
+  for (const std::string& label : f.labels)
+    if (const std::string problem = apply_label(options.look, label); !problem.empty())
+      throw CLI::ValidationError("--label", problem);
+  options.eye_size = parse_size(f.size);
+  options.stereo = *stereo_mode_named(f.stereo);
+  options.fit_camera = options.camera.distance_mm == Camera{}.distance_mm;
+  options.rays.bent = !f.straight;
+  options.rays.skipping = !f.naive;
+  options.hud = !f.no_hud;
+  if (f.cut.size() == 6) {
+    const glm::dvec3 normal(f.cut[3], f.cut[4], f.cut[5]);
+    if (glm::length(normal) < 1e-9)
+      throw CLI::ValidationError("--cut", "the normal NX,NY,NZ is zero: give a direction");
+    options.rays.cut = {.enabled = true,
+                        .point_mm = {f.cut[0], f.cut[1], f.cut[2]},
+                        .normal = glm::normalize(normal)};
+  }
+  if (f.run.offscreen && f.run.frames == 0) f.run.frames = 1;
+  if (f.run.offscreen && f.run.out.empty())
+    throw CLI::ValidationError("--offscreen", "needs --out DIR for its PNG frames");
+  if (f.run.out.empty()) f.run.out = ".";
+  if (f.run.offscreen && options.stereo == StereoMode::quad)
+    throw CLI::ValidationError("--stereo quad",
+                               "needs --window on a display with a stereo visual; offscreen, use "
+                               "side-by-side, top-bottom, anaglyph or interlaced");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  tidal::program::survive_lost_readers();
+  Flags flags;
+  CLI::App app{"tidal-render: the breathing patient in stereo, rays bent by /model/field",
+               "tidal-render"};
+  declare_flags(app, flags);
   try {
     app.parse(argc, argv);
-    const auto window = window_preset(preset);
-    if (!window)
-      throw CLI::ValidationError("--preset",
-                                 fmt::format("is {}: give abdomen, liver, lung or bone", preset));
-    options.look.window = *window;
-    options.window_name = preset;
-    for (const std::string& label : labels)
-      if (const std::string problem = apply_label(options.look, label); !problem.empty())
-        throw CLI::ValidationError("--label", problem);
+    apply_flags(flags);
   } catch (const CLI::ParseError& error) {
     const int code = app.exit(error);
     return code == 0 ? 0 : 2;  // --help is 0; bad usage is 2 (ARCHITECTURE §4)
   }
-  options.eye_size = parse_size(size);
-  options.stereo = *stereo_mode_named(stereo);
-  options.fit_camera = options.camera.distance_mm == Camera{}.distance_mm;
-  options.rays.bent = !straight;
-  options.rays.skipping = !naive;
-  options.hud = !no_hud;
-  if (cut.size() == 6)
-    options.rays.cut = {.enabled = true,
-                        .point_mm = {cut[0], cut[1], cut[2]},
-                        .normal = glm::normalize(glm::dvec3(cut[3], cut[4], cut[5]))};
-  if (!run.offscreen && run.frames == 0) run.frames = 0;
-  if (run.offscreen && run.frames == 0) run.frames = 1;
-  if (run.offscreen && run.out.empty()) {
-    fmt::print(stderr, "tidal-render: --offscreen needs --out DIR for its PNG frames\n");
-    return 2;
-  }
-  if (run.out.empty()) run.out = ".";
-  if (run.offscreen && options.stereo == StereoMode::quad) {
-    fmt::print(stderr,
-               "tidal-render: --stereo quad needs --window on a display with a stereo "
-               "visual; offscreen, use side-by-side, top-bottom, anaglyph or interlaced\n");
-    return 2;
-  }
   std::signal(SIGINT, [](int) { stop_requested = true; });
   std::signal(SIGTERM, [](int) { stop_requested = true; });
   try {
-    if (run.offscreen) return run_offscreen(options, run);
-    return run_window(options, {.frames = run.frames, .screenshots = run.out}, stop_requested);
-  } catch (const std::exception& error) {  // IoError, GlError, WindowError, bus::Error
+    if (flags.run.offscreen) return run_offscreen(flags.options, flags.run);
+    return run_window(flags.options, {.frames = flags.run.frames, .screenshots = flags.run.out},
+                      stop_requested);
+  } catch (const std::exception& error) {  // IoError, GlError, bus::Error: they say what to do
     fmt::print(stderr, "tidal-render: {}\n", error.what());
     return 1;
   }
