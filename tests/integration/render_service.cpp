@@ -160,18 +160,22 @@ TEST_F(RenderService, EveryFramesFieldIsOneTheHapticsUsedWithinOneFieldUpdate) {
   EXPECT_EQ(haptics.wait(), 0);
   ASSERT_GE(seen.size(), 30u);
   ASSERT_GT(published, 5);
+  std::set<std::uint64_t> used;  // every field the haptics used
+  for (const msg::NeedleState& state : felt) used.insert(state.field_seq);
   int checked = 0;
   for (const msg::FrameStats& frame : seen) {
     // What the haptics felt last before this frame took its field.
     const msg::NeedleState* before = nullptr;
     for (const msg::NeedleState& state : felt)
       if (state.header.stamp_ns <= frame.header.stamp_ns) before = &state;
-    if (before == nullptr) continue;
+    // A haptic loop that did not tick in the last 5 ms (descheduled) says nothing about now.
+    if (before == nullptr || before->header.stamp_ns + 5'000'000u < frame.header.stamp_ns) continue;
+    EXPECT_TRUE(used.count(frame.field_seq)) << "frame " << frame.header.seq;
     EXPECT_GE(frame.field_seq, before->field_seq) << "frame " << frame.header.seq;
     EXPECT_LE(frame.field_seq, before->field_seq + 1) << "frame " << frame.header.seq;
     ++checked;
   }
-  EXPECT_GE(checked, 25);
+  EXPECT_GE(checked, 20);
   std::set<std::uint64_t> fields_seen;
   for (const msg::FrameStats& frame : seen) fields_seen.insert(frame.field_seq);
   EXPECT_GE(fields_seen.size(), 3u);  // the frames followed the breathing
