@@ -63,42 +63,30 @@ std::size_t encode(const ForceFrame& frame, std::span<std::uint8_t, kMaxFrame> o
   return finish(kTypeForce, kForcePayload, out);
 }
 
-bool Decoder::push(std::uint8_t byte) {
-  if (used_ == 0 && byte != kSync) {
-    ++dropped_;
-    return false;
-  }
-  buffer_[used_++] = byte;
-  if (used_ == 2 && byte != kTypeState && byte != kTypeForce) {
-    dropped_ += 2;
-    used_ = byte == kSync ? (buffer_[0] = kSync, 1) : 0;
-    return false;
-  }
-  if (used_ == 3) {
-    const std::size_t expected = buffer_[1] == kTypeState ? kStatePayload : kForcePayload;
-    if (byte != expected) {
-      dropped_ += 3;
-      used_ = 0;
-      return false;
-    }
-  }
-  if (used_ < 3 || used_ < std::size_t(buffer_[2]) + kOverhead) return false;
-  const std::size_t payload = buffer_[2];
-  if (crc16(std::span<const std::uint8_t>(buffer_.data() + 1, payload + 2)) ==
-      get_u16(&buffer_[3 + payload]))
-    return true;
-  // A damaged frame: look for the next sync inside it rather than lose a good frame there.
-  const std::size_t length = used_;
+Decoder::Head Decoder::check() const {
+  if (used_ == 0) return Head::partial;
+  if (buffer_[0] != kSync) return Head::bad;
+  if (used_ < 2) return Head::partial;
+  if (buffer_[1] != kTypeState && buffer_[1] != kTypeForce) return Head::bad;
+  if (used_ < 3) return Head::partial;
+  const std::size_t payload = buffer_[1] == kTypeState ? kStatePayload : kForcePayload;
+  if (buffer_[2] != payload) return Head::bad;
+  if (used_ < payload + kOverhead) return Head::partial;
+  const bool intact = crc16(std::span<const std::uint8_t>(buffer_.data() + 1, payload + 2)) ==
+                      get_u16(&buffer_[3 + payload]);
+  return intact ? Head::whole : Head::bad;
+}
+
+void Decoder::reject() {
   std::size_t next = 1;
-  while (next < length && buffer_[next] != kSync) ++next;
+  while (next < used_ && buffer_[next] != kSync) ++next;
   dropped_ += next;
-  std::array<std::uint8_t, kMaxFrame> rest{};
-  const std::size_t keep = length - next;
-  std::memcpy(rest.data(), buffer_.data() + next, keep);
-  used_ = 0;
-  for (std::size_t i = 0; i < keep; ++i)
-    if (push(rest[i])) return true;  // at most one frame can finish inside the old one
-  return false;
+  take(next);
+}
+
+void Decoder::take(std::size_t count) {
+  std::memmove(buffer_.data(), buffer_.data() + count, used_ - count);
+  used_ -= count;
 }
 
 StateFrame Decoder::state_of() const {

@@ -9,7 +9,8 @@
 //           int16 fx_mn, fy_mn, fz_mn, uint8 flags (FLAG_FORCE_ENABLE)
 //   every integer little-endian
 //
-// The decoder resynchronises on the next 0xA5 after a bad frame and counts what it dropped.
+// The decoder resynchronises on the next 0xA5 inside or after a bad frame and counts what it
+// dropped.
 // Nothing here allocates or throws: the 1 kHz loop and the emulator both use it.
 #pragma once
 
@@ -53,25 +54,36 @@ std::uint16_t crc16(std::span<const std::uint8_t> bytes);
 std::size_t encode(const StateFrame& frame, std::span<std::uint8_t, kMaxFrame> out);
 std::size_t encode(const ForceFrame& frame, std::span<std::uint8_t, kMaxFrame> out);
 
-// Reassembles frames from a byte stream that may split or damage them.
+// Reassembles frames from a byte stream that may split, cut short or damage them. A frame is
+// rejected at its first wrong byte (start, type, length, CRC); its bytes from the next 0xA5 in
+// it on are read again, so a good frame that began inside a rejected one is kept.
 class Decoder {
  public:
   // Feeds bytes; calls on_state / on_force for each whole, checked frame.
   template <typename OnState, typename OnForce>
   void feed(std::span<const std::uint8_t> bytes, OnState&& on_state, OnForce&& on_force) {
     for (const std::uint8_t byte : bytes) {
-      if (!push(byte)) continue;
-      if (buffer_[1] == kTypeState)
-        on_state(state_of());
-      else
-        on_force(force_of());
-      used_ = 0;
+      buffer_[used_++] = byte;  // what is left is a frame's beginning: shorter than kMaxFrame
+      for (Head head = check(); head != Head::partial; head = check()) {
+        if (head == Head::bad) {
+          reject();
+          continue;
+        }
+        if (buffer_[1] == kTypeState)
+          on_state(state_of());
+        else
+          on_force(force_of());
+        take(kOverhead + buffer_[2]);
+      }
     }
   }
   std::uint64_t dropped_bytes() const { return dropped_; }  // noise and bad frames
 
  private:
-  bool push(std::uint8_t byte);  // true when buffer_ holds a whole, checked frame
+  enum class Head { partial, whole, bad };
+  Head check() const;            // what buffer_ begins with
+  void reject();                 // drops buffer_'s bytes up to the next 0xA5 after the first
+  void take(std::size_t count);  // removes buffer_'s first `count` bytes
   StateFrame state_of() const;
   ForceFrame force_of() const;
   std::array<std::uint8_t, kMaxFrame> buffer_{};

@@ -65,6 +65,52 @@ TEST(SerialProtocol, DecodesFramesSplitAnyhowAmongNoiseAndDamage) {
   EXPECT_GE(decoder.dropped_bytes(), 24u + 1u);
 }
 
+// Every frame cut short or damaged ahead of a good one: the good one is still decoded, as the
+// decoder looks for the next start byte inside the bytes it rejected (a frame's header, its
+// payload or its CRC may hold the next frame's start).
+TEST(SerialProtocol, KeepsTheGoodFrameThatFollowsACutOrDamagedOne) {
+  std::array<std::uint8_t, kMaxFrame> out{};
+  std::vector<std::uint8_t> stream;
+  const auto state = [&](std::uint32_t seq, std::size_t keep, int damage_at = -1) {
+    const std::size_t n = encode(StateFrame{.seq = seq, .position_um = {int(seq), 0, 0}}, out);
+    if (damage_at >= 0) out[std::size_t(damage_at)] ^= 0x10;
+    stream.insert(stream.end(), out.begin(), out.begin() + long(std::min(n, keep)));
+  };
+  const auto force = [&](std::uint32_t seq, std::size_t keep) {
+    const std::size_t n = encode(ForceFrame{.seq = seq, .answers = seq}, out);
+    stream.insert(stream.end(), out.begin(), out.begin() + long(std::min(n, keep)));
+  };
+  state(1, 24);
+  state(100, 2);  // cut after its type: the next start byte comes where its length should
+  state(2, 24);
+  state(101, 3);  // cut after its length
+  state(3, 24);
+  force(102, 12);  // a force frame cut in its payload, then a state frame
+  state(4, 24);
+  state(103, 24, 20);  // damaged payload, then a force frame and a state frame
+  force(5, 20);
+  state(6, 24);
+  state(104, 24, 23);  // damaged CRC
+  force(7, 20);
+  force(8, 20);
+  state(9, 24);
+  Decoder decoder;
+  std::vector<std::uint32_t> states, forces;
+  for (const std::size_t read : {std::size_t(1), std::size_t(7), stream.size()}) {
+    states.clear();
+    forces.clear();
+    decoder = {};
+    for (std::size_t at = 0; at < stream.size(); at += read)
+      decoder.feed(
+          std::span<const std::uint8_t>(stream.data() + at, std::min(read, stream.size() - at)),
+          [&](const StateFrame& f) { states.push_back(f.seq); },
+          [&](const ForceFrame& f) { forces.push_back(f.seq); });
+    EXPECT_EQ(states, (std::vector<std::uint32_t>{1, 2, 3, 4, 6, 9})) << read << "-byte reads";
+    EXPECT_EQ(forces, (std::vector<std::uint32_t>{5, 7, 8})) << read << "-byte reads";
+    EXPECT_EQ(decoder.dropped_bytes(), 2u + 3u + 12u + 24u + 24u) << read << "-byte reads";
+  }
+}
+
 TEST(SerialProtocol, ClampsForcesToInt16Millinewtons) {
   EXPECT_EQ(millinewtons(1.2345), 1235);
   EXPECT_EQ(millinewtons(-40), -32767);
