@@ -245,6 +245,7 @@ void HapticsService::run(const std::atomic<bool>& stop) {
     if (previous_start_ns_ != 0)
       statistics_.add(double(start - previous_start_ns_) * 1e-3, double(end - start) * 1e-3);
     previous_start_ns_ = start;
+    if (recorded_ < timings_.size()) timings_[recorded_++] = {start, std::uint32_t(end - start)};
     if (statistics_.full()) publish_stats();
   }
 }

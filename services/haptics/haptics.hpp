@@ -16,6 +16,7 @@
 #include <atomic>
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <string>
 
 #include "bus/publisher.hpp"
@@ -37,6 +38,12 @@ struct HapticsCounters {
   std::uint64_t device_faults = 0;  // ticks without a usable device
   std::uint64_t reconnects = 0;
   std::uint64_t stale_ticks = 0;  // ticks with FLAG_FIELD_STALE
+};
+
+// One tick as the loop timed it (`tidal-haptics --timings`, bench/haptic_loop).
+struct TickTiming {
+  std::uint64_t start_ns = 0;    // CLOCK_MONOTONIC, when its wait ended
+  std::uint32_t compute_ns = 0;  // its work: tick()
 };
 
 // Period and compute time of the last second's ticks, nearest-rank percentiles.
@@ -63,6 +70,13 @@ class HapticsService {
   // SCHED_FIFO (when asked and permitted), mlockall, then tick() at 1 kHz on absolute
   // deadlines until `stop` is set.
   void run(const std::atomic<bool>& stop);
+
+  // run() also keeps each tick's timing in `record`, until it is full (no allocation).
+  void record_timings(std::span<TickTiming> record) {
+    timings_ = record;
+    recorded_ = 0;
+  }
+  std::span<const TickTiming> timings() const { return timings_.first(recorded_); }
 
   const HapticsCounters& counters() const { return counters_; }
   const std::string& realtime_problem() const { return realtime_problem_; }
@@ -100,6 +114,8 @@ class HapticsService {
   HapticsCounters counters_;
   LoopStatistics statistics_;
   std::uint64_t previous_start_ns_ = 0;
+  std::span<TickTiming> timings_;
+  std::size_t recorded_ = 0;
   std::string realtime_problem_;
   bool memory_locked_ = false;
 };

@@ -4,9 +4,13 @@
 #include <CLI/CLI.hpp>
 
 #include <atomic>
+#include <cerrno>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <exception>
+#include <memory>
+#include <vector>
 
 #include "program/output.hpp"
 #include "services/haptics/config.hpp"
@@ -14,6 +18,16 @@
 
 namespace {
 std::atomic<bool> stop_requested{false};
+
+// --timings keeps the first 10 minutes of ticks (16 B each, locked in memory with the rest).
+constexpr std::size_t kTimedTicks = 600'000;
+
+// A `start_ns,compute_ns` line per tick; false when the file could not be written.
+bool write_timings(std::FILE* file, std::span<const tidal::services::haptics::TickTiming> ticks) {
+  fmt::print(file, "start_ns,compute_ns\n");
+  for (const auto& tick : ticks) fmt::print(file, "{},{}\n", tick.start_ns, tick.compute_ns);
+  return std::fclose(file) == 0;
+}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -25,6 +39,10 @@ int main(int argc, char** argv) {
                "tidal-haptics"};
   app.add_option("--config", config_path, "the station's haptics TOML (docs/haptics.md)")
       ->required();
+  std::string timings_path;
+  app.add_option("--timings", timings_path,
+                 "also write every tick's start and compute time (ns, CSV) to this file at stop, "
+                 "the first 10 minutes of ticks (bench/haptic_loop reads it)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& error) {
@@ -37,6 +55,18 @@ int main(int argc, char** argv) {
   try {
     const HapticsConfig config = load_config(config_path);
     HapticsService service(config, make_device(config));
+    std::unique_ptr<std::FILE, int (*)(std::FILE*)> timings_file(nullptr, std::fclose);
+    std::vector<TickTiming> timings;
+    if (!timings_path.empty()) {  // opened now, so that a bad path fails before the loop
+      timings_file.reset(std::fopen(timings_path.c_str(), "w"));
+      if (!timings_file) {
+        fmt::print(stderr, "tidal-haptics: --timings {}: cannot write there: {}\n", timings_path,
+                   std::strerror(errno));
+        return 1;
+      }
+      timings.resize(kTimedTicks);
+      service.record_timings(timings);
+    }
     fmt::print("tidal-haptics: ready, {} on {}\n", service.device().describe(),
                config.needle_topic);
     std::fflush(stdout);
@@ -46,6 +76,11 @@ int main(int argc, char** argv) {
                "tidal-haptics: stopped after {} ticks; {} overruns, {} ticks with a device "
                "fault, {} reconnects, {} ticks on a stale field\n",
                c.ticks, c.overruns, c.device_faults, c.reconnects, c.stale_ticks);
+    if (timings_file && !write_timings(timings_file.release(), service.timings())) {
+      fmt::print(stderr, "tidal-haptics: --timings {}: writing failed: {}\n", timings_path,
+                 std::strerror(errno));
+      return 1;
+    }
     return 0;
   } catch (const std::exception& error) {  // ConfigError, IoError, bus::Error: they say what to do
     fmt::print(stderr, "tidal-haptics: {}\n", error.what());
