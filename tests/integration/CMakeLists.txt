@@ -75,9 +75,9 @@ tidal_integration_test(record_tool_tests tidal_record.cpp
 tidal_integration_test(log_tool_tests tidal_log.cpp
   LIBS tidal_log tidal_msg nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
 # tidal-haptics (services/haptics) as a real process: the scripted hand into the phantom's
-# liver on fields this test publishes; the serial backend over a pty with the emulator
-# (TIDAL_MODBUS builds it).
-set(haptics_runs TIDAL_HAPTICS_EXE=tidal-haptics)
+# liver on fields this test publishes, and on a real tidal-model stopped and killed; the
+# serial backend over a pty with the emulator (TIDAL_MODBUS builds it).
+set(haptics_runs TIDAL_HAPTICS_EXE=tidal-haptics TIDAL_MODEL_EXE=tidal-model)
 if(TIDAL_HAVE_MODBUS)
   list(APPEND haptics_runs TIDAL_EMULATOR_EXE=tidal-device-emulator)
 endif()

@@ -17,6 +17,7 @@
 #include <thread>
 #include <vector>
 
+#include "base/clock.hpp"
 #include "bus/publisher.hpp"
 #include "bus/subscriber.hpp"
 #include "haptic/tissue.hpp"
@@ -24,6 +25,7 @@
 #include "msg/haptics_stats.hpp"
 #include "msg/motion_field.hpp"
 #include "msg/needle_state.hpp"
+#include "msg/surrogate_sample.hpp"
 #include "support/child_process.hpp"
 #include "support/domain.hpp"
 #include "volume/patient.hpp"
@@ -354,6 +356,99 @@ TEST_F(HapticsLoop, KeepsTickingOnAStaleFieldAndTakesTheNextOne) {
       int(last->memory_locked));
   haptics->signal(SIGINT);
   EXPECT_EQ(haptics->wait(), 0);
+}
+
+// The same with a real tidal-model turning this test's surrogate samples (tidal-spirometry's
+// part, 50 Hz) into fields: stopped (SIGSTOP), the loop ticks on, holds the last field and flags
+// it stale field_stale_ms ticks after it came; continued, it takes the next field; killed
+// (SIGKILL) and started again, it takes the new process's fields.
+TEST_F(HapticsLoop, KeepsTickingWhileTidalModelIsStoppedOrKilledAndFollowsItBack) {
+  const volume::Geometry g = package_.ct.geometry;  // the phantom, breathing 0.02 mm/ml superior
+  package_.a1.emplace(g, glm::vec3(0, 0, 0.02f));
+  package_.a2.emplace(g, glm::vec3(0));
+  package_.a3.emplace(g, glm::vec3(0));
+  package_.meta.volume_max_ml = 800;
+  package_.meta.flow_min_ml_s = -600;
+  package_.meta.flow_max_ml_s = 900;
+  package_.meta.phase_count = 14;
+  volume::write_patient(folder_ / "patient.vdb", package_);
+  const auto start_model = [&] {
+    auto model = std::make_unique<ChildProcess>(
+        std::vector<std::string>{TIDAL_MODEL_EXE, "--patient", (folder_ / "patient.vdb").string()});
+    EXPECT_TRUE(model->read_line(30s).value_or("").starts_with("tidal-model: ready"));
+    return model;
+  };
+  auto model = start_model();
+  bus::Publisher<msg::SurrogateSample> surrogate{"/breathing/surrogate"};
+  std::uint64_t samples = 0;
+  auto last_sample = std::chrono::steady_clock::now() - 1s;
+  const auto breathing = [&] {
+    if (std::chrono::steady_clock::now() - last_sample < 20ms) return;
+    msg::SurrogateSample sample;
+    sample.header = {realtime_ns(), ++samples};
+    sample.volume_ml = 300 + 100 * std::sin(0.1 * double(samples));
+    sample.source = "test";
+    surrogate.publish(sample);
+    last_sample = std::chrono::steady_clock::now();
+  };
+  const auto stale = [](const NeedleState& s) {
+    return (s.flags & NeedleState::FLAG_FIELD_STALE) != 0;
+  };
+  const auto ticked_throughout = [&](const std::vector<NeedleState>& seen, std::size_t from) {
+    for (std::size_t i = std::max<std::size_t>(from, 1); i < seen.size(); ++i)
+      ASSERT_EQ(seen[i].header.seq, seen[i - 1].header.seq + 1) << "a tick went missing";
+  };
+  bus::Subscriber<NeedleState> needles{"/haptics/needle"};
+  auto haptics = start_haptics(config(60, {}));  // the hand waits outside
+  std::vector<NeedleState> seen;
+  read_needle(
+      needles, seen, [&](const auto& s) { return s.size() > 500 && s.back().field_seq > 5; },
+      breathing);
+  ASSERT_FALSE(seen.empty());
+  EXPECT_FALSE(stale(seen.back()));
+
+  model->signal(SIGSTOP);
+  const std::size_t stopped = seen.size();
+  read_needle(
+      needles, seen, [&](const auto& s) { return s.size() >= stopped + 1500; }, breathing);
+  ticked_throughout(seen, stopped);
+  const std::uint64_t held = seen.back().field_seq;
+  EXPECT_TRUE(stale(seen.back()));
+  // Stale from field_stale_ms (100) ticks after the held field came, not before.
+  std::size_t came = seen.size() - 1, flagged = seen.size() - 1;
+  while (came > 0 && seen[came - 1].field_seq == held) --came;
+  while (flagged > came && stale(seen[flagged - 1])) --flagged;
+  EXPECT_GT(came, 0u) << "the held field came before the test watched";
+  EXPECT_NEAR(double(seen[flagged].header.seq - seen[came].header.seq), 100, 1.0);
+
+  model->signal(SIGCONT);
+  read_needle(
+      needles, seen,
+      [&](const auto& s) { return s.back().field_seq > held + 2 && !stale(s.back()); }, breathing);
+  ticked_throughout(seen, stopped);
+
+  model->signal(SIGKILL);
+  model->wait();
+  const std::size_t killed = seen.size();
+  read_needle(
+      needles, seen, [&](const auto& s) { return s.size() >= killed + 1000; }, breathing);
+  ticked_throughout(seen, killed);
+  EXPECT_TRUE(stale(seen.back()));
+  const std::uint64_t held_at_kill = seen.back().field_seq;
+  // Started again (its topic taken over from the dead one), read on while it loads.
+  model = std::make_unique<ChildProcess>(
+      std::vector<std::string>{TIDAL_MODEL_EXE, "--patient", (folder_ / "patient.vdb").string()});
+  read_needle(
+      needles, seen,
+      [&](const auto& s) { return s.back().field_seq != held_at_kill && !stale(s.back()); },
+      breathing);
+  EXPECT_TRUE(model->read_line(1s).value_or("").starts_with("tidal-model: ready"));
+  ticked_throughout(seen, killed);
+  EXPECT_FALSE(stale(seen.back()));
+  haptics->signal(SIGINT);
+  EXPECT_EQ(haptics->wait(), 0);
+  model->signal(SIGINT);
+  EXPECT_EQ(model->wait(), 0);
 }
 
 // The serial backend's closed loop over a real pty pair (socat) with tidal-device-emulator's
