@@ -1,8 +1,9 @@
-// The interface every haptic device backend implements (devices/*.cpp). The loop opens a
-// device, reads it once a tick and sends it a force; when opening throws a DeviceError or a
-// read fails, the loop zeroes the force, flags the fault, closes the device and reopens it with
-// back-off. read() and command_force() never throw and, on success, never allocate: they run
-// in the 1 kHz tick. One thread uses a device.
+// The interface every haptic device backend implements (devices/*.cpp). The loop reads a
+// device once a tick and sends it a force; when opening throws a DeviceError or a read or a
+// command fails, the loop zeroes the force, flags the fault and hands the device to its
+// reconnect thread, which closes it and reopens it every reconnect_ms. read() and
+// command_force() never throw and, on success, never allocate: they run in the 1 kHz tick.
+// One thread at a time uses a device (the service hands it over with an atomic flag).
 #pragma once
 
 #include <cstdint>

@@ -66,35 +66,68 @@ HapticsService::HapticsService(const HapticsConfig& config, std::unique_ptr<Devi
   const auto* replay = std::get_if<TopicSettings>(&config.device);
   if (!replay || replay->topic != config.device_topic)
     device_states_ = std::make_unique<bus::Publisher<msg::DeviceState>>(config.device_topic);
+  fault_message_.reserve(kFaultMessageBytes);
+  try {  // here, so that the first tick has the device when it is there
+    device_->open();
+    device_open_.store(true, std::memory_order_release);
+  } catch (const DeviceError& error) {
+    fmt::print(stderr, "tidal-haptics: {}\n", error.what());
+    reported_fault_ = true;
+  }
+  reconnect_thread_ = std::thread([this] { keep_device_open(); });
 }
 
 HapticsService::~HapticsService() {
-  if (device_open_) device_->close();
+  {
+    const std::lock_guard lock(reconnect_mutex_);
+    stopping_ = true;
+  }
+  reconnect_wake_.notify_one();
+  reconnect_thread_.join();
+  device_->close();
 }
 
-HapticsService::DeviceStep HapticsService::read_device(std::uint64_t now_ns) {
-  if (!device_open_) {
-    if (now_ns < next_open_ns_) return {};
-    next_open_ns_ = now_ns + std::uint64_t(config_.reconnect_ms) * 1'000'000u;
-    try {  // a fault path: reopening is the device's I/O, allowed to allocate and throw
+void HapticsService::keep_device_open() {
+  std::unique_lock lock(reconnect_mutex_);
+  while (!reconnect_wake_.wait_for(lock, std::chrono::milliseconds(config_.reconnect_ms),
+                                   [this] { return stopping_; })) {
+    if (device_open_.load(std::memory_order_acquire)) continue;  // the loop's
+    lock.unlock();
+    if (!fault_message_.empty()) {  // the loop's last words on it
+      if (!reported_fault_) fmt::print(stderr, "tidal-haptics: {}\n", fault_message_);
+      reported_fault_ = true;
+      fault_message_.clear();
+    }
+    device_->close();
+    try {
       device_->open();
-      device_open_ = true;
-      if (counters_.device_faults > 0) ++counters_.reconnects;
       if (reported_fault_) fmt::print(stderr, "tidal-haptics: {} is back\n", device_->describe());
       reported_fault_ = false;
+      device_open_.store(true, std::memory_order_release);  // the loop's again
     } catch (const DeviceError& error) {
       if (!reported_fault_) fmt::print(stderr, "tidal-haptics: {}\n", error.what());
       reported_fault_ = true;
-      return {};
     }
+    lock.lock();
   }
+}
+
+void HapticsService::hand_over_device(const std::string& why) {
+  // Into reserved capacity: no allocation (a longer message is cut).
+  fault_message_.assign(why, 0, std::min(why.size(), fault_message_.capacity()));
+  last_device_ = {};  // not ok again before its first reading
+  device_open_.store(false, std::memory_order_release);
+}
+
+HapticsService::DeviceStep HapticsService::read_device() {
+  const bool open = device_open_.load(std::memory_order_acquire);
+  if (open && !device_was_open_ && counters_.device_faults > 0) ++counters_.reconnects;
+  device_was_open_ = open;
+  if (!open) return {};
   const Result<std::optional<DeviceReading>> reading = device_->read();
   if (!reading) {
-    if (!reported_fault_) fmt::print(stderr, "tidal-haptics: {}\n", reading.error());
-    reported_fault_ = true;
-    device_->close();
-    device_open_ = false;
-    next_open_ns_ = now_ns + std::uint64_t(config_.reconnect_ms) * 1'000'000u;
+    hand_over_device(reading.error());
+    device_was_open_ = false;
     return {};
   }
   if (*reading) {
@@ -117,8 +150,8 @@ void HapticsService::borrow_field() {
   }
 }
 
-void HapticsService::tick(std::uint64_t now_ns) {
-  DeviceStep device = read_device(now_ns);
+void HapticsService::tick() {
+  DeviceStep device = read_device();
   borrow_field();
   std::uint32_t flags = 0;
   volume::DisplacementView field;
@@ -142,12 +175,12 @@ void HapticsService::tick(std::uint64_t now_ns) {
     ++counters_.device_faults;
   }
   if (out.clamped) flags |= msg::NeedleState::FLAG_FORCE_CLAMPED;
-  if (device_open_ && device_->has_force()) {
+  if (device_was_open_ && device_->has_force()) {
     const glm::dvec3 force =
         device.ok ? config_.calibration.force_to_device(out.force_n) : glm::dvec3(0.0);
     if (const Status sent = device_->command_force(force, device.seq); !sent) {
-      if (!reported_fault_) fmt::print(stderr, "tidal-haptics: {}\n", sent.error());
-      reported_fault_ = true;
+      hand_over_device(sent.error());  // a port that cannot be written is gone too
+      device_was_open_ = false;
     }
   }
   publish(device, out, tip_mm, tip_reference_mm, label, hu, flags);
@@ -169,7 +202,7 @@ void HapticsService::publish(const DeviceStep& device, const haptic::NeedleOutpu
       state->buttons = device.buttons;
       state->device_seq = device.seq;
       state->status =
-          (device_open_ ? msg::DeviceState::STATUS_CONNECTED : 0u) |
+          (device_was_open_ ? msg::DeviceState::STATUS_CONNECTED : 0u) |
           (device_->has_force() && device.ok ? msg::DeviceState::STATUS_FORCE_ENABLED : 0u) |
           (out.clamped ? msg::DeviceState::STATUS_FORCE_CLAMPED : 0u) |
           (device.ok ? 0u : msg::DeviceState::STATUS_FAULT);
@@ -240,7 +273,7 @@ void HapticsService::run(const std::atomic<bool>& stop) {
       deadline.tv_sec = time_t(start / 1'000'000'000u);
       deadline.tv_nsec = long(start % 1'000'000'000u);
     }
-    tick(start);
+    tick();
     const std::uint64_t end = monotonic_ns();
     if (previous_start_ns_ != 0)
       statistics_.add(double(start - previous_start_ns_) * 1e-3, double(end - start) * 1e-3);

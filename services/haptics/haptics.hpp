@@ -6,18 +6,23 @@
 //   HapticsService service(load_config(path), make_device(config));
 //   service.run(stop);      // 1 kHz on absolute deadlines until `stop`
 //
-// Construction loads the patient and creates the topics (throws tidal::Error); after that
-// nothing throws, and tick() allocates nothing, takes no lock and calls the system only for
-// the device's I/O, a publish's futex wake, and a topic that is absent (once per 250 ticks).
-// A service and everything it owns belong to one thread.
+// Construction loads the patient, creates the topics (throws tidal::Error) and opens the
+// device; after that nothing throws, and tick() allocates nothing, takes no lock and calls the
+// system only for the device's I/O, a publish's futex wake, and a topic that is absent (once
+// per 250 ticks). A device that fails is handed to the service's reconnect thread, which
+// reopens it every reconnect_ms and hands it back; meanwhile the ticks go on with force zero
+// and FLAG_DEVICE_FAULT. Apart from that thread, a service belongs to one thread.
 #pragma once
 
 #include <array>
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <span>
 #include <string>
+#include <thread>
 
 #include "bus/publisher.hpp"
 #include "bus/subscriber.hpp"
@@ -65,8 +70,8 @@ class HapticsService {
   HapticsService(const HapticsConfig& config, std::unique_ptr<Device> device);
   ~HapticsService();
 
-  // One tick: everything but the wait. `now_ns` is the tick's start (CLOCK_MONOTONIC).
-  void tick(std::uint64_t now_ns);
+  // One tick: everything but the wait.
+  void tick();
   // SCHED_FIFO (when asked and permitted), mlockall, then tick() at 1 kHz on absolute
   // deadlines until `stop` is set.
   void run(const std::atomic<bool>& stop);
@@ -89,7 +94,11 @@ class HapticsService {
     std::uint32_t buttons = 0;
     std::uint64_t seq = 0;
   };
-  DeviceStep read_device(std::uint64_t now_ns);
+  DeviceStep read_device();
+  // The device goes to the reconnect thread, with why it failed.
+  void hand_over_device(const std::string& why);
+  // The reconnect thread: every reconnect_ms, reopens a device the loop handed over.
+  void keep_device_open();
   void borrow_field();
   void publish(const DeviceStep& device, const haptic::NeedleOutput& out, const glm::dvec3& tip_mm,
                const glm::dvec3& tip_reference_mm, std::int32_t label, float hu,
@@ -107,10 +116,19 @@ class HapticsService {
   std::unique_ptr<bus::Publisher<msg::DeviceState>> device_states_;  // none when replaying
   bus::Publisher<msg::NeedleState> needles_;
   bus::Publisher<msg::HapticsStats> stats_;
-  bool device_open_ = false;
-  std::uint64_t next_open_ns_ = 0;
+  // The device is the loop's while device_open_ is true and the reconnect thread's while it
+  // is false (handed over with release/acquire): reopening may block, allocate and print, so
+  // the 1 kHz loop never does it.
+  std::atomic<bool> device_open_{false};
+  bool device_was_open_ = false;  // the loop's view this tick
+  static constexpr std::size_t kFaultMessageBytes = 1024;
+  std::string fault_message_;    // why the loop handed the device over (reserved: no allocation)
+  bool reported_fault_ = false;  // the reconnect thread's: a fault printed, "is back" not yet
+  std::mutex reconnect_mutex_;   // for the reconnect thread's sleep; the loop never takes it
+  std::condition_variable reconnect_wake_;
+  bool stopping_ = false;  // under reconnect_mutex_
+  std::thread reconnect_thread_;
   DeviceStep last_device_;
-  bool reported_fault_ = false;
   HapticsCounters counters_;
   LoopStatistics statistics_;
   std::uint64_t previous_start_ns_ = 0;

@@ -22,6 +22,7 @@
 #include "bus/subscriber.hpp"
 #include "haptic/tissue.hpp"
 #include "motion/phantom.hpp"
+#include "msg/device_state.hpp"
 #include "msg/haptics_stats.hpp"
 #include "msg/motion_field.hpp"
 #include "msg/needle_state.hpp"
@@ -523,6 +524,7 @@ TEST_F(SerialLoop, AWallStaysStableForcesArriveWithinTwoTicksAndAnUnplugIsSurviv
       "port = \"{}\"\ntimeout_ms = 100\n[needle]\ndirection = [0, 1, 0]\nramp_s = 0.05\n",
       path("b"));
   bus::Subscriber<NeedleState> needles{"/haptics/needle"};
+  bus::Subscriber<msg::DeviceState> device_states{"/haptics/device"};
   auto haptics = start_haptics(path("haptics.toml"));  // first, so that it feels the contact
   auto device = start_device();
   // 3 s: the hand reaches the wall at 0.5 s and pushes on towards y = 10 mm.
@@ -565,9 +567,16 @@ TEST_F(SerialLoop, AWallStaysStableForcesArriveWithinTwoTicksAndAnUnplugIsSurviv
   });
   ASSERT_FALSE(seen.empty());
   EXPECT_NE(seen.back().flags & NeedleState::FLAG_DEVICE_FAULT, 0u);
-  EXPECT_EQ(glm::length(
-                glm::dvec3(seen.back().force_n[0], seen.back().force_n[1], seen.back().force_n[2])),
-            0.0);
+  const auto force_of = [](const NeedleState& s) {
+    return glm::length(glm::dvec3(s.force_n[0], s.force_n[1], s.force_n[2]));
+  };
+  EXPECT_EQ(force_of(seen.back()), 0.0);
+  auto state = device_states.latest();
+  ASSERT_TRUE(state);
+  EXPECT_NE(state->status & msg::DeviceState::STATUS_FAULT, 0u);
+  EXPECT_EQ(state->status & msg::DeviceState::STATUS_CONNECTED, 0u);
+  EXPECT_EQ(state->force_n[1], 0.0);
+  state = {};
   socat = start_pty_pair();
   device = start_device();
   read_needle(needles, seen, [](const auto& s) {
@@ -576,6 +585,26 @@ TEST_F(SerialLoop, AWallStaysStableForcesArriveWithinTwoTicksAndAnUnplugIsSurviv
   });
   EXPECT_EQ(seen.back().flags & NeedleState::FLAG_DEVICE_FAULT, 0u);
   EXPECT_LT(seen.back().force_n[1], -1) << "the wall pushes back again";
+  // Through the fault every tick came, each faulted one without force; the force came back
+  // ramped in (ramp_s, 0.05 s), not at once.
+  std::size_t faulted = 0, back = 0;
+  for (std::size_t i = 0; i < seen.size(); ++i) {
+    if (i > 0) {
+      ASSERT_EQ(seen[i].header.seq, seen[i - 1].header.seq + 1) << "a tick went missing";
+    }
+    if ((seen[i].flags & NeedleState::FLAG_DEVICE_FAULT) == 0) continue;
+    ++faulted;
+    back = i + 1;
+    EXPECT_EQ(force_of(seen[i]), 0.0) << "tick " << seen[i].header.seq;
+  }
+  EXPECT_GT(faulted, 200u);
+  ASSERT_LT(back + 2, seen.size());
+  EXPECT_LT(force_of(seen[back + 2]), 0.5 * force_of(seen.back())) << "no ramp after the fault";
+  state = device_states.latest();
+  ASSERT_TRUE(state);
+  EXPECT_EQ(state->status & msg::DeviceState::STATUS_FAULT, 0u);
+  EXPECT_NE(state->status & msg::DeviceState::STATUS_CONNECTED, 0u);
+  state = {};
   haptics->signal(SIGINT);
   EXPECT_EQ(haptics->wait(), 0);
   device->signal(SIGINT);
