@@ -452,6 +452,93 @@ TEST_F(HapticsLoop, KeepsTickingWhileTidalModelIsStoppedOrKilledAndFollowsItBack
   EXPECT_EQ(model->wait(), 0);
 }
 
+// The topic backend (a recorded run replayed, or any process standing in for a device):
+// DeviceState positions published here, in a device frame turned and shifted by a calibration,
+// drive the needle. Each tick's tip is the calibrated position of a state published here, in
+// the order published; pushed past the skin, the needle punctures it.
+TEST_F(HapticsLoop, TheTopicBackendDrivesTheNeedleWithPublishedDeviceStates) {
+  publish(field_at(300));
+  // Device x is patient y (row-major rotation), its origin on the insertion line at y = -125.
+  std::ofstream(folder_ / "haptics.toml") << fmt::format(
+      "patient = \"patient.vdb\"\n[device]\nbackend = \"topic\"\n[calibration]\n"
+      "rotation = [0, -1, 0, 1, 0, 0, 0, 0, 1]\ntranslation_mm = [{}, -125, {}]\n"
+      "[needle]\ndirection = [0, 1, 0]\nramp_s = 0\n",
+      kLineX, kLineZ);
+  bus::Publisher<msg::DeviceState> states{"/haptics/device"};
+  bus::Subscriber<NeedleState> needles{"/haptics/needle"};
+  auto haptics = start_haptics((folder_ / "haptics.toml").string());
+  // 0.02 mm a state, one every 2 ms: 10 mm/s, to 40 mm in (y = -85, through the skin).
+  constexpr int kStates = 2000;
+  const auto depth_of = [](int k) { return 0.02 * k; };
+  int published = 0;
+  auto last = std::chrono::steady_clock::now() - 1s;
+  const auto hand = [&] {
+    if (published == kStates || std::chrono::steady_clock::now() - last < 2ms) return;
+    auto state = states.loan();
+    state->header = {realtime_ns(), std::uint64_t(published + 1)};
+    state->device = std::string_view("recorded");
+    state->position_mm = {depth_of(published), 0, 0};
+    state->device_seq = std::uint64_t(published + 1);
+    state->status = msg::DeviceState::STATUS_CONNECTED;
+    states.publish(std::move(state));
+    ++published;
+    last = std::chrono::steady_clock::now();
+  };
+  std::vector<NeedleState> seen;
+  read_needle(
+      needles, seen,
+      [&](const auto& s) {
+        return published == kStates && !s.empty() &&
+               s.back().tip_patient_mm[1] >= -125 + depth_of(kStates - 1) - 1e-9;
+      },
+      hand);
+  haptics->signal(SIGINT);
+  EXPECT_EQ(haptics->wait(), 0);
+  ASSERT_GT(seen.size(), 1000u);
+  int k_before = 0;
+  std::size_t moving = 0;
+  for (const NeedleState& s : seen) {
+    if (s.flags & NeedleState::FLAG_DEVICE_FAULT) continue;  // before the first state came
+    ++moving;
+    EXPECT_NEAR(s.tip_patient_mm[0], kLineX, 1e-9);
+    EXPECT_NEAR(s.tip_patient_mm[2], kLineZ, 1e-9);
+    const double depth = s.tip_patient_mm[1] + 125;
+    const int k = int(std::lround(depth / 0.02));
+    ASSERT_NEAR(depth, depth_of(k), 1e-9) << "not a published position: y " << s.tip_patient_mm[1];
+    ASSERT_GE(k, k_before) << "out of order";
+    k_before = k;
+  }
+  EXPECT_GT(moving, 1000u);
+  EXPECT_EQ(seen.back().layers, 1) << "through the skin";
+  EXPECT_EQ(seen.back().tissue_label, std::int32_t(motion::Tissue::body));
+}
+
+// A configuration mistake stops the process before its loop: exit 1 and one line naming the
+// file, line, column and key; bad usage exits 2.
+TEST_F(HapticsLoop, ABadConfigurationOrFlagIsOneLineAndExit1OrBadUsage2) {
+  const std::string bad = (folder_ / "bad.toml").string();
+  std::ofstream(bad) << "patient = \"patient.vdb\"\n[device]\nbackend = \"sim\"\n"
+                        "[[device.move]]\nto_mm = [0, 0, 0]\n[calibration]\n"
+                        "rotation = [1, 0, 0, 0, 1, 0, 0, 0.5, 1]\n";
+  const testing::Result refused = testing::run({TIDAL_HAPTICS_EXE, "--config", bad});
+  EXPECT_EQ(refused.exit_code, 1);
+  EXPECT_TRUE(refused.output.starts_with("tidal-haptics: " + bad +
+                                         ":7:12: [calibration] key \"rotation\" is not "
+                                         "orthonormal"))
+      << refused.output;
+  EXPECT_EQ(std::count(refused.output.begin(), refused.output.end(), '\n'), 1) << refused.output;
+
+  const std::string timings = (folder_ / "no-such-folder" / "ticks.csv").string();
+  const testing::Result unwritable =
+      testing::run({TIDAL_HAPTICS_EXE, "--config", config(0, {}), "--timings", timings});
+  EXPECT_EQ(unwritable.exit_code, 1);
+  EXPECT_TRUE(testing::contains(unwritable.output, "--timings " + timings + ": cannot write"))
+      << unwritable.output;
+
+  EXPECT_EQ(testing::run({TIDAL_HAPTICS_EXE}).exit_code, 2);  // --config is required
+  EXPECT_EQ(testing::run({TIDAL_HAPTICS_EXE, "--config", bad, "--fast"}).exit_code, 2);
+}
+
 // The serial backend's closed loop over a real pty pair (socat) with tidal-device-emulator's
 // haptic device: the hand pushes the stylus into bone (a wall), the wall holds it without the
 // device gaining energy, forces come back within 2 ticks, and an unplugged device is flagged

@@ -102,6 +102,29 @@ TEST_F(HapticsConfig_, NamesAMissingSerialPort) {
   EXPECT_TRUE(missing.starts_with(at(2, 1) + "[device] key \"port\" is missing")) << missing;
 }
 
+TEST_F(HapticsConfig_, NamesAnUnknownKeyOfATissueRowAndOfAMove) {
+  const std::string tissue = error_of(std::string(kSim) + "[tissue.liver]\npuncture_n = 1\n");
+  EXPECT_TRUE(tissue.starts_with(at(10, 1) + "[tissue.liver] key \"puncture_n\" is unknown"))
+      << tissue;
+  EXPECT_NE(tissue.find("puncture_force_n"), std::string::npos) << "lists the keys: " << tissue;
+  const std::string move =
+      error_of(std::string(kSim) + "[[device.move]]\nto_mm = [0, 0, 0]\nspeed = 3\n");
+  EXPECT_TRUE(move.starts_with(at(11, 1) + "[device.move] key \"speed\" is unknown")) << move;
+}
+
+TEST_F(HapticsConfig_, NamesACalibrationKeyOfTheWrongShape) {
+  const std::string translation =
+      error_of(std::string(kSim) + "[calibration]\ntranslation_mm = [1, 2]\n");
+  EXPECT_TRUE(translation.starts_with(at(10, 18) + "[calibration] key \"translation_mm\""))
+      << translation;
+  const std::string rotation =
+      error_of(std::string(kSim) + "[calibration]\nrotation = [1, 0, 0, 0, 1, 0]\n");
+  EXPECT_TRUE(rotation.starts_with(at(10, 12) + "[calibration] key \"rotation\"")) << rotation;
+  const std::string scale = error_of(std::string(kSim) + "[calibration]\nscale = \"big\"\n");
+  EXPECT_TRUE(scale.starts_with(at(10, 9) + "[calibration] key \"scale\" must be a number"))
+      << scale;
+}
+
 TEST_F(HapticsConfig_, NamesAMissingPatientAndAnUnknownBackend) {
   EXPECT_NE(error_of("patient = \"nobody.vdb\"\n[device]\nbackend = \"sim\"\n")
                 .find("key \"patient\" names"),
