@@ -280,7 +280,17 @@ std::pair<Row, Row> measure(const Setup& setup, std::string_view load, bool real
   if (!floor_error.empty()) throw std::runtime_error(floor_error);
 
   std::vector<double> compute_us;
-  const std::vector<std::uint64_t> starts = read_timings(timings, compute_us);
+  std::vector<std::uint64_t> starts = read_timings(timings, compute_us);
+  if (floor_starts.empty()) throw std::runtime_error("the floor measured nothing");
+  // The same seconds as the floor (one clock for all processes): its first to its last tick.
+  std::size_t kept = 0;
+  for (std::size_t t = 0; t < starts.size(); ++t)
+    if (starts[t] >= floor_starts.front() && starts[t] <= floor_starts.back()) {
+      starts[kept] = starts[t];
+      compute_us[kept++] = compute_us[t];
+    }
+  starts.resize(kept);
+  compute_us.resize(kept);
   Row loop = periods(starts);
   compute_us.erase(compute_us.begin(), compute_us.begin() + long(kWarmUp));
   loop.compute_p99_us = tidal::percentile(compute_us, 0.99);
