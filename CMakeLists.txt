@@ -50,7 +50,17 @@ endif()
 tidal_part_found(GL "${gl_missing}")
 
 tidal_pkg_part(HID hidapi-hidraw libhidapi-dev
-               "tidal-spirometry's hid backend on a real device (hidapi)")
+               "tidal-spirometry's and tidal-haptics' hid backends on a real device (hidapi)")
+# libspnav has no pkg-config file in Debian; its static library calls Xlib (SPNAV_USE_X11).
+tidal_part(SPACENAV "tidal-haptics' spacenav backend for a SpaceMouse (libspnav, spacenavd)")
+if(TIDAL_LOOK_SPACENAV)
+  find_path(TIDAL_SPNAV_INCLUDE spnav.h)
+  find_library(TIDAL_SPNAV_LIBRARY spnav)
+  find_package(X11 QUIET)
+  tidal_missing(spacenav_missing TIDAL_SPNAV_INCLUDE libspnav-dev TIDAL_SPNAV_LIBRARY libspnav-dev
+                X11_FOUND libx11-dev)
+endif()
+tidal_part_found(SPACENAV "${spacenav_missing}")
 tidal_pkg_part(V4L2 libv4l2 libv4l-dev "tidal-spirometry's v4l2 backend on a real camera (libv4l2)")
 tidal_pkg_part(MODBUS libmodbus libmodbus-dev
                "tidal-spirometry's modbus backends and tidal-device-emulator (libmodbus)")
@@ -106,6 +116,7 @@ add_subdirectory(libs/program)   # what every executable shares: checked flags, 
 add_subdirectory(libs/config)    # TOML files with located errors
 add_subdirectory(libs/spirometer)  # breathing devices' register maps, calibration, traces
 add_subdirectory(libs/haptic)    # the needle force model, the serial haptic protocol
+add_subdirectory(libs/hid)       # numbers in HID reports (the hid backends)
 add_subdirectory(tools/tidal)    # the `tidal` command
 add_subdirectory(services/model) # tidal-model: surrogate samples to motion fields
 add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to surrogate samples

@@ -19,6 +19,7 @@ packages=(
   plastimatch dcmtk             # interoperability peers in tests
   socat                          # Modbus RTU pty pairs in tests
   libmodbus-dev libhidapi-dev libv4l-dev   # spirometry backends
+  libspnav-dev libx11-dev                  # tidal-haptics' spacenav backend (a SpaceMouse)
   libtomlplusplus-dev                      # service configuration files
   libzstd-dev liblz4-dev                   # MCAP log chunks (zstd, LZ4 frames)
   libxxhash-dev                            # tidal record: the hash of a motion field (XXH3)

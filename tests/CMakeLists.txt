@@ -18,7 +18,7 @@ add_executable(unit_tests ${unit_sources})
 target_include_directories(unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(unit_tests PRIVATE seccomp tidal_base tidal_bus tidal_msg tidal_volume tidal_motion
                                          tidal_registration tidal_log tidal_recording tidal_config tidal_spirometer
-                                         tidal_haptic tidal_spirometry_service tidal_haptics_service
+                                         tidal_haptic tidal_hid tidal_spirometry_service tidal_haptics_service
                                          tidal_msggen_core tidal_test_msgs
                                          PkgConfig::ZSTD PkgConfig::LZ4
                                          GTest::gtest_main GTest::gmock)

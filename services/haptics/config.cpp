@@ -54,6 +54,70 @@ SerialSettings parse_serial(const Section& device) {
   return serial;
 }
 
+// One number of a report map, { byte_offset, type, byte_order, scale }, that must fit a report
+// of `size` bytes (whose first byte is its id when `id_byte`).
+HidField parse_hid_field(const std::filesystem::path& file, const Section& parent,
+                         std::string_view key, std::string_view scale_means, std::size_t size,
+                         bool id_byte) {
+  const toml::node* node = parent.raw().get(key);
+  if (!node || !node->is_table())
+    parent.fail(key, fmt::format("must be a table, e.g. {} = {{ byte_offset = 1, type = "
+                                 "\"int16\", scale = 0.01 }} (scale: {})",
+                                 key, scale_means));
+  const Section s(file, *node->as_table(), parent.name() + "." + std::string(key),
+                  {"byte_offset", "type", "byte_order", "scale"});
+  HidField field;
+  if (!s.has("byte_offset")) s.fail("byte_offset", "is missing: add e.g. byte_offset = 1");
+  field.byte_offset = std::size_t(s.integer("byte_offset", 0, 0, 4095));
+  field.type = *hid::value_type_from_name(s.choice(
+      "type", "int16", {"int8", "uint8", "int16", "uint16", "int32", "uint32", "float32"}));
+  field.byte_order = s.choice("byte_order", "little", {"little", "big"}) == "little"
+                         ? hid::ByteOrder::little
+                         : hid::ByteOrder::big;
+  field.scale = s.number("scale", field.scale, -1e6, 1e6);
+  if (const std::string problem = hid_field_problem(field, size, id_byte); !problem.empty())
+    s.fail("byte_offset", problem + ": check the map against the device's report descriptor");
+  return field;
+}
+
+HidSettings parse_hid(const std::filesystem::path& file, const Section& device) {
+  HidSettings hid;
+  hid.path = device.text("path", "");
+  hid.vendor_id = std::uint16_t(device.integer("vendor_id", 0, 0, 0xffff));
+  hid.product_id = std::uint16_t(device.integer("product_id", 0, 0, 0xffff));
+  if (hid.path.empty() && (hid.vendor_id == 0 || hid.product_id == 0))
+    device.fail("path",
+                "names no device: give path = \"/dev/hidrawN\", or vendor_id and "
+                "product_id (e.g. vendor_id = 0x256f, product_id = 0xc635)");
+  hid.report_id = std::uint8_t(device.integer("report_id", 0, 0, 255));
+  hid.report_size_bytes = std::size_t(device.integer("report_size_bytes", 64, 1, 4096));
+  hid.timeout_ms = int(device.integer("timeout_ms", hid.timeout_ms, 2, 10'000));
+  const toml::table* axes = device.table("axes");
+  if (!axes)
+    device.fail("axes",
+                "is missing: add [device.axes] with x, y and z, e.g. x = { byte_offset "
+                "= 1, type = \"int16\", scale = 0.01 } (scale: mm per unit)");
+  const Section a(file, *axes, "device.axes", {"x", "y", "z"});
+  for (std::size_t axis = 0; axis < 3; ++axis)
+    hid.axes[axis] = parse_hid_field(file, a, std::string(1, "xyz"[axis]), "mm per unit",
+                                     hid.report_size_bytes, hid.report_id != 0);
+  if (device.table("buttons"))
+    hid.buttons = parse_hid_field(file, device, "buttons", "unused", hid.report_size_bytes,
+                                  hid.report_id != 0);
+  if (const toml::table* force = device.table("force")) {
+    const Section f(file, *force, "device.force",
+                    {"report_id", "report_size_bytes", "x", "y", "z"});
+    HidForceReport report;
+    report.report_id = std::uint8_t(f.integer("report_id", 0, 0, 255));
+    report.report_size_bytes = std::size_t(f.integer("report_size_bytes", 64, 2, 4096));
+    for (std::size_t axis = 0; axis < 3; ++axis)
+      report.axes[axis] = parse_hid_field(file, f, std::string(1, "xyz"[axis]), "units per N",
+                                          report.report_size_bytes, true);
+    hid.force = report;
+  }
+  return hid;
+}
+
 haptic::Calibration parse_calibration(const Section& s) {
   haptic::Calibration calibration;
   if (s.has("rotation")) {
@@ -137,14 +201,14 @@ HapticsConfig load_config(const std::filesystem::path& file) {
   if (!device_table)
     throw ConfigError(
         fmt::format("{}: no [device] table: add one with backend = \"sim\", "
-                    "\"topic\" or \"serial\" (docs/haptics.md)",
+                    "\"topic\", \"serial\", \"hid\" or \"spacenav\" (docs/haptics.md)",
                     file.string()));
   const toml::node* backend = device_table->get("backend");
   if (!backend || !backend->is_string())
-    throw ConfigError(
-        fmt::format("{}: [device] key \"backend\" is {}: give one of sim, topic, serial",
-                    config::where(file, backend ? backend->source() : device_table->source()),
-                    backend ? "not a string" : "missing"));
+    throw ConfigError(fmt::format(
+        "{}: [device] key \"backend\" is {}: give one of sim, topic, serial, hid, spacenav",
+        config::where(file, backend ? backend->source() : device_table->source()),
+        backend ? "not a string" : "missing"));
   config.backend = std::string(*backend->value<std::string_view>());
   if (config.backend == "sim") {
     const Section device(file, *device_table, "device",
@@ -160,10 +224,25 @@ HapticsConfig load_config(const std::filesystem::path& file) {
                          {"backend", "name", "port", "baud", "timeout_ms"});
     config.device = parse_serial(device);
     config.device_name = device.name("name", "serial", "\"serial\"");
+  } else if (config.backend == "hid") {
+    const Section device(file, *device_table, "device",
+                         {"backend", "name", "path", "vendor_id", "product_id", "report_id",
+                          "report_size_bytes", "timeout_ms", "axes", "buttons", "force"});
+    config.device = parse_hid(file, device);
+    config.device_name = device.name("name", "hid", "\"hid\"");
+  } else if (config.backend == "spacenav") {
+    const Section device(file, *device_table, "device",
+                         {"backend", "name", "start_mm", "speed_mm_s", "full_scale"});
+    SpacenavSettings spacenav;
+    spacenav.start_mm = point(device, "start_mm", spacenav.start_mm);
+    spacenav.speed_mm_s = device.number("speed_mm_s", spacenav.speed_mm_s, 0.01, 10'000);
+    spacenav.full_scale = device.number("full_scale", spacenav.full_scale, 1, 1e6);
+    config.device = spacenav;
+    config.device_name = device.name("name", "spacenav", "\"spacenav\"");
   } else {
-    throw ConfigError(
-        fmt::format("{}: [device] key \"backend\" is \"{}\": give one of sim, topic, serial",
-                    config::where(file, backend->source()), config.backend));
+    throw ConfigError(fmt::format(
+        "{}: [device] key \"backend\" is \"{}\": give one of sim, topic, serial, hid, spacenav",
+        config::where(file, backend->source()), config.backend));
   }
   if (const toml::table* calibration = top.table("calibration"))
     config.calibration = parse_calibration(

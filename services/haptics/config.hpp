@@ -14,6 +14,8 @@
 #include "haptic/needle.hpp"
 #include "haptic/tissue.hpp"
 #include "services/haptics/device.hpp"
+#include "services/haptics/devices/hid.hpp"
+#include "services/haptics/devices/spacenav.hpp"
 
 namespace tidal::services::haptics {
 
@@ -54,9 +56,9 @@ struct HapticsConfig {
   int field_stale_ms = 100;    // no new field for this long: FLAG_FIELD_STALE
   int realtime_priority = 80;  // SCHED_FIFO priority; 0: normal priority
   int reconnect_ms = 100;      // between attempts to reopen a failed device
-  std::string backend;         // sim, topic, serial
+  std::string backend;         // sim, topic, serial, hid, spacenav
   std::string device_name;     // DeviceState.device
-  std::variant<SimSettings, TopicSettings, SerialSettings> device;
+  std::variant<SimSettings, TopicSettings, SerialSettings, HidSettings, SpacenavSettings> device;
   haptic::Calibration calibration;
   haptic::NeedleSettings needle;
   haptic::TissueTable tissues = haptic::default_tissues();

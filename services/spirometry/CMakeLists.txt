@@ -5,7 +5,7 @@ add_library(tidal_spirometry_service STATIC
   devices/sim.cpp devices/file.cpp devices/hid.cpp devices/v4l2.cpp)
 tidal_include_root(tidal_spirometry_service services/spirometry)
 target_link_libraries(tidal_spirometry_service
-  PUBLIC tidal_base tidal_bus tidal_msg tidal_config tidal_spirometer fmt::fmt)
+  PUBLIC tidal_base tidal_bus tidal_msg tidal_config tidal_spirometer tidal_hid fmt::fmt)
 tidal_part_definitions(tidal_spirometry_service MODBUS HID V4L2)
 if(TIDAL_HAVE_MODBUS)
   target_sources(tidal_spirometry_service PRIVATE devices/modbus.cpp)

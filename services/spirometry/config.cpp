@@ -78,10 +78,10 @@ HidSettings parse_hid(const std::filesystem::path& file, const Section& device) 
       std::size_t(device.integer("byte_offset", std::int64_t(hid.byte_offset), 0, 4095));
   const std::string type = device.choice(
       "type", "int16", {"int8", "uint8", "int16", "uint16", "int32", "uint32", "float32"});
-  hid.type = *hid_value_type_from_name(type);
+  hid.type = *hid::value_type_from_name(type);
   hid.byte_order = device.choice("byte_order", "little", {"little", "big"}) == "little"
-                       ? ByteOrder::little
-                       : ByteOrder::big;
+                       ? hid::ByteOrder::little
+                       : hid::ByteOrder::big;
   hid.report_size_bytes = std::size_t(
       device.integer("report_size_bytes", std::int64_t(hid.report_size_bytes), 1, 4096));
   hid.quantity = parse_quantity(device);

@@ -125,6 +125,62 @@ TEST_F(HapticsConfig_, NamesACalibrationKeyOfTheWrongShape) {
       << scale;
 }
 
+constexpr const char* kSpaceMouse = R"(patient = "patient.vdb"
+[device]
+backend = "hid"
+vendor_id = 0x256f
+product_id = 0xc635
+report_id = 1
+report_size_bytes = 13
+[device.axes]
+x = { byte_offset = 1, scale = 0.1 }
+y = { byte_offset = 3, scale = 0.1 }
+z = { byte_offset = 5, type = "int16", byte_order = "little", scale = -0.1 }
+)";
+
+TEST_F(HapticsConfig_, ReadsAHidReportMapAndASpacenavDevice) {
+  const HapticsConfig hid = load_config(write(std::string(kSpaceMouse) + R"([device.force]
+report_id = 2
+report_size_bytes = 7
+x = { byte_offset = 1, scale = 1000 }
+y = { byte_offset = 3, scale = 1000 }
+z = { byte_offset = 5, scale = 1000 }
+)"));
+  const auto& map = std::get<HidSettings>(hid.device);
+  EXPECT_EQ(map.vendor_id, 0x256f);
+  EXPECT_EQ(map.report_id, 1);
+  EXPECT_EQ(map.axes[1].byte_offset, 3u);
+  EXPECT_EQ(map.axes[2].scale, -0.1);
+  EXPECT_EQ(map.axes[0].type, hid::ValueType::int16);
+  ASSERT_TRUE(map.force);
+  EXPECT_EQ(map.force->report_id, 2);
+  EXPECT_EQ(map.force->axes[2].scale, 1000);
+  EXPECT_FALSE(map.buttons);
+  const HapticsConfig spacenav = load_config(
+      write("patient = \"patient.vdb\"\n[device]\nbackend = \"spacenav\"\nspeed_mm_s = 15\n"));
+  EXPECT_EQ(std::get<SpacenavSettings>(spacenav.device).speed_mm_s, 15);
+}
+
+TEST_F(HapticsConfig_, NamesAHidFieldPastItsReportAndAMapWithoutAxes) {
+  const std::string past =
+      error_of(std::string(kSpaceMouse) + "[device.buttons]\nbyte_offset = 13\ntype = \"uint8\"\n");
+  EXPECT_TRUE(past.starts_with(at(13, 15) + "[device.buttons] key \"byte_offset\" bytes 13..13 "
+                                            "(uint8) do not fit in report_size_bytes = 13"))
+      << past;
+  const std::string id_byte = error_of(
+      std::string(kSpaceMouse)
+          .replace(std::string(kSpaceMouse).find("byte_offset = 1,"), 16, "byte_offset = 0,"));
+  EXPECT_TRUE(id_byte.starts_with(at(9, 21) + "[device.axes.x] key \"byte_offset\" byte_offset "
+                                              "0 is the report id byte"))
+      << id_byte;
+  const std::string none =
+      error_of("patient = \"patient.vdb\"\n[device]\nbackend = \"hid\"\npath = \"/dev/hidraw0\"\n");
+  EXPECT_TRUE(none.starts_with(at(2, 1) + "[device] key \"axes\" is missing")) << none;
+  const std::string nameless =
+      error_of("patient = \"patient.vdb\"\n[device]\nbackend = \"hid\"\n[device.axes]\n");
+  EXPECT_TRUE(nameless.starts_with(at(2, 1) + "[device] key \"path\" names no device")) << nameless;
+}
+
 TEST_F(HapticsConfig_, NamesAMissingPatientAndAnUnknownBackend) {
   EXPECT_NE(error_of("patient = \"nobody.vdb\"\n[device]\nbackend = \"sim\"\n")
                 .find("key \"patient\" names"),

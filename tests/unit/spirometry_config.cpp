@@ -232,8 +232,8 @@ offset = -10
   EXPECT_EQ(h.product_id, 0x0486);
   EXPECT_EQ(h.report_id, 2);
   EXPECT_EQ(h.byte_offset, 3u);
-  EXPECT_EQ(h.type, HidValueType::uint16);
-  EXPECT_EQ(h.byte_order, ByteOrder::big);
+  EXPECT_EQ(h.type, hid::ValueType::uint16);
+  EXPECT_EQ(h.byte_order, hid::ByteOrder::big);
   EXPECT_EQ(h.quantity, Quantity::flow);
   EXPECT_EQ(h.rate_hz, 100);
   EXPECT_EQ(hid.calibration.scale, 0.25);

@@ -1,5 +1,5 @@
-// The hid backend: decoding of every value type in both byte orders, report ids, short and
-// non-finite reports, recorded files and their errors (hidapi itself: spirometry_hidapi.cpp).
+// The hid backend: report ids, short and non-finite reports, recorded files and their errors
+// (the values' codec: hid_report_values.cpp; hidapi itself: spirometry_hidapi.cpp).
 #include "services/spirometry/devices/hid.hpp"
 
 #include <gtest/gtest.h>
@@ -26,47 +26,6 @@ namespace {
 using namespace std::chrono_literals;
 using testing::read_ok;
 
-double decode(std::vector<std::uint8_t> bytes, HidValueType type, ByteOrder order) {
-  return decode_hid_value(bytes, type, order);
-}
-
-TEST(HidDecode, EveryTypeInBothByteOrders) {
-  using enum HidValueType;
-  EXPECT_EQ(decode({0x85}, int8, ByteOrder::little), -123);
-  EXPECT_EQ(decode({0x85}, uint8, ByteOrder::big), 133);
-  EXPECT_EQ(decode({0x2c, 0x01}, int16, ByteOrder::little), 300);
-  EXPECT_EQ(decode({0x01, 0x2c}, int16, ByteOrder::big), 300);
-  EXPECT_EQ(decode({0x18, 0xfc}, int16, ByteOrder::little), -1000);
-  EXPECT_EQ(decode({0xfc, 0x18}, int16, ByteOrder::big), -1000);
-  EXPECT_EQ(decode({0x18, 0xfc}, uint16, ByteOrder::little), 64536);
-  EXPECT_EQ(decode({0xfc, 0x18}, uint16, ByteOrder::big), 64536);
-  EXPECT_EQ(decode({0x40, 0xe2, 0x01, 0x00}, int32, ByteOrder::little), 123456);
-  EXPECT_EQ(decode({0x00, 0x01, 0xe2, 0x40}, int32, ByteOrder::big), 123456);
-  EXPECT_EQ(decode({0xc0, 0x1d, 0xfe, 0xff}, int32, ByteOrder::little), -123456);
-  EXPECT_EQ(decode({0xff, 0xfe, 0x1d, 0xc0}, int32, ByteOrder::big), -123456);
-  EXPECT_EQ(decode({0xc0, 0x1d, 0xfe, 0xff}, uint32, ByteOrder::little), 4294843840.0);
-  EXPECT_EQ(decode({0xff, 0xff, 0xff, 0xff}, uint32, ByteOrder::big), 4294967295.0);
-  // 512.25f is 0x44001000.
-  EXPECT_EQ(decode({0x00, 0x10, 0x00, 0x44}, float32, ByteOrder::little), 512.25);
-  EXPECT_EQ(decode({0x44, 0x00, 0x10, 0x00}, float32, ByteOrder::big), 512.25);
-  EXPECT_EQ(decode({0x00, 0x10, 0x00, 0xc4}, float32, ByteOrder::little), -512.25);
-}
-
-TEST(HidDecode, OnlyTheValuesBytesAreRead) {
-  EXPECT_EQ(decode({0x2c, 0x01, 0xff, 0xff}, HidValueType::int16, ByteOrder::little), 300);
-}
-
-TEST(HidSettings, TypeNamesAreTheEnumsNames) {
-  EXPECT_EQ(hid_value_type_from_name("int8"), HidValueType::int8);
-  EXPECT_EQ(hid_value_type_from_name("uint16"), HidValueType::uint16);
-  EXPECT_EQ(hid_value_type_from_name("float32"), HidValueType::float32);
-  EXPECT_EQ(hid_value_type_from_name("float"), std::nullopt);
-  EXPECT_EQ(hid_value_type_from_name("Int16"), std::nullopt);
-  EXPECT_EQ(hid_value_bytes(HidValueType::uint8), 1u);
-  EXPECT_EQ(hid_value_bytes(HidValueType::int16), 2u);
-  EXPECT_EQ(hid_value_bytes(HidValueType::float32), 4u);
-}
-
 TEST(HidSettings, DefaultsAreValid) {
   EXPECT_EQ(hid_settings_problem(HidSettings{}), std::nullopt);
 }
@@ -74,7 +33,7 @@ TEST(HidSettings, DefaultsAreValid) {
 TEST(HidSettings, ProblemsNameTheSetting) {
   HidSettings settings;
   settings.byte_offset = 62;
-  settings.type = HidValueType::int32;
+  settings.type = hid::ValueType::int32;
   auto problem = hid_settings_problem(settings);
   ASSERT_TRUE(problem);
   EXPECT_NE(problem->find("byte_offset = 62"), std::string::npos) << *problem;
@@ -109,7 +68,7 @@ class HidRecording : public testing::ScratchFolder {
     settings.product_id = 0x0486;
     settings.report_id = 1;
     settings.byte_offset = 1;
-    settings.type = HidValueType::int16;
+    settings.type = hid::ValueType::int16;
     settings.recording = recording;
     return settings;
   }
@@ -144,8 +103,8 @@ TEST_F(HidRecording, UnnumberedReportsStartWithData) {
   HidSettings settings;
   settings.report_id = 0;
   settings.byte_offset = 0;
-  settings.type = HidValueType::float32;
-  settings.byte_order = ByteOrder::big;
+  settings.type = hid::ValueType::float32;
+  settings.byte_order = hid::ByteOrder::big;
   settings.quantity = Quantity::flow;
   settings.recording = write("flow.hex", "0 44001000\n0 c4001000\n");
   auto device = make_hid_device(settings);
@@ -187,7 +146,7 @@ TEST_F(HidRecording, NonFiniteFloatIsFlaggedWithTheLastGoodValue) {
                                         "0 01 00 00 c0 7f\n"     // NaN
                                         "0 01 00 00 80 7f\n"     // +inf
                                         "0 01 00 00 80 3f\n"));  // 1.0
-  settings.type = HidValueType::float32;
+  settings.type = hid::ValueType::float32;
   auto device = make_hid_device(settings);
   device->open();
   auto reading = read_ok(*device, 50ms);
@@ -205,7 +164,7 @@ TEST_F(HidRecording, NonFiniteFloatIsFlaggedWithTheLastGoodValue) {
 
 TEST_F(HidRecording, NonFiniteBeforeAnyGoodValueIsFlaggedZero) {
   HidSettings settings = numbered(write("nan.hex", "0 01 00 00 c0 7f\n"));
-  settings.type = HidValueType::float32;
+  settings.type = hid::ValueType::float32;
   auto device = make_hid_device(settings);
   device->open();
   auto reading = read_ok(*device, 50ms);
@@ -347,8 +306,8 @@ TEST(HidDevice, DecodesEachReportItsTransportHandsOver) {
   HidSettings settings;
   settings.report_id = 4;
   settings.byte_offset = 2;
-  settings.type = HidValueType::int16;
-  settings.byte_order = ByteOrder::big;
+  settings.type = hid::ValueType::int16;
+  settings.byte_order = hid::ByteOrder::big;
   settings.report_size_bytes = 8;
   RecordedReports::Log log;
   HidDevice device(settings, std::make_unique<RecordedReports>(

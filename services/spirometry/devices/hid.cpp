@@ -16,9 +16,6 @@ namespace tidal::services::spirometry {
 
 namespace {
 
-constexpr std::string_view kTypeNames[] = {"int8",  "uint8",  "int16",  "uint16",
-                                           "int32", "uint32", "float32"};
-
 struct RecordedReport {
   std::chrono::nanoseconds offset;
   std::vector<std::uint8_t> bytes;
@@ -126,56 +123,8 @@ class RecordedTransport final : public HidTransport {
 
 }  // namespace
 
-std::optional<HidValueType> hid_value_type_from_name(std::string_view name) {
-  for (std::size_t i = 0; i < std::size(kTypeNames); ++i)
-    if (kTypeNames[i] == name) return static_cast<HidValueType>(i);
-  return std::nullopt;
-}
-
-std::size_t hid_value_bytes(HidValueType type) {
-  switch (type) {
-    case HidValueType::int8:
-    case HidValueType::uint8:
-      return 1;
-    case HidValueType::int16:
-    case HidValueType::uint16:
-      return 2;
-    case HidValueType::int32:
-    case HidValueType::uint32:
-    case HidValueType::float32:
-      return 4;
-  }
-  return 0;
-}
-
-double decode_hid_value(std::span<const std::uint8_t> bytes, HidValueType type, ByteOrder order) {
-  const std::size_t count = hid_value_bytes(type);
-  std::uint32_t bits = 0;
-  for (std::size_t i = 0; i < count; ++i) {
-    const std::size_t shift = order == ByteOrder::little ? i : count - 1 - i;
-    bits |= static_cast<std::uint32_t>(bytes[i]) << (8 * shift);
-  }
-  switch (type) {
-    case HidValueType::int8:
-      return static_cast<std::int8_t>(bits);
-    case HidValueType::uint8:
-      return static_cast<std::uint8_t>(bits);
-    case HidValueType::int16:
-      return static_cast<std::int16_t>(bits);
-    case HidValueType::uint16:
-      return static_cast<std::uint16_t>(bits);
-    case HidValueType::int32:
-      return static_cast<std::int32_t>(bits);
-    case HidValueType::uint32:
-      return bits;
-    case HidValueType::float32:
-      return std::bit_cast<float>(bits);
-  }
-  return 0;
-}
-
 std::optional<std::string> hid_settings_problem(const HidSettings& settings) {
-  const std::size_t value_end = settings.byte_offset + hid_value_bytes(settings.type);
+  const std::size_t value_end = settings.byte_offset + hid::value_bytes(settings.type);
   if (settings.report_id != 0 && settings.byte_offset == 0)
     return fmt::format(
         "byte_offset = 0 is the report id byte (report_id = {}); the value starts "
@@ -185,7 +134,7 @@ std::optional<std::string> hid_settings_problem(const HidSettings& settings) {
     return fmt::format(
         "the value (byte_offset = {}, type = {}: bytes {}..{}) does not fit in "
         "report_size = {}",
-        settings.byte_offset, kTypeNames[static_cast<int>(settings.type)], settings.byte_offset,
+        settings.byte_offset, hid::value_type_name(settings.type), settings.byte_offset,
         value_end - 1, settings.report_size_bytes);
   if (!(settings.rate_hz > 0)) return fmt::format("rate_hz = {} must be > 0", settings.rate_hz);
   return std::nullopt;
@@ -217,7 +166,7 @@ Result<std::optional<Reading>> HidDevice::read(std::chrono::milliseconds timeout
       if (left.count() <= 0) return std::nullopt;
       continue;
     }
-    const std::size_t value_end = settings_.byte_offset + hid_value_bytes(settings_.type);
+    const std::size_t value_end = settings_.byte_offset + hid::value_bytes(settings_.type);
     if (count < value_end)
       return Failed{fmt::format(
           "{}: a report of {} bytes cannot hold the value at bytes {}..{}; check byte_offset, "
@@ -225,8 +174,8 @@ Result<std::optional<Reading>> HidDevice::read(std::chrono::milliseconds timeout
           describe(), count, settings_.byte_offset, value_end - 1)};
     Reading reading;
     reading.stamp_ns = realtime_ns();
-    const double value = decode_hid_value(std::span(report_).subspan(settings_.byte_offset),
-                                          settings_.type, settings_.byte_order);
+    const double value = hid::decode_value(std::span(report_).subspan(settings_.byte_offset),
+                                           settings_.type, settings_.byte_order);
     if (std::isfinite(value)) {
       reading.raw = last_good_raw_ = value;
     } else {

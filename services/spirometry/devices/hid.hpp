@@ -17,14 +17,10 @@
 #include <string_view>
 #include <vector>
 
+#include "hid/report_values.hpp"
 #include "services/spirometry/device.hpp"
 
 namespace tidal::services::spirometry {
-
-// How the value is stored in the report. Two's complement for the signed types, IEEE 754
-// binary32 for float32.
-enum class HidValueType { int8, uint8, int16, uint16, int32, uint32, float32 };
-enum class ByteOrder { little, big };
 
 struct HidSettings {
   // Which device: `path` (as hid_enumerate / --list-hid gives it, e.g. "/dev/hidraw3") wins;
@@ -41,8 +37,8 @@ struct HidSettings {
   // Where the value starts, counted from the first byte hidapi returns: the report id is byte 0
   // when report_id != 0.
   std::size_t byte_offset = 0;
-  HidValueType type = HidValueType::int16;
-  ByteOrder byte_order = ByteOrder::little;
+  hid::ValueType type = hid::ValueType::int16;  // how the value is stored (hid/report_values.hpp)
+  hid::ByteOrder byte_order = hid::ByteOrder::little;
   // The largest report the device sends, report id byte included (64: a full-speed USB
   // interrupt packet).
   std::size_t report_size_bytes = 64;
@@ -50,11 +46,6 @@ struct HidSettings {
   double rate_hz = 50;  // reports per second the device sends; the service's stale timing
 };
 
-// "int8" ... "float32" (the names of HidValueType); nullopt for any other name.
-std::optional<HidValueType> hid_value_type_from_name(std::string_view name);
-std::size_t hid_value_bytes(HidValueType type);
-// The value in the first hid_value_bytes(type) bytes of `bytes` (which must hold that many).
-double decode_hid_value(std::span<const std::uint8_t> bytes, HidValueType type, ByteOrder order);
 // "/dev/hidraw3" or "16c0:0486": the device the settings name, for messages.
 std::string hid_device_name(const HidSettings& settings);
 // What is wrong with settings that no device could satisfy (the value does not fit in the

@@ -1,0 +1,5 @@
+# What a HID report holds: numbers at byte offsets (their types, byte order, the names a
+# configuration file gives them). tidal-spirometry's and tidal-haptics' hid backends share it.
+add_library(tidal_hid STATIC report_values.cpp)
+tidal_include_root(tidal_hid hid)
+target_link_libraries(tidal_hid PUBLIC tidal_base)
