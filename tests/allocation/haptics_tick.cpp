@@ -16,6 +16,7 @@
 #include "msg/motion_field.hpp"
 #include "msg/needle_state.hpp"
 #include "services/haptics/device.hpp"
+#include "services/haptics/devices/hid.hpp"
 #include "services/haptics/devices/sim.hpp"
 #include "services/haptics/haptics.hpp"
 #include "support/domain.hpp"
@@ -191,6 +192,52 @@ TEST_F(HapticsTick, AllocatesNothingWhileADeviceIsUnpluggedAndReconnected) {
   EXPECT_EQ(service.counters().reconnects, 1u);
   EXPECT_GE(service.counters().device_faults, 1u);
   std::filesystem::remove(file);
+}
+
+// A HID force device's reports, one waiting per tick, from fixed memory (allocates nothing).
+class OneReportATick final : public HidReports {
+ public:
+  void open() override {}
+  Result<std::size_t> read(std::span<std::uint8_t> report) override {
+    waiting_ = !waiting_;
+    if (!waiting_) return std::size_t(0);
+    report[0] = 1;
+    report[1] = std::uint8_t(++count_);
+    return std::size_t(7);
+  }
+  Status write(std::span<const std::uint8_t>) override { return {}; }
+  void close() noexcept override {}
+
+ private:
+  bool waiting_ = false;
+  std::uint8_t count_ = 0;
+};
+
+// The hid backend's reads and force reports, as the tick calls them, allocate nothing.
+TEST(HidDeviceInTheTick, ReadsAndWritesWithoutAllocating) {
+  HidSettings settings;
+  settings.report_id = 1;
+  settings.report_size_bytes = 7;
+  for (std::size_t a = 0; a < 3; ++a)
+    settings.axes[a] = {1 + 2 * a, hid::ValueType::int16, hid::ByteOrder::little, 0.1};
+  HidForceReport force;
+  force.report_id = 2;
+  force.report_size_bytes = 7;
+  for (std::size_t a = 0; a < 3; ++a)
+    force.axes[a] = {1 + 2 * a, hid::ValueType::int16, hid::ByteOrder::little, 1000};
+  settings.force = force;
+  HidDevice device(settings, std::make_unique<OneReportATick>());
+  device.open();
+  const std::uint64_t before = allocations;
+  std::uint64_t readings = 0;
+  for (int tick = 0; tick < 1000; ++tick) {
+    const auto reading = device.read();
+    ASSERT_TRUE(reading);
+    if (*reading) ++readings;
+    ASSERT_TRUE(device.command_force({0.5, -1, 2}, 0));
+  }
+  EXPECT_EQ(allocations - before, 0u);
+  EXPECT_EQ(readings, 1000u);  // the device's one report each time, drained in one call
 }
 
 }  // namespace
