@@ -17,13 +17,16 @@
 #include <thread>
 #include <vector>
 
+#include "base/clock.hpp"
 #include "bus/publisher.hpp"
 #include "bus/subscriber.hpp"
 #include "haptic/tissue.hpp"
 #include "motion/phantom.hpp"
+#include "msg/device_state.hpp"
 #include "msg/haptics_stats.hpp"
 #include "msg/motion_field.hpp"
 #include "msg/needle_state.hpp"
+#include "msg/surrogate_sample.hpp"
 #include "support/child_process.hpp"
 #include "support/domain.hpp"
 #include "volume/patient.hpp"
@@ -356,6 +359,186 @@ TEST_F(HapticsLoop, KeepsTickingOnAStaleFieldAndTakesTheNextOne) {
   EXPECT_EQ(haptics->wait(), 0);
 }
 
+// The same with a real tidal-model turning this test's surrogate samples (tidal-spirometry's
+// part, 50 Hz) into fields: stopped (SIGSTOP), the loop ticks on, holds the last field and flags
+// it stale field_stale_ms ticks after it came; continued, it takes the next field; killed
+// (SIGKILL) and started again, it takes the new process's fields.
+TEST_F(HapticsLoop, KeepsTickingWhileTidalModelIsStoppedOrKilledAndFollowsItBack) {
+  const volume::Geometry g = package_.ct.geometry;  // the phantom, breathing 0.02 mm/ml superior
+  package_.a1.emplace(g, glm::vec3(0, 0, 0.02f));
+  package_.a2.emplace(g, glm::vec3(0));
+  package_.a3.emplace(g, glm::vec3(0));
+  package_.meta.volume_max_ml = 800;
+  package_.meta.flow_min_ml_s = -600;
+  package_.meta.flow_max_ml_s = 900;
+  package_.meta.phase_count = 14;
+  volume::write_patient(folder_ / "patient.vdb", package_);
+  const auto start_model = [&] {
+    auto model = std::make_unique<ChildProcess>(
+        std::vector<std::string>{TIDAL_MODEL_EXE, "--patient", (folder_ / "patient.vdb").string()});
+    EXPECT_TRUE(model->read_line(30s).value_or("").starts_with("tidal-model: ready"));
+    return model;
+  };
+  auto model = start_model();
+  bus::Publisher<msg::SurrogateSample> surrogate{"/breathing/surrogate"};
+  std::uint64_t samples = 0;
+  auto last_sample = std::chrono::steady_clock::now() - 1s;
+  const auto breathing = [&] {
+    if (std::chrono::steady_clock::now() - last_sample < 20ms) return;
+    msg::SurrogateSample sample;
+    sample.header = {realtime_ns(), ++samples};
+    sample.volume_ml = 300 + 100 * std::sin(0.1 * double(samples));
+    sample.source = "test";
+    surrogate.publish(sample);
+    last_sample = std::chrono::steady_clock::now();
+  };
+  const auto stale = [](const NeedleState& s) {
+    return (s.flags & NeedleState::FLAG_FIELD_STALE) != 0;
+  };
+  const auto ticked_throughout = [&](const std::vector<NeedleState>& seen, std::size_t from) {
+    for (std::size_t i = std::max<std::size_t>(from, 1); i < seen.size(); ++i)
+      ASSERT_EQ(seen[i].header.seq, seen[i - 1].header.seq + 1) << "a tick went missing";
+  };
+  bus::Subscriber<NeedleState> needles{"/haptics/needle"};
+  auto haptics = start_haptics(config(60, {}));  // the hand waits outside
+  std::vector<NeedleState> seen;
+  read_needle(
+      needles, seen, [&](const auto& s) { return s.size() > 500 && s.back().field_seq > 5; },
+      breathing);
+  ASSERT_FALSE(seen.empty());
+  EXPECT_FALSE(stale(seen.back()));
+
+  model->signal(SIGSTOP);
+  const std::size_t stopped = seen.size();
+  read_needle(
+      needles, seen, [&](const auto& s) { return s.size() >= stopped + 1500; }, breathing);
+  ticked_throughout(seen, stopped);
+  const std::uint64_t held = seen.back().field_seq;
+  EXPECT_TRUE(stale(seen.back()));
+  // Stale from field_stale_ms (100) ticks after the held field came, not before.
+  std::size_t came = seen.size() - 1, flagged = seen.size() - 1;
+  while (came > 0 && seen[came - 1].field_seq == held) --came;
+  while (flagged > came && stale(seen[flagged - 1])) --flagged;
+  EXPECT_GT(came, 0u) << "the held field came before the test watched";
+  EXPECT_NEAR(double(seen[flagged].header.seq - seen[came].header.seq), 100, 1.0);
+
+  model->signal(SIGCONT);
+  read_needle(
+      needles, seen,
+      [&](const auto& s) { return s.back().field_seq > held + 2 && !stale(s.back()); }, breathing);
+  ticked_throughout(seen, stopped);
+
+  model->signal(SIGKILL);
+  model->wait();
+  const std::size_t killed = seen.size();
+  read_needle(
+      needles, seen, [&](const auto& s) { return s.size() >= killed + 1000; }, breathing);
+  ticked_throughout(seen, killed);
+  EXPECT_TRUE(stale(seen.back()));
+  const std::uint64_t held_at_kill = seen.back().field_seq;
+  // Started again (its topic taken over from the dead one), read on while it loads.
+  model = std::make_unique<ChildProcess>(
+      std::vector<std::string>{TIDAL_MODEL_EXE, "--patient", (folder_ / "patient.vdb").string()});
+  read_needle(
+      needles, seen,
+      [&](const auto& s) { return s.back().field_seq != held_at_kill && !stale(s.back()); },
+      breathing);
+  EXPECT_TRUE(model->read_line(1s).value_or("").starts_with("tidal-model: ready"));
+  ticked_throughout(seen, killed);
+  EXPECT_FALSE(stale(seen.back()));
+  haptics->signal(SIGINT);
+  EXPECT_EQ(haptics->wait(), 0);
+  model->signal(SIGINT);
+  EXPECT_EQ(model->wait(), 0);
+}
+
+// The topic backend (a recorded run replayed, or any process standing in for a device):
+// DeviceState positions published here, in a device frame turned and shifted by a calibration,
+// drive the needle. Each tick's tip is the calibrated position of a state published here, in
+// the order published; pushed past the skin, the needle punctures it.
+TEST_F(HapticsLoop, TheTopicBackendDrivesTheNeedleWithPublishedDeviceStates) {
+  publish(field_at(300));
+  // Device x is patient y (row-major rotation), its origin on the insertion line at y = -125.
+  std::ofstream(folder_ / "haptics.toml") << fmt::format(
+      "patient = \"patient.vdb\"\n[device]\nbackend = \"topic\"\n[calibration]\n"
+      "rotation = [0, -1, 0, 1, 0, 0, 0, 0, 1]\ntranslation_mm = [{}, -125, {}]\n"
+      "[needle]\ndirection = [0, 1, 0]\nramp_s = 0\n",
+      kLineX, kLineZ);
+  bus::Publisher<msg::DeviceState> states{"/haptics/device"};
+  bus::Subscriber<NeedleState> needles{"/haptics/needle"};
+  auto haptics = start_haptics((folder_ / "haptics.toml").string());
+  // 0.02 mm a state, one every 2 ms: 10 mm/s, to 40 mm in (y = -85, through the skin).
+  constexpr int kStates = 2000;
+  const auto depth_of = [](int k) { return 0.02 * k; };
+  int published = 0;
+  auto last = std::chrono::steady_clock::now() - 1s;
+  const auto hand = [&] {
+    if (published == kStates || std::chrono::steady_clock::now() - last < 2ms) return;
+    auto state = states.loan();
+    state->header = {realtime_ns(), std::uint64_t(published + 1)};
+    state->device = std::string_view("recorded");
+    state->position_mm = {depth_of(published), 0, 0};
+    state->device_seq = std::uint64_t(published + 1);
+    state->status = msg::DeviceState::STATUS_CONNECTED;
+    states.publish(std::move(state));
+    ++published;
+    last = std::chrono::steady_clock::now();
+  };
+  std::vector<NeedleState> seen;
+  read_needle(
+      needles, seen,
+      [&](const auto& s) {
+        return published == kStates && !s.empty() &&
+               s.back().tip_patient_mm[1] >= -125 + depth_of(kStates - 1) - 1e-9;
+      },
+      hand);
+  haptics->signal(SIGINT);
+  EXPECT_EQ(haptics->wait(), 0);
+  ASSERT_GT(seen.size(), 1000u);
+  int k_before = 0;
+  std::size_t moving = 0;
+  for (const NeedleState& s : seen) {
+    if (s.flags & NeedleState::FLAG_DEVICE_FAULT) continue;  // before the first state came
+    ++moving;
+    EXPECT_NEAR(s.tip_patient_mm[0], kLineX, 1e-9);
+    EXPECT_NEAR(s.tip_patient_mm[2], kLineZ, 1e-9);
+    const double depth = s.tip_patient_mm[1] + 125;
+    const int k = int(std::lround(depth / 0.02));
+    ASSERT_NEAR(depth, depth_of(k), 1e-9) << "not a published position: y " << s.tip_patient_mm[1];
+    ASSERT_GE(k, k_before) << "out of order";
+    k_before = k;
+  }
+  EXPECT_GT(moving, 1000u);
+  EXPECT_EQ(seen.back().layers, 1) << "through the skin";
+  EXPECT_EQ(seen.back().tissue_label, std::int32_t(motion::Tissue::body));
+}
+
+// A configuration mistake stops the process before its loop: exit 1 and one line naming the
+// file, line, column and key; bad usage exits 2.
+TEST_F(HapticsLoop, ABadConfigurationOrFlagIsOneLineAndExit1OrBadUsage2) {
+  const std::string bad = (folder_ / "bad.toml").string();
+  std::ofstream(bad) << "patient = \"patient.vdb\"\n[device]\nbackend = \"sim\"\n"
+                        "[[device.move]]\nto_mm = [0, 0, 0]\n[calibration]\n"
+                        "rotation = [1, 0, 0, 0, 1, 0, 0, 0.5, 1]\n";
+  const testing::Result refused = testing::run({TIDAL_HAPTICS_EXE, "--config", bad});
+  EXPECT_EQ(refused.exit_code, 1);
+  EXPECT_TRUE(refused.output.starts_with("tidal-haptics: " + bad +
+                                         ":7:12: [calibration] key \"rotation\" is not "
+                                         "orthonormal"))
+      << refused.output;
+  EXPECT_EQ(std::count(refused.output.begin(), refused.output.end(), '\n'), 1) << refused.output;
+
+  const std::string timings = (folder_ / "no-such-folder" / "ticks.csv").string();
+  const testing::Result unwritable =
+      testing::run({TIDAL_HAPTICS_EXE, "--config", config(0, {}), "--timings", timings});
+  EXPECT_EQ(unwritable.exit_code, 1);
+  EXPECT_TRUE(testing::contains(unwritable.output, "--timings " + timings + ": cannot write"))
+      << unwritable.output;
+
+  EXPECT_EQ(testing::run({TIDAL_HAPTICS_EXE}).exit_code, 2);  // --config is required
+  EXPECT_EQ(testing::run({TIDAL_HAPTICS_EXE, "--config", bad, "--fast"}).exit_code, 2);
+}
+
 // The serial backend's closed loop over a real pty pair (socat) with tidal-device-emulator's
 // haptic device: the hand pushes the stylus into bone (a wall), the wall holds it without the
 // device gaining energy, forces come back within 2 ticks, and an unplugged device is flagged
@@ -428,6 +611,7 @@ TEST_F(SerialLoop, AWallStaysStableForcesArriveWithinTwoTicksAndAnUnplugIsSurviv
       "port = \"{}\"\ntimeout_ms = 100\n[needle]\ndirection = [0, 1, 0]\nramp_s = 0.05\n",
       path("b"));
   bus::Subscriber<NeedleState> needles{"/haptics/needle"};
+  bus::Subscriber<msg::DeviceState> device_states{"/haptics/device"};
   auto haptics = start_haptics(path("haptics.toml"));  // first, so that it feels the contact
   auto device = start_device();
   // 3 s: the hand reaches the wall at 0.5 s and pushes on towards y = 10 mm.
@@ -470,9 +654,16 @@ TEST_F(SerialLoop, AWallStaysStableForcesArriveWithinTwoTicksAndAnUnplugIsSurviv
   });
   ASSERT_FALSE(seen.empty());
   EXPECT_NE(seen.back().flags & NeedleState::FLAG_DEVICE_FAULT, 0u);
-  EXPECT_EQ(glm::length(
-                glm::dvec3(seen.back().force_n[0], seen.back().force_n[1], seen.back().force_n[2])),
-            0.0);
+  const auto force_of = [](const NeedleState& s) {
+    return glm::length(glm::dvec3(s.force_n[0], s.force_n[1], s.force_n[2]));
+  };
+  EXPECT_EQ(force_of(seen.back()), 0.0);
+  auto state = device_states.latest();
+  ASSERT_TRUE(state);
+  EXPECT_NE(state->status & msg::DeviceState::STATUS_FAULT, 0u);
+  EXPECT_EQ(state->status & msg::DeviceState::STATUS_CONNECTED, 0u);
+  EXPECT_EQ(state->force_n[1], 0.0);
+  state = {};
   socat = start_pty_pair();
   device = start_device();
   read_needle(needles, seen, [](const auto& s) {
@@ -481,6 +672,26 @@ TEST_F(SerialLoop, AWallStaysStableForcesArriveWithinTwoTicksAndAnUnplugIsSurviv
   });
   EXPECT_EQ(seen.back().flags & NeedleState::FLAG_DEVICE_FAULT, 0u);
   EXPECT_LT(seen.back().force_n[1], -1) << "the wall pushes back again";
+  // Through the fault every tick came, each faulted one without force; the force came back
+  // ramped in (ramp_s, 0.05 s), not at once.
+  std::size_t faulted = 0, back = 0;
+  for (std::size_t i = 0; i < seen.size(); ++i) {
+    if (i > 0) {
+      ASSERT_EQ(seen[i].header.seq, seen[i - 1].header.seq + 1) << "a tick went missing";
+    }
+    if ((seen[i].flags & NeedleState::FLAG_DEVICE_FAULT) == 0) continue;
+    ++faulted;
+    back = i + 1;
+    EXPECT_EQ(force_of(seen[i]), 0.0) << "tick " << seen[i].header.seq;
+  }
+  EXPECT_GT(faulted, 200u);
+  ASSERT_LT(back + 2, seen.size());
+  EXPECT_LT(force_of(seen[back + 2]), 0.5 * force_of(seen.back())) << "no ramp after the fault";
+  state = device_states.latest();
+  ASSERT_TRUE(state);
+  EXPECT_EQ(state->status & msg::DeviceState::STATUS_FAULT, 0u);
+  EXPECT_NE(state->status & msg::DeviceState::STATUS_CONNECTED, 0u);
+  state = {};
   haptics->signal(SIGINT);
   EXPECT_EQ(haptics->wait(), 0);
   device->signal(SIGINT);
