@@ -1,30 +1,30 @@
 #!/usr/bin/env bash
-# The main job. Installs what is missing, builds Release into build/, and runs the most
-# complete pipeline that exists today:
-#   1. the built-in phantom patients (SIZE³, 14 breathing phases of patient A, a breath-hold CT
-#      of patient B, the true motion of both);
-#   2. the reference motion model from patient A's 4D CT (tidal model build: every phase
-#      registered to the reference, the model fitted, its leave-one-phase-out error);
-#   3. its transfer to patient B (tidal model transfer: B registered to A, ψ⁻¹∘φ∘ψ refitted),
-#      and both models scored against the true motion and labels (tidal model eval);
-#   4. patient B warped to a breathing state by the transferred model;
-#   5. the station's first processes on shared memory: patient B's spirometer, simulated by
-#      tidal-device-emulator as a Modbus TCP device playing B's breathing trace, read by
-#      tidal-spirometry into /breathing/surrogate at 50 Hz; tidal-model turning each sample into
-#      a /model/field (64³) of patient B; both read back by the topic tools and recorded to
-#      out/station.mcap (tidal record, fields as digests, checked by tidal log); tidal-haptics
-#      with a scripted hand pushing the needle into B's liver at 1 kHz; then the bus
-#      latency benchmark.
+# The main job. Installs what is missing, builds Release into build/, and runs the whole
+# training station on the built-in phantom patient with simulated devices, headless:
+#   1. `tidal launch launch/stations/demo.toml` (docs/station.md): its tasks make the phantom
+#      patients (SIZE³: 14 breathing phases of patient A, a breath-hold CT of patient B, the true
+#      motion of both), build patient A's reference motion model from its 4D CT and transfer it to
+#      patient B (ψ⁻¹∘φ∘ψ); then the station runs for DURATION seconds: B's spirometer (a Modbus
+#      TCP device emulator playing B's breathing trace) -> tidal-spirometry -> tidal-model (B's
+#      field, 64³) -> tidal-haptics (a scripted needle pushed into B's liver at 1 kHz) and
+#      tidal-render (offscreen, side-by-side stereo frames), all recorded by tidal record;
+#   2. both models scored against the true motion and labels (tidal model eval), B warped to a
+#      breathing state;
+#   3. `tidal launch launch/stations/replay.toml`: the recorded breathing played through a fresh
+#      model service, and its field digests compared with the live run's, bit for bit;
+#   4. the bus latency benchmark (quick), and a summary.
 # Results go to out/; the summary at the end lists them.
 #
-#   bash scripts/station.sh [--size N]   phantom grid, default 96 (128 takes about 10 minutes
-#                                        to build the model on 2 cores; 64 about 1)
+#   bash scripts/station.sh [--size N] [--duration S]   phantom grid, default 96 (128 takes about
+#                                                        10 minutes more); station run, default 30 s
 set -euo pipefail
 size=96
+duration=30
 while [ $# -gt 0 ]; do
   case "$1" in
     --size) size="$2"; shift 2 ;;
-    *) echo "usage: bash scripts/station.sh [--size N]" >&2; exit 2 ;;
+    --duration) duration="$2"; shift 2 ;;
+    *) echo "usage: bash scripts/station.sh [--size N] [--duration S]" >&2; exit 2 ;;
   esac
 done
 cd "$(dirname "$0")/.."
@@ -37,148 +37,84 @@ rm -rf "$out"
 mkdir -p "$out"
 export TIDAL_DOMAIN="station-$$"
 tidal=build/bin/tidal
+trap '"$tidal" doctor --clean >/dev/null 2>&1 || true' EXIT
+# The field's first free TCP port for the emulated spirometer (another station may hold 5502).
+port=$(for p in $(seq 5502 5600); do (exec 3<>/dev/tcp/127.0.0.1/$p) 2>/dev/null || { echo $p; break; }; done)
 
 started=$SECONDS
-echo "== the phantom patients (${size}³, 14 phases)"
-"$tidal" phantom --out "$out/phantom" --size "$size"
+echo "== the demo station (launch/stations/demo.toml, ${duration} s): phantom ${size}³, models, then"
+echo "   spirometer -> tidal-spirometry -> tidal-model -> tidal-haptics + tidal-render, tidal record"
+"$tidal" launch launch/stations/demo.toml out="$out" size="$size" port="$port" \
+  --duration "$duration" --run-dir "$out/station-run" --lines
+station_seconds=$((SECONDS - started))
+live="$out/station-run/station.mcap"
+
+echo "== evaluation against the true motion and labels"
 a="$out/phantom/patient-a"
 b="$out/phantom/patient-b"
-echo "== the reference model: patient A's 14 phases registered to phase 00, a1·v + a2·v' + a3 fitted"
-"$tidal" model build --study "$a" --out "$out/patient-a.vdb" | tee "$out/model-build.txt"
-build_seconds=$((SECONDS - started))
 "$tidal" model info "$out/patient-a.vdb" | tee "$out/model-info.txt"
-"$tidal" model info "$out/patient-a.vdb" --json >"$out/model-info.json"
-echo "== transfer to patient B: B's CT registered to A's reference, ψ⁻¹∘φ∘ψ refitted"
-"$tidal" model transfer --model "$out/patient-a.vdb" --target "$b/ct.nii.gz" \
-  --target-labels "$b/labels.nii.gz" --out "$out/patient-b.vdb" | tee "$out/model-transfer.txt"
-echo "== evaluation against the true motion and labels"
 "$tidal" model eval --model "$out/patient-a.vdb" --truth "$a" --truth-labels "$a/labels-00.nii.gz" \
   | tee "$out/eval-a.txt"
 "$tidal" model eval --model "$out/patient-b.vdb" --truth "$b" --truth-labels "$b/labels.nii.gz" --calibrate-surrogate \
-  | tee "$out/eval-b.txt"
-"$tidal" model eval --model "$out/patient-b.vdb" --truth "$b" --truth-labels "$b/labels.nii.gz" --calibrate-surrogate \
-  --json --picture "$out/patient-b-eval.png" >"$out/eval-b.json"
-model_seconds=$((SECONDS - started))
+  --picture "$out/patient-b-eval.png" | tee "$out/eval-b.txt"
 echo "== patient B at mid-exhale (v = 300 ml, v' = -200 ml/s), warped by the transferred model"
 "$tidal" warp --model "$out/patient-b.vdb" --volume 300 --flow -200 --out "$out/patient-b-300ml.nii.gz"
 
-echo "== the station: patient B's spirometer (a Modbus TCP device emulator playing B's trace)"
-echo "   -> tidal-spirometry -> /breathing/surrogate -> tidal-model (patient B) -> /model/field (64³)"
-# B's spirometer calibrated to the model's millilitres from one breathing cycle (the phases of
-# B's surrogate.csv): B's range of v mapped linearly onto the training range, as
-# `tidal model eval --calibrate-surrogate` does, so that B's breath-hold CT is the reference.
-"$tidal" model info "$out/patient-b.vdb" --json >"$out/patient-b-info.json"
-json_number() { sed -n "s/.*\"$1\":\([-0-9.e+]*\).*/\1/p" "$out/patient-b-info.json"; }
-read -r own_min own_max < <(awk -F, 'NR > 1 { if (NR == 2 || $3 < lo) lo = $3; if (NR == 2 || $3 > hi) hi = $3 }
-                                     END { print lo, hi }' "$b/surrogate.csv")
-read -r register_scale register_offset < <(awk -v a="$own_min" -v b="$own_max" \
-  -v c="$(json_number volume_min_ml)" -v d="$(json_number volume_max_ml)" \
-  'BEGIN { s = (d - c) / (b - a); printf "%.9g %.9g\n", 0.1 * s, c - a * s }')
-# The device: a volume in 0.1 ml steps of B's own spirometer, an int16 input register.
-spirometer_config() {  # scale offset port
-  cat <<EOF
-[device]
-backend = "modbus-tcp"
-host = "127.0.0.1"
-port = $3
-poll_hz = 50
-timeout_ms = 200
-
-[device.registers.volume]
-address = 0
-function = 4
-type = "int16"
-scale = $1
-offset = $2
-EOF
+echo "== replay: the live run's breathing through a fresh model service (launch/stations/replay.toml)"
+"$tidal" launch launch/stations/replay.toml out="$out" log="$live" --run-dir "$out/replay-run" --lines
+replayed="$out/replay-run/replay.mcap"
+# A field digest is (surrogate_seq, v, v', flags, hash of the displacements): a replayed field
+# equals its live one when the whole record but the service's own count (header.seq) is equal.
+digests() {
+  "$tidal" log cat "$1" --topics /model/field/digest |
+    sed -n 's/.*"surrogate_seq":\([0-9]*\),\(.*\)/\1 \2/p' | sort
 }
-spirometer_config 0.1 0 502 >"$out/spirometer-device.toml"
-build/bin/tidal-device-emulator modbus --tcp 0 --trace "$b/spirometry.csv" --map "$out/spirometer-device.toml" \
-  >"$out/emulator.log" 2>&1 &
-emulator=$!
-spirometry="" model="" haptics="" recorder=""
-trap 'kill $emulator $spirometry $model $haptics $recorder 2>/dev/null || true; "$tidal" doctor --clean >/dev/null 2>&1 || true' EXIT
-for _ in $(seq 100); do grep -q '^ready' "$out/emulator.log" && break; sleep 0.1; done
-port=$(sed -n 's/^port=//p' "$out/emulator.log")
-# The station's configuration: the same device, its register read in the model's ml.
-{
-  echo "# Patient B's spirometer, calibrated to the reference model (B's $own_min … $own_max ml"
-  echo "# onto the training range): tidal-spirometry --config spirometer.toml"
-  spirometer_config "$register_scale" "$register_offset" "$port"
-} >"$out/spirometer.toml"
-build/bin/tidal-model --patient "$out/patient-b.vdb" --grid 64 2>"$out/tidal-model.log" &
-model=$!
-build/bin/tidal-spirometry --config "$out/spirometer.toml" 2>"$out/tidal-spirometry.log" &
-spirometry=$!
-# The trainee: a scripted hand pushes the needle through patient B's skin into the liver and
-# holds it there, feeling the breathing field (tidal-haptics, sim backend; docs/haptics.md).
-cat >"$out/haptics.toml" <<EOF
-patient = "patient-b.vdb"  # relative to this file
-[device]
-backend = "sim"
-start_mm = [-60, -125, -60]
-[[device.move]]
-to_mm = [-60, -40, -60]
-speed_mm_s = 30
-pause_s = 60  # held in the liver while B breathes, for the rest of the run
-[[device.move]]
-to_mm = [-60, -125, -60]
-speed_mm_s = 30
-[needle]
-direction = [0, 1, 0]
-EOF
-build/bin/tidal-haptics --config "$out/haptics.toml" 2>"$out/tidal-haptics.log" &
-haptics=$!
-# The whole run recorded: every topic, the fields as digests (docs/recording.md).
-"$tidal" record --all -o "$out/station.mcap" --launch "$out/spirometer.toml" >"$out/record.txt" 2>&1 &
-recorder=$!
-"$tidal" topic echo /model/info -n 1 --json --wait 20 >"$out/model-topic-info.json"
-"$tidal" topic hz /model/field --duration 2.5 --wait 20 --json >"$out/field-rate.jsonl"
-"$tidal" topic echo /breathing/surrogate -n 3 --json --wait 5 >"$out/surrogate.jsonl"
-"$tidal" topic list --json >"$out/topics.json"
-"$tidal" topic info /breathing/surrogate >"$out/topic-info.txt"
-"$tidal" topic hz /breathing/surrogate --duration 2.5 --json >"$out/surrogate-rate.jsonl"
-"$tidal" topic echo /haptics/stats -n 1 --json --wait 5 >"$out/haptics-stats.json"
-"$tidal" topic echo /haptics/needle -n 1 --json --wait 5 >"$out/needle.json"
-kill -INT $recorder
-wait $recorder
-kill -INT $haptics
-wait $haptics
-kill -INT $spirometry
-wait $spirometry
-kill -INT $model
-wait $model
-kill -INT $emulator
-wait $emulator || true
+digests "$live" >"$out/digests-live.txt"
+digests "$replayed" >"$out/digests-replay.txt"
+live_fields=$(wc -l <"$out/digests-live.txt")
+same_fields=$(comm -12 "$out/digests-live.txt" "$out/digests-replay.txt" | wc -l)
 
 echo "== bus latency benchmark (quick)"
 build/bin/bus_latency --quick | tee "$out/bus_latency.txt"
 
+"$tidal" log check "$live" >"$out/station-log-check.txt"
+"$tidal" log info "$live" >"$out/station-log-info.txt"
 "$tidal" doctor >"$out/doctor.txt"
-"$tidal" log check "$out/station.mcap" >"$out/station-log-check.txt"
-"$tidal" log info "$out/station.mcap" >"$out/station-log-info.txt"
+
+# The newest message of a topic in the live log, and one number of it.
+last_of() { "$tidal" log cat "$live" --topics "$1" | tail -n 1; }
+number() { sed -n "s/.*\"$1\":\([-0-9.e+]*\).*/\1/p" <<<"$2" | head -n 1; }
+haptics=$(last_of /haptics/stats)
+frame=$(last_of /render/stats)
+needle=$(last_of /haptics/needle)
+status=$(last_of /station/status)
 
 echo
 echo "== summary"
-echo "spirometer:     $(tail -n 1 "$out/tidal-spirometry.log")"
-echo "model service:  $(tail -n 1 "$out/tidal-model.log")"
-echo "surrogate samples read back: $(wc -l <"$out/surrogate.jsonl") (first: $(head -n 1 "$out/surrogate.jsonl" | cut -c 1-160))"
-echo "surrogate rate: $(tail -n 1 "$out/surrogate-rate.jsonl")"
-echo "field rate:     $(tail -n 1 "$out/field-rate.jsonl")"
-echo "haptics:        $(tail -n 1 "$out/tidal-haptics.log")"
-echo "                loop $(cut -c 1-200 "$out/haptics-stats.json" | sed 's/.*"period_p50_us"/"period_p50_us"/')"
-echo "needle:         $(sed 's/.*"depth_mm"/"depth_mm"/' "$out/needle.json" | cut -c 1-220)"
-echo "recording:      $(cat "$out/station-log-check.txt") (tidal log info: station-log-info.txt)"
-echo "phantom grid:   ${size}³ (bash scripts/station.sh --size 128 for the full 128³ phantom)"
-echo "time:           phantom and model build ${build_seconds} s; with transfer and evaluation ${model_seconds} s"
-echo "build:          $(grep -m1 'leave-one-phase-out' "$out/model-build.txt" || true)"
-echo "transfer:       $(grep -m1 'inverse consistency' "$out/model-transfer.txt" || true)"
-echo "                $(grep -m1 'DICE' "$out/model-transfer.txt" || true)"
+echo "station:        $duration s live run after the tasks; ${station_seconds} s with the phantom and both models"
+echo "processes (name, restarts, exit code) at the end of the run:"
+sed 's/},{/}\n{/g' <<<"$status" | sed -n 's/.*"name":"\([^"]*\)".*"restarts":\([0-9]*\).*"exit_code":\(-\?[0-9]*\).*/  \1 restarts \2 exit \3/p'
+echo "topics (messages, rate) in the log:"
+grep -E '^ +/' "$out/station-log-info.txt" | sed 's/^ */  /'
+echo "haptics:        period p99 $(number period_p99_us "$haptics") µs, compute p99 $(number compute_p99_us "$haptics") µs," \
+  "$(number ticks "$haptics") ticks, realtime $(sed -n 's/.*"realtime":\([a-z]*\).*/\1/p' <<<"$haptics")"
+echo "needle:         depth $(number depth_mm "$needle") mm, $(number layers "$needle") layers punctured, tissue label $(number tissue_label "$needle"), force $(sed -n 's/.*"force_n":\(\[[^]]*\]\).*/\1/p' <<<"$needle") N"
+echo "render:         $(number fps "$frame") fps ($(number width "$frame")x$(number height "$frame") per eye, stereo), $(find "$out/station-run/frames" -name '*.png' | wc -l) frames in $out/station-run/frames"
+echo "recorder:       $(tail -n 1 "$out/station-run/record.log")"
+echo "                $(cat "$out/station-log-check.txt")"
+echo "build:          $(grep -m1 'leave-one-phase-out' "$out/station-run/model-a.log" || true)"
+echo "transfer:       $(grep -m1 'inverse consistency' "$out/station-run/model-b.log" || true)"
+echo "                $(grep -m1 'DICE' "$out/station-run/model-b.log" || true)"
+echo "replay:         $same_fields of $live_fields live field digests reproduced bit for bit ($replayed)"
 echo "patient B, transferred model against B's true motion at B's surrogate, calibrated to A's range (mm):"
 sed -n '2p' "$out/eval-b.txt"
 grep -E '^(body|lungs|liver|tumour) ' "$out/eval-b.txt"
 echo "shared memory afterwards: $(cat "$out/doctor.txt")"
-echo "pictures: $(cd "$out" && find . -name '*.png' | sort | tr '\n' ' ')"
+echo "pictures: $(cd "$out" && find . -maxdepth 1 -name '*.png' | sort | tr '\n' ' ')"
+echo "          and the rendered frames in $out/station-run/frames/"
 echo "files:"
-find "$out" -maxdepth 1 -type f | sort | while read -r f; do printf '  %s (%s bytes)\n' "$f" "$(stat -c %s "$f")"; done
+find "$out" -maxdepth 2 -type f -not -path "$out/phantom/*" | sort |
+  while read -r f; do printf '  %s (%s bytes)\n' "$f" "$(stat -c %s "$f")"; done
 echo "  $out/phantom/ ($(find "$out/phantom" -type f | wc -l) files, $(du -sh "$out/phantom" | cut -f1))"
+[ "$same_fields" -eq "$live_fields" ] && [ "$live_fields" -gt 0 ] ||
+  { echo "station: the replay did not reproduce the live run's fields" >&2; exit 1; }

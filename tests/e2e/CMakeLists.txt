@@ -11,6 +11,10 @@ if(TIDAL_HAVE_MODBUS)
   target_link_libraries(e2e_tests PRIVATE tidal_bus tidal_msg GTest::gtest_main fmt::fmt)
   target_compile_definitions(e2e_tests PRIVATE TIDAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                              TIDAL_E2E_DATA="${CMAKE_CURRENT_BINARY_DIR}/e2e-data")
+  if(TIDAL_HAVE_GL)  # the demo station's tidal-render (offscreen, EGL), in every test
+    list(APPEND e2e_runs TIDAL_RENDER_EXE=tidal-render)
+    target_compile_definitions(e2e_tests PRIVATE TIDAL_E2E_RENDER=1)
+  endif()
   foreach(run IN LISTS e2e_runs)
     string(REPLACE "=" ";" pair ${run})
     list(GET pair 0 macro)

@@ -38,7 +38,16 @@ using Clock = std::chrono::steady_clock;
 
 const std::string kDemo = std::string(TIDAL_SOURCE_DIR) + "/launch/stations/demo.toml";
 const std::string kData = TIDAL_E2E_DATA;  // the phantom and models, kept between runs
-const std::vector<std::string> kServices{"emulator", "spirometry", "model", "haptics"};
+#ifdef TIDAL_E2E_RENDER
+constexpr bool kRender = true;  // tidal-render is built: the demo station runs it offscreen
+#else
+constexpr bool kRender = false;
+#endif
+const std::vector<std::string> kServices = [] {
+  std::vector<std::string> services{"emulator", "spirometry", "model", "haptics"};
+  if (kRender) services.push_back("render");
+  return services;
+}();
 
 int free_tcp_port() {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
@@ -74,11 +83,19 @@ class Station : public testing::PrivateDomain {
   }
 
   std::vector<std::string> command(const std::string& file, std::vector<std::string> args) {
-    std::vector<std::string> argv{TIDAL_EXE,      "launch",
-                                  file,           "--lines",
-                                  "--run-dir",    run_dir_.string(),
-                                  "out=" + kData, "size=32",
-                                  "grid=24",      fmt::format("port={}", free_tcp_port())};
+    std::vector<std::string> argv{TIDAL_EXE,
+                                  "launch",
+                                  file,
+                                  "--lines",
+                                  "--run-dir",
+                                  run_dir_.string(),
+                                  "out=" + kData,
+                                  "size=32",
+                                  "grid=24",
+                                  fmt::format("port={}", free_tcp_port()),
+                                  fmt::format("render={}", kRender),
+                                  "render_size=48x48",
+                                  "render_frames=1000000"};
     argv.insert(argv.end(), args.begin(), args.end());
     return argv;
   }
@@ -159,9 +176,10 @@ class Station : public testing::PrivateDomain {
 
 TEST_F(Station, ReachesReadyInDependencyOrderAndStopsInReverseWithExitZero) {
   launch();
-  const std::vector<std::string> ready =
-      wait_ready({"record", "emulator", "spirometry", "model", "haptics"});
-  ASSERT_EQ(ready.size(), 5u) << output_;
+  std::vector<std::string> everyone{"record"};
+  everyone.insert(everyone.end(), kServices.begin(), kServices.end());
+  const std::vector<std::string> ready = wait_ready(everyone);
+  ASSERT_EQ(ready.size(), everyone.size()) << output_;
   auto position = [&](const std::string& name) {
     return std::find(ready.begin(), ready.end(), name) - ready.begin();
   };
@@ -169,9 +187,14 @@ TEST_F(Station, ReachesReadyInDependencyOrderAndStopsInReverseWithExitZero) {
   EXPECT_LT(position("emulator"), position("spirometry"));
   EXPECT_LT(position("spirometry"), position("model"));
   EXPECT_LT(position("model"), position("haptics"));
+  if (kRender) {
+    EXPECT_LT(position("model"), position("render"));
+  }
   // Each started only after what it comes after was ready.
-  for (const auto& [process, after] : std::vector<std::pair<std::string, std::string>>{
-           {"spirometry", "emulator"}, {"model", "spirometry"}, {"haptics", "model"}})
+  std::vector<std::pair<std::string, std::string>> dependencies{
+      {"spirometry", "emulator"}, {"model", "spirometry"}, {"haptics", "model"}};
+  if (kRender) dependencies.emplace_back("render", "model");
+  for (const auto& [process, after] : dependencies)
     EXPECT_LT(output_.find(fmt::format("[launch] {}: ready", after)),
               output_.find(fmt::format("[launch] {}: started", process)))
         << output_;
@@ -186,12 +209,18 @@ TEST_F(Station, ReachesReadyInDependencyOrderAndStopsInReverseWithExitZero) {
   std::vector<std::string> stopped;
   for (const std::string& line : lines_matching(R"(\[launch\] [a-z]+: stopped with exit code 0)"))
     stopped.push_back(line.substr(9, line.find(':') - 9));
-  EXPECT_EQ(stopped,
-            (std::vector<std::string>{"haptics", "model", "spirometry", "emulator", "record"}))
-      << output_;
+  // Reverse `after` order: haptics and render (after the model, in either order) first, the
+  // recorder last.
+  std::vector<std::string> expected_stop{"haptics", "model", "spirometry", "emulator", "record"};
+  if (kRender) {
+    const auto render = std::find(stopped.begin(), stopped.end(), "render");
+    EXPECT_LT(render - stopped.begin(), 2) << output_;
+    if (render != stopped.end()) stopped.erase(render);
+  }
+  EXPECT_EQ(stopped, expected_stop) << output_;
   EXPECT_FALSE(lines_matching(R"(\[launch\] stopped cleanly)").empty()) << output_;
-  for (const char* name : {"record", "emulator", "spirometry", "model", "haptics"})
-    EXPECT_GT(std::filesystem::file_size(run_dir_ / (std::string(name) + ".log")), 0u) << name;
+  for (const std::string& name : everyone)
+    EXPECT_GT(std::filesystem::file_size(run_dir_ / (name + ".log")), 0u) << name;
   std::printf("[ measured ] SIGINT to exit 0: %.3f s; %s", stop_s,
               fmt::format("{}\n", fmt::join(lines_matching(R"(stopped with)"), "\n")).c_str());
 }
