@@ -12,11 +12,15 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <csignal>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <regex>
+#include <set>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -37,6 +41,7 @@ using msg::ProcessEntry;
 using Clock = std::chrono::steady_clock;
 
 const std::string kDemo = std::string(TIDAL_SOURCE_DIR) + "/launch/stations/demo.toml";
+const std::string kReplay = std::string(TIDAL_SOURCE_DIR) + "/launch/stations/replay.toml";
 const std::string kData = TIDAL_E2E_DATA;  // the phantom and models, kept between runs
 #ifdef TIDAL_E2E_RENDER
 constexpr bool kRender = true;  // tidal-render is built: the demo station runs it offscreen
@@ -274,6 +279,50 @@ TEST_F(Station, KillingTheLauncherWithSigkillLeavesNoChildAndARestartCleansUp) {
   const testing::Result doctor = testing::tidal({"doctor"});
   EXPECT_EQ(doctor.exit_code, 0) << doctor.output;
   EXPECT_TRUE(testing::contains(doctor.output, "nothing stale")) << doctor.output;
+}
+
+// A field digest without the recorder's own fields and the service's count (header.seq): the
+// surrogate sample it came from, v, v', flags and the hash of the displacements.
+std::set<std::string> field_digests(const std::filesystem::path& log) {
+  const testing::Result cat =
+      testing::tidal({"log", "cat", log.string(), "--topics", "/model/field/digest"});
+  EXPECT_EQ(cat.exit_code, 0) << cat.output;
+  std::set<std::string> digests;
+  std::istringstream lines(cat.output);
+  for (std::string line; std::getline(lines, line);) {
+    const std::size_t at = line.find("\"surrogate_seq\"");
+    if (at != std::string::npos) digests.insert(line.substr(at));
+  }
+  return digests;
+}
+
+TEST_F(Station, ReplayOfTheDemosLogThroughAFreshModelReproducesItsFieldDigests) {
+  launch();
+  ASSERT_EQ(wait_ready(kServices).size(), kServices.size()) << output_;
+  const auto until = Clock::now() + 3s;
+  while (next_line(until)) {
+  }
+  ASSERT_EQ(stop(), 0) << output_;
+  const std::filesystem::path live = run_dir_.string() + "-live";
+  std::filesystem::remove_all(live);
+  std::filesystem::rename(run_dir_, live);
+  const std::set<std::string> recorded = field_digests(live / "station.mcap");
+  ASSERT_GT(recorded.size(), 20u) << "the live run recorded too few fields";
+
+  launch({"log=" + (live / "station.mcap").string()}, kReplay);
+  while (next_line(Clock::now() + 120s)) {
+  }  // the station stops once the log has been played
+  EXPECT_EQ(launcher_->wait_for(30s), std::optional<int>(0)) << output_;
+  const std::set<std::string> replayed = field_digests(run_dir_ / "replay.mcap");
+  std::vector<std::string> missing;
+  std::set_difference(recorded.begin(), recorded.end(), replayed.begin(), replayed.end(),
+                      std::back_inserter(missing));
+  EXPECT_TRUE(missing.empty()) << missing.size() << " of " << recorded.size()
+                               << " live field digests not reproduced, the first: "
+                               << missing.front();
+  std::printf("[ measured ] %zu live field digests, %zu replayed, %zu not reproduced\n",
+              recorded.size(), replayed.size(), missing.size());
+  if (!HasFailure()) std::filesystem::remove_all(live);
 }
 
 TEST_F(Station, SwapsTheSpirometerForItsFileBackendByAnArgument) {
