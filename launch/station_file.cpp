@@ -46,24 +46,7 @@ const std::vector<std::string> kProcessKeys{"name",
 // Arguments every file has; a file's [args] may not declare them.
 const std::vector<std::string> kBuiltIns{"file_dir", "run_dir"};
 
-std::string type_name(const toml::node& node) {
-  switch (node.type()) {
-    case toml::node_type::string:
-      return "a string";
-    case toml::node_type::integer:
-      return "an integer";
-    case toml::node_type::floating_point:
-      return "a number";
-    case toml::node_type::boolean:
-      return "a boolean";
-    case toml::node_type::array:
-      return "an array";
-    case toml::node_type::table:
-      return "a table";
-    default:
-      return "a date or time";
-  }
-}
+using config::type_name;
 
 // A scalar as an argument value or a command-line word: strings as they are, numbers and
 // booleans as TOML writes them.

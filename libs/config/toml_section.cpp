@@ -7,8 +7,6 @@
 
 namespace tidal::config {
 
-namespace {
-
 std::string_view type_name(const toml::node& node) {
   switch (node.type()) {
     case toml::node_type::string:
@@ -27,8 +25,6 @@ std::string_view type_name(const toml::node& node) {
       return "a date or time";
   }
 }
-
-}  // namespace
 
 std::string where(const std::filesystem::path& file, const toml::source_region& region) {
   if (region.begin.line == 0) return fmt::format("{}", file.string());

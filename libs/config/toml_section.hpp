@@ -30,6 +30,9 @@ struct ConfigError : Error {
 // "FILE:LINE:COLUMN", or "FILE" where the region has no position.
 std::string where(const std::filesystem::path& file, const toml::source_region& region);
 
+// What a TOML value is, for errors: "a string", "an integer", "a number", "a table", ...
+std::string_view type_name(const toml::node& node);
+
 // The whole file, parsed. A missing file is "FILE: no such file: <remedy>"; a syntax error
 // names its line and column.
 toml::table read_file(const std::filesystem::path& file, std::string_view remedy);
