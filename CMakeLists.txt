@@ -155,7 +155,11 @@ set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
 set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
-# Not linked, so dpkg-shlibdeps cannot see it: the font fontconfig finds for text on pictures.
+# Not linked, so dpkg-shlibdeps cannot see them: the font fontconfig finds for text on pictures,
+# and the Mesa drivers EGL loads for tidal-render (llvmpipe where there is no GPU).
 set(CPACK_DEBIAN_PACKAGE_DEPENDS "fonts-dejavu-core")
+if(TIDAL_HAVE_GL)
+  string(APPEND CPACK_DEBIAN_PACKAGE_DEPENDS ", libgl1-mesa-dri")
+endif()
 set(CPACK_STRIP_FILES ON)
 include(CPack)

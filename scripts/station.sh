@@ -83,7 +83,9 @@ build/bin/bus_latency --quick | tee "$out/bus_latency.txt"
 
 # The newest message of a topic in the live log, and one number of it.
 last_of() { "$tidal" log cat "$live" --topics "$1" | tail -n 1; }
-number() { sed -n "s/.*\"$1\":\([-0-9.e+]*\).*/\1/p" <<<"$2" | head -n 1; }
+number() {  # KEY JSON [DECIMALS]
+  sed -n "s/.*\"$1\":\([-0-9.e+]*\).*/\1/p" <<<"$2" | head -n 1 | xargs printf "%.${3:-0}f"
+}
 haptics=$(last_of /haptics/stats)
 frame=$(last_of /render/stats)
 needle=$(last_of /haptics/needle)
@@ -98,9 +100,9 @@ echo "topics (messages, rate) in the log:"
 grep -E '^ +/' "$out/station-log-info.txt" | sed 's/^ */  /'
 echo "haptics:        period p99 $(number period_p99_us "$haptics") µs, compute p99 $(number compute_p99_us "$haptics") µs," \
   "$(number ticks "$haptics") ticks, realtime $(sed -n 's/.*"realtime":\([a-z]*\).*/\1/p' <<<"$haptics")"
-echo "needle:         depth $(number depth_mm "$needle") mm, $(number layers "$needle") layers punctured, tissue label $(number tissue_label "$needle"), force $(sed -n 's/.*"force_n":\(\[[^]]*\]\).*/\1/p' <<<"$needle") N"
-echo "render:         $(number fps "$frame") fps ($(number width "$frame")x$(number height "$frame") per eye, stereo), $(find "$out/station-run/frames" -name '*.png' | wc -l) frames in $out/station-run/frames"
-echo "recorder:       $(tail -n 1 "$out/station-run/record.log")"
+echo "needle:         depth $(number depth_mm "$needle" 1) mm, $(number layers "$needle") layers punctured, tissue label $(number tissue_label "$needle"), axial force $(number axial_force_n "$needle" 2) N"
+echo "render:         $(number fps "$frame" 1) fps (frames of $(number width "$frame")x$(number height "$frame"), side-by-side stereo), $(find "$out/station-run/frames" -name '*.png' | wc -l) frames in $out/station-run/frames"
+echo "recorder:       $(grep -m1 -E 'tidal record: (missed|wrote)' "$out/station-run/record.log")"
 echo "                $(cat "$out/station-log-check.txt")"
 echo "build:          $(grep -m1 'leave-one-phase-out' "$out/station-run/model-a.log" || true)"
 echo "transfer:       $(grep -m1 'inverse consistency' "$out/station-run/model-b.log" || true)"
