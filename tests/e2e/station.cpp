@@ -230,8 +230,35 @@ TEST_F(Station, ReachesReadyInDependencyOrderAndStopsInReverseWithExitZero) {
               fmt::format("{}\n", fmt::join(lines_matching(R"(stopped with)"), "\n")).c_str());
 }
 
+// Each topic's publisher sequence numbers in a log, in the order they were recorded.
+std::map<std::string, std::vector<std::uint64_t>> sequences_in(const std::filesystem::path& log) {
+  const testing::Result cat = testing::tidal({"log", "cat", log.string()});
+  EXPECT_EQ(cat.exit_code, 0) << cat.output.substr(0, 2000);
+  const std::regex record(R"re(^\{"topic":"([^"]+)","type":"[^"]*","sequence":([0-9]+),)re");
+  std::map<std::string, std::vector<std::uint64_t>> sequences;
+  std::istringstream lines(cat.output);
+  std::smatch match;
+  for (std::string line; std::getline(lines, line);)
+    if (std::regex_search(line, match, record))
+      sequences[match[1]].push_back(std::stoull(match[2]));
+  return sequences;
+}
+
+// The samples the recorder counted as missed, per topic (`tidal log info`'s "missed N").
+std::map<std::string, std::uint64_t> missed_in(const std::filesystem::path& log) {
+  const testing::Result info = testing::tidal({"log", "info", log.string()});
+  EXPECT_EQ(info.exit_code, 0) << info.output;
+  const std::regex row(R"(^\s+(/\S+)\s.*missed ([0-9]+))");
+  std::map<std::string, std::uint64_t> missed;
+  std::istringstream lines(info.output);
+  std::smatch match;
+  for (std::string line; std::getline(lines, line);)
+    if (std::regex_search(line, match, row)) missed[match[1]] = std::stoull(match[2]);
+  return missed;
+}
+
 TEST_F(Station, RespawnsEachServiceKilledWithSigkillAndIsReadyAgain) {
-  launch({"record=false"});
+  launch();
   ASSERT_EQ(wait_ready(kServices).size(), kServices.size()) << output_;
   bus::Subscriber<msg::ProcessStatus> status{"/station/status"};
   auto everyone_ready = [](const msg::ProcessStatus& s) { return all_ready(s, kServices); };
@@ -252,6 +279,35 @@ TEST_F(Station, RespawnsEachServiceKilledWithSigkillAndIsReadyAgain) {
                 std::chrono::duration<double>(Clock::now() - killed).count());
   }
   EXPECT_EQ(stop(), 0) << output_;
+
+  // The recorder ran through every kill: in its log, each topic's sequence goes on (a respawned
+  // publisher takes its segment over and counts on) without a gap it did not count as missed.
+  const std::filesystem::path log = run_dir_ / "station.mcap";
+  const auto missed = missed_in(log);
+  const auto sequences = sequences_in(log);
+  for (const char* topic : {"/breathing/surrogate", "/model/field/digest", "/haptics/needle"})
+    EXPECT_TRUE(sequences.contains(topic)) << topic << " is not in the log";
+  for (const auto& [topic, seqs] : sequences) {
+    std::uint64_t gaps = 0;
+    int restarts = 0;
+    for (std::size_t i = 1; i < seqs.size(); ++i) {
+      if (seqs[i] <= seqs[i - 1])
+        ++restarts;
+      else
+        gaps += seqs[i] - seqs[i - 1] - 1;
+    }
+    const std::string counted_as = topic == "/model/field/digest" ? "/model/field" : topic;
+    const std::uint64_t counted = missed.contains(counted_as) ? missed.at(counted_as) : 0;
+    // At most: a publisher killed between two samples can leave the reader counting one it never
+    // published (seen once on /haptics/device), but a gap never goes uncounted.
+    EXPECT_LE(gaps, counted) << topic << ": gaps the recorder did not count as missed";
+    if (topic == "/breathing/surrogate" || topic == "/station/status") {
+      EXPECT_EQ(gaps, 0u) << topic;  // 50 Hz or slower: its history outlasts any kill
+    }
+    std::printf("[ measured ] %-22s %6zu recorded, %3llu gaps, %d restarts\n", topic.c_str(),
+                seqs.size(), static_cast<unsigned long long>(gaps), restarts);
+    EXPECT_EQ(restarts, 0) << topic << ": its sequence started again";
+  }
 }
 
 TEST_F(Station, KillingTheLauncherWithSigkillLeavesNoChildAndARestartCleansUp) {
