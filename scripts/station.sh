@@ -49,6 +49,12 @@ echo "   spirometer -> tidal-spirometry -> tidal-model -> tidal-haptics + tidal-
 station_seconds=$((SECONDS - started))
 live="$out/station-run/station.mcap"
 
+frames="$out/station-run/frames"
+if command -v ffmpeg >/dev/null 2>&1 && [ -e "$frames/frame-0000.png" ]; then
+  echo "== the rendered frames as a video ($out/station.mp4)"
+  ffmpeg -loglevel error -y -framerate 4 -i "$frames/frame-%04d.png" -pix_fmt yuv420p "$out/station.mp4"
+fi
+
 echo "== evaluation against the true motion and labels"
 a="$out/phantom/patient-a"
 b="$out/phantom/patient-b"
@@ -101,7 +107,7 @@ grep -E '^ +/' "$out/station-log-info.txt" | sed 's/^ */  /'
 echo "haptics:        period p99 $(number period_p99_us "$haptics") µs, compute p99 $(number compute_p99_us "$haptics") µs," \
   "$(number ticks "$haptics") ticks, realtime $(sed -n 's/.*"realtime":\([a-z]*\).*/\1/p' <<<"$haptics")"
 echo "needle:         depth $(number depth_mm "$needle" 1) mm, $(number layers "$needle") layers punctured, tissue label $(number tissue_label "$needle"), axial force $(number axial_force_n "$needle" 2) N"
-echo "render:         $(number fps "$frame" 1) fps (frames of $(number width "$frame")x$(number height "$frame"), side-by-side stereo), $(find "$out/station-run/frames" -name '*.png' | wc -l) frames in $out/station-run/frames"
+echo "render:         $(number fps "$frame" 1) fps (frames of $(number width "$frame")x$(number height "$frame"), side-by-side stereo), $(find "$frames" -name '*.png' | wc -l) frames in $frames"
 echo "recorder:       $(grep -m1 -E 'tidal record: (missed|wrote)' "$out/station-run/record.log")"
 echo "                $(cat "$out/station-log-check.txt")"
 echo "build:          $(grep -m1 'leave-one-phase-out' "$out/station-run/model-a.log" || true)"
@@ -113,7 +119,7 @@ sed -n '2p' "$out/eval-b.txt"
 grep -E '^(body|lungs|liver|tumour) ' "$out/eval-b.txt"
 echo "shared memory afterwards: $(cat "$out/doctor.txt")"
 echo "pictures: $(cd "$out" && find . -maxdepth 1 -name '*.png' | sort | tr '\n' ' ')"
-echo "          and the rendered frames in $out/station-run/frames/"
+echo "          and the rendered frames in $frames/$([ -e "$out/station.mp4" ] && echo ", as a video in $out/station.mp4")"
 echo "files:"
 find "$out" -maxdepth 2 -type f -not -path "$out/phantom/*" | sort |
   while read -r f; do printf '  %s (%s bytes)\n' "$f" "$(stat -c %s "$f")"; done
