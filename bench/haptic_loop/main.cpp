@@ -368,10 +368,7 @@ int main(int argc, char** argv) {
   }
   // SCHED_FIFO rows need the permission a station needs; without it, say so and skip them.
   if (std::find(schedulings.begin(), schedulings.end(), true) != schedulings.end()) {
-    std::string problem;
-    std::thread probe([&problem] { problem = tidal::set_realtime_priority(kPriority); });
-    probe.join();
-    if (!problem.empty()) {
+    if (const std::string problem = tidal::realtime_priority_refused(kPriority); !problem.empty()) {
       std::fprintf(stderr, "haptic_loop: no SCHED_FIFO rows: %s\n", problem.c_str());
       std::erase(schedulings, true);
     }

@@ -291,10 +291,8 @@ int main(int argc, char** argv) {
   }
   // Real-time rows need the permission a station would need; without it, say so and skip them.
   if (std::find(schedulings.begin(), schedulings.end(), true) != schedulings.end()) {
-    std::string problem;
-    std::thread probe([&problem] { problem = tidal::set_realtime_priority(kReaderPriority); });
-    probe.join();
-    if (!problem.empty()) {
+    if (const std::string problem = tidal::realtime_priority_refused(kReaderPriority);
+        !problem.empty()) {
       std::fprintf(stderr, "surrogate_to_field: no SCHED_FIFO rows: %s\n", problem.c_str());
       std::erase(schedulings, true);
     }

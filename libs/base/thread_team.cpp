@@ -8,6 +8,7 @@
 #include <cerrno>
 #include <cstring>
 #include <string>
+#include <thread>
 
 namespace tidal {
 namespace {
@@ -35,6 +36,13 @@ std::string set_realtime_priority(int priority) {
   param.sched_priority = priority;
   const int error = pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
   return error == 0 ? std::string() : realtime_problem_text(priority, error);
+}
+
+std::string realtime_priority_refused(int priority) {
+  std::string problem;
+  std::thread probe([&problem, priority] { problem = set_realtime_priority(priority); });
+  probe.join();
+  return problem;
 }
 
 ThreadTeam::ThreadTeam(const ThreadTeamOptions& options) {

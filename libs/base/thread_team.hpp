@@ -72,4 +72,8 @@ class ThreadTeam {
 // Gives the calling thread SCHED_FIFO at `priority` (1..99). Empty on success, else why not.
 std::string set_realtime_priority(int priority);
 
+// Whether SCHED_FIFO at `priority` would be granted, tried on a throwaway thread so that the
+// caller's own scheduling stays as it is. Empty when it would, else why not.
+std::string realtime_priority_refused(int priority);
+
 }  // namespace tidal
