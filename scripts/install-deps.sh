@@ -28,6 +28,9 @@ packages=(
   elastix                                  # peer in bench/registration
   libglfw3-dev libepoxy-dev libegl-dev libgl1-mesa-dri   # tidal-render: window, GL loader, EGL
   xvfb xauth xdotool                       # tests: tidal-render's window on a virtual display, keys sent to it
+  ffmpeg                                   # tidal-render --offscreen: the frames as a video too
+  cyclonedds-dev cyclonedds-tools          # tidal-bridge (DDS, ROS 2 naming); ddsperf in its bench
+  libopenigtlink-dev                       # the OpenIGTLink server for 3D Slicer
 )
 
 sudo_if_needed() { if [ "$(id -u)" -ne 0 ]; then sudo "$@"; else "$@"; fi; }
