@@ -174,19 +174,22 @@ if(TIDAL_HAVE_GL)
 endif()
 
 # haptic_loop: tidal-haptics' 1 kHz loop alone, with tidal-model's fields and with the station
-# (spirometry, model, recorder), at normal priority and SCHED_FIFO, beside a bare
-# clock_nanosleep loop measured in the same seconds.
+# (spirometry, model, recorder, renderer), at normal priority and SCHED_FIFO, beside a bare loop
+# with the same sleep (and spin) measured in the same seconds.
 add_executable(haptic_loop haptic_loop/main.cpp)
 target_include_directories(haptic_loop PRIVATE ${PROJECT_SOURCE_DIR}/tests)  # support/child_process.hpp
 target_link_libraries(haptic_loop PRIVATE tidal_bus tidal_msg tidal_motion tidal_volume tidal_base
                                           fmt::fmt)
 add_dependencies(haptic_loop tidal-haptics tidal-model tidal-spirometry tidal)  # it runs them
+if(TARGET tidal-render)
+  add_dependencies(haptic_loop tidal-render)  # in the station rows
+endif()
 # Smoke test: a short run on a 32³ patient at normal scheduling (no SCHED_FIFO on a shared
-# machine) exits 0 with both loops' rows for every load, p50 ≤ p99 ≤ p99.9 ≤ max; no timing is
+# machine), spinning the last 200 µs, exits 0 with both loops' rows for every load, p50 ≤ p99 ≤ p99.9 ≤ max; no timing is
 # checked.
 tidal_bench_rows_test(haptic_loop haptic_loop
-  ARGS --json --seconds 2 --grid 32 --scheduling normal
-  KEYS case:STRING scheduling:STRING loop:STRING ticks:NUMBER period_p50_us:NUMBER
+  ARGS --json --seconds 2 --grid 32 --scheduling normal --spin-us 200
+  KEYS case:STRING scheduling:STRING spin_us:NUMBER loop:STRING ticks:NUMBER period_p50_us:NUMBER
        period_p99_us:NUMBER period_p999_us:NUMBER period_max_us:NUMBER over_2ms_percent:NUMBER
        compute_p99_us:NUMBER|NULL fields_per_s:NUMBER
   POSITIVE ticks period_p50_us

@@ -6,6 +6,7 @@ cd "$(dirname "$0")/.."
 
 packages=(
   build-essential cmake ninja-build pkg-config git
+  ccache   # the headless build reuses the full build's objects (.ci/run sets CCACHE_BASEDIR)
   clang-format
   clang libclang-rt-14-dev   # libFuzzer targets (tests/fuzz/run.sh, .ci/run)
   libgtest-dev libgmock-dev libbenchmark-dev

@@ -6,7 +6,8 @@
 //
 //   alone    tidal-haptics on one field this program published (no other station process)
 //   model    + tidal-spirometry (sim, 50 Hz) and tidal-model publishing a field per sample
-//   station  + tidal record --all (fields as digests), as scripts/station.sh starts them
+//   station  + tidal record --all (fields as digests) and tidal-render (offscreen, side-by-side
+//            2×256², one llvmpipe thread), as the demo station starts them
 //
 // The other processes run as station.sh starts them (normal priority) in every row: only the
 // haptic loop and the floor change scheduling.
@@ -113,14 +114,15 @@ std::unique_ptr<tidal::bus::Publisher<tidal::msg::MotionField>> publish_hold(
 }
 
 // The scripted trainee: in through the skin into the liver at 40 mm/s, held 2 s, out, again.
-std::string haptics_config(bool realtime) {
+std::string haptics_config(bool realtime, int spin_us) {
   return fmt::format(
-      "patient = \"patient.vdb\"\nrealtime_priority = {}\n[device]\nbackend = \"sim\"\n"
+      "patient = \"patient.vdb\"\nrealtime_priority = {}\nspin_us = {}\n"
+      "[device]\nbackend = \"sim\"\n"
       "start_mm = [-30, -120, 0]\nloop = true\n"
       "[[device.move]]\nto_mm = [-30, -10, 0]\nspeed_mm_s = 40\npause_s = 2\n"
       "[[device.move]]\nto_mm = [-30, -120, 0]\nspeed_mm_s = 40\npause_s = 0.5\n"
       "[needle]\ndirection = [0, 1, 0]\n",
-      realtime ? kPriority : 0);
+      realtime ? kPriority : 0, spin_us);
 }
 
 constexpr std::string_view kSpirometryConfig =
@@ -154,32 +156,22 @@ Row periods(std::span<const std::uint64_t> starts) {
   return row;
 }
 
-// The floor: clock_nanosleep to absolute 1 ms deadlines and nothing else, with tidal-haptics'
-// rule for a tick a whole period late (start again from now). Returns each wake-up.
-std::vector<std::uint64_t> bare_loop(bool realtime, double seconds, const std::atomic<bool>& stop) {
+// The floor: tidal-haptics' sleep to absolute 1 ms deadlines (clock_nanosleep, then its spin)
+// and nothing else, with its rule for a tick a whole period late (start again from now).
+// Returns each wake-up.
+std::vector<std::uint64_t> bare_loop(bool realtime, double seconds, std::uint64_t spin_ns,
+                                     const std::atomic<bool>& stop) {
   if (realtime) {
     if (const std::string problem = tidal::set_realtime_priority(kPriority); !problem.empty())
       throw std::runtime_error("the floor: " + problem);
   }
   std::vector<std::uint64_t> starts(std::size_t(seconds * 1100) + 1000);  // touched: no faults
   std::size_t count = 0;
-  timespec deadline{};
-  ::clock_gettime(CLOCK_MONOTONIC, &deadline);
+  std::uint64_t deadline = tidal::monotonic_ns();
   while (!stop.load(std::memory_order_relaxed) && count < starts.size()) {
-    deadline.tv_nsec += long(kPeriodNs);
-    if (deadline.tv_nsec >= 1'000'000'000) {
-      deadline.tv_nsec -= 1'000'000'000;
-      ++deadline.tv_sec;
-    }
-    while (::clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &deadline, nullptr) == EINTR) {
-    }
-    const std::uint64_t start = tidal::monotonic_ns();
-    const std::uint64_t deadline_ns =
-        std::uint64_t(deadline.tv_sec) * 1'000'000'000u + std::uint64_t(deadline.tv_nsec);
-    if (start > deadline_ns + kPeriodNs) {
-      deadline.tv_sec = time_t(start / 1'000'000'000u);
-      deadline.tv_nsec = long(start % 1'000'000'000u);
-    }
+    deadline += kPeriodNs;
+    const std::uint64_t start = tidal::sleep_until_ns(deadline, spin_ns);
+    if (start > deadline + kPeriodNs) deadline = start;
     starts[count++] = start;
   }
   starts.resize(count);
@@ -208,6 +200,7 @@ void stop(std::unique_ptr<ChildProcess>& child, std::string_view name) {
 struct Setup {
   fs::path folder, bin;
   double seconds = 30;
+  int spin_us = 0;  // tidal-haptics' spin_us, and the floor's
   const tidal::volume::PatientPackage* patient = nullptr;
 };
 
@@ -228,7 +221,7 @@ std::vector<std::uint64_t> read_timings(const fs::path& file, std::vector<double
 std::pair<Row, Row> measure(const Setup& setup, std::string_view load, bool realtime) {
   const fs::path& dir = setup.folder;
   std::unique_ptr<tidal::bus::Publisher<tidal::msg::MotionField>> hold;
-  std::unique_ptr<ChildProcess> spirometry, model, recorder, haptics;
+  std::unique_ptr<ChildProcess> spirometry, model, recorder, render, haptics;
   if (load == "alone") {
     hold = publish_hold(*setup.patient);
   } else {
@@ -241,12 +234,18 @@ std::pair<Row, Row> measure(const Setup& setup, std::string_view load, bool real
   }
   if (load == "station") {
     fs::remove(dir / "station.mcap");  // the last station row's
+    fs::remove_all(dir / "frames");
     recorder = start(
         {(setup.bin / "tidal").string(), "record", "--all", "-o", (dir / "station.mcap").string()},
         "recording to");
+    if (fs::exists(setup.bin / "tidal-render"))  // a build without GL has none
+      render = start({(setup.bin / "tidal-render").string(), "--patient",
+                      (dir / "patient.vdb").string(), "--offscreen", "--frames", "1000000", "--out",
+                      (dir / "frames").string(), "--stereo", "side-by-side", "--size", "256x256"},
+                     "tidal-render: ready");
   }
   const fs::path config = dir / "haptics.toml";
-  std::ofstream(config) << haptics_config(realtime);
+  std::ofstream(config) << haptics_config(realtime, setup.spin_us);
   const fs::path timings = dir / "timings.csv";
   haptics = start({(setup.bin / "tidal-haptics").string(), "--config", config.string(), "--timings",
                    timings.string()},
@@ -264,7 +263,7 @@ std::pair<Row, Row> measure(const Setup& setup, std::string_view load, bool real
   std::string floor_error;
   std::thread floor([&] {
     try {
-      floor_starts = bare_loop(realtime, setup.seconds, done);
+      floor_starts = bare_loop(realtime, setup.seconds, std::uint64_t(setup.spin_us) * 1000u, done);
     } catch (const std::exception& error) {
       floor_error = error.what();
     }
@@ -275,6 +274,7 @@ std::pair<Row, Row> measure(const Setup& setup, std::string_view load, bool real
   const double fields_per_s = double(field_seq() - first_field) / setup.seconds;
   stop(haptics, "tidal-haptics");
   stop(recorder, "tidal record");
+  stop(render, "tidal-render");
   stop(spirometry, "tidal-spirometry");
   stop(model, "tidal-model");
   if (!floor_error.empty()) throw std::runtime_error(floor_error);
@@ -304,14 +304,14 @@ std::pair<Row, Row> measure(const Setup& setup, std::string_view load, bool real
   return {loop, bare};
 }
 
-void print_json(const Row& r) {
+void print_json(const Row& r, int spin_us) {
   fmt::print(
-      "{{\"case\":\"{}\",\"scheduling\":\"{}\",\"loop\":\"{}\",\"ticks\":{},"
+      "{{\"case\":\"{}\",\"scheduling\":\"{}\",\"spin_us\":{},\"loop\":\"{}\",\"ticks\":{},"
       "\"period_p50_us\":{:.1f},\"period_p99_us\":{:.1f},\"period_p999_us\":{:.1f},"
       "\"period_max_us\":{:.1f},\"over_2ms_percent\":{:.3f},\"compute_p99_us\":{},"
       "\"fields_per_s\":{:.1f}}}\n",
-      r.load, r.realtime ? "fifo" : "normal", r.floor ? "floor" : "haptics", r.ticks, r.p50_us,
-      r.p99_us, r.p999_us, r.max_us, r.late_percent,
+      r.load, r.realtime ? "fifo" : "normal", spin_us, r.floor ? "floor" : "haptics", r.ticks,
+      r.p50_us, r.p99_us, r.p999_us, r.max_us, r.late_percent,
       r.compute_p99_us ? fmt::format("{:.1f}", *r.compute_p99_us) : "null", r.fields_per_s);
 }
 
@@ -341,7 +341,7 @@ int main(int argc, char** argv) {
   std::vector<bool> schedulings{false, true};  // normal, then SCHED_FIFO
   const char* usage =
       "usage: haptic_loop [--json] [--quick] [--seconds S] [--grid N] "
-      "[--scheduling normal|fifo|both]\n";
+      "[--scheduling normal|fifo|both] [--spin-us US]\n";
   for (int a = 1; a < argc; ++a) {
     const std::string_view arg = argv[a];
     if (arg == "--json") {
@@ -351,6 +351,8 @@ int main(int argc, char** argv) {
       grid = 48;
     } else if (arg == "--seconds" && a + 1 < argc) {
       setup.seconds = std::clamp(std::atof(argv[++a]), 1.0, 3000.0);
+    } else if (arg == "--spin-us" && a + 1 < argc) {
+      setup.spin_us = std::clamp(std::atoi(argv[++a]), 0, 900);
     } else if (arg == "--grid" && a + 1 < argc) {
       grid = std::clamp(std::atoi(argv[++a]), 16, 512);
     } else if (arg == "--scheduling" && a + 1 < argc) {
@@ -374,6 +376,7 @@ int main(int argc, char** argv) {
     }
   }
   ::mlockall(MCL_CURRENT | MCL_FUTURE);  // the floor's pages, as tidal-haptics locks its own
+  ::setenv("LP_NUM_THREADS", "1", 1);    // tidal-render's llvmpipe, as the demo station has it
 
   // Its own domain and scratch folder, so that a running station is not disturbed.
   const std::string domain = fmt::format("bench-haptic-{}", ::getpid());
@@ -388,8 +391,10 @@ int main(int argc, char** argv) {
     std::ofstream(setup.folder / "spirometry.toml") << kSpirometryConfig;
     setup.patient = &patient;
     if (!json) {
-      fmt::print("{}³ patient, {:.0f} s per row; floor: a bare clock_nanosleep loop beside it\n",
-                 grid, setup.seconds);
+      fmt::print(
+          "{}³ patient, {:.0f} s per row, spin {} µs; floor: a bare loop with the same sleep "
+          "beside it\n",
+          grid, setup.seconds, setup.spin_us);
       print_header();
     }
     for (bool realtime : schedulings)
@@ -397,8 +402,8 @@ int main(int argc, char** argv) {
         try {
           const auto [loop, bare] = measure(setup, load, realtime);
           if (json) {
-            print_json(loop);
-            print_json(bare);
+            print_json(loop, setup.spin_us);
+            print_json(bare, setup.spin_us);
           } else {
             print_table_row(loop, bare);
           }

@@ -57,6 +57,7 @@ loop = true
 TOML
 cat >"$run/haptics.toml" <<TOML
 patient = "$(realpath "$out/patient-b.vdb")"
+spin_us = 300  # this VM's timer wake-ups come up to 0.4 ms late: spin the last 0.3 ms (docs/haptics.md)
 [device]
 backend = "sim"
 start_mm = [-60, -125, -60]

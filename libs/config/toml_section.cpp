@@ -47,21 +47,26 @@ Section::Section(const std::filesystem::path& file, const toml::table& table, st
     : file_(file), table_(table), name_(std::move(name)), known_(std::move(known)) {
   for (auto&& [key, node] : table_) {
     if (std::find(known_.begin(), known_.end(), key.str()) == known_.end())
-      throw ConfigError(fmt::format("{}: [{}] key \"{}\" is unknown (known: {})",
-                                    where(file_, key.source()), name_, key.str(),
+      throw ConfigError(fmt::format("{}: {}key \"{}\" is unknown (known: {})",
+                                    where(file_, key.source()), heading(), key.str(),
                                     fmt::join(known_, ", ")));
   }
 }
 
+// "[device] " before a key of that table; nothing before a top-level key.
+std::string Section::heading() const {
+  return name_.empty() ? "" : "[" + name_ + "] ";
+}
+
 void Section::fail(std::string_view key, const std::string& what) const {
   const toml::node* node = table_.get(key);
-  throw ConfigError(fmt::format("{}: [{}] key \"{}\" {}",
-                                where(file_, node ? node->source() : table_.source()), name_, key,
-                                what));
+  throw ConfigError(fmt::format("{}: {}key \"{}\" {}",
+                                where(file_, node ? node->source() : table_.source()), heading(),
+                                key, what));
 }
 
 void Section::fail_table(const std::string& what) const {
-  throw ConfigError(fmt::format("{}: [{}] {}", where(file_, table_.source()), name_, what));
+  throw ConfigError(fmt::format("{}: {}{}", where(file_, table_.source()), heading(), what));
 }
 
 std::string Section::text(std::string_view key, std::string fallback) const {

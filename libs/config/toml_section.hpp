@@ -73,6 +73,7 @@ class Section {
   const toml::table& raw() const { return table_; }
 
  private:
+  std::string heading() const;
   const std::filesystem::path& file_;
   const toml::table& table_;
   std::string name_;

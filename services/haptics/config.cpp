@@ -179,10 +179,10 @@ HapticsConfig load_config(const std::filesystem::path& file) {
       config::read_file(file, "give the station's haptics TOML (docs/haptics.md)");
   HapticsConfig config;
   config.file = file;
-  const Section top(
-      file, root, "",
-      {"patient", "field_topic", "device_topic", "needle_topic", "stats_topic", "field_stale_ms",
-       "realtime_priority", "reconnect_ms", "device", "calibration", "needle", "tissue"});
+  const Section top(file, root, "",
+                    {"patient", "field_topic", "device_topic", "needle_topic", "stats_topic",
+                     "field_stale_ms", "realtime_priority", "spin_us", "reconnect_ms", "device",
+                     "calibration", "needle", "tissue"});
   config.patient = relative_to(file, top.required_text("patient", "\"patient.vdb\""));
   std::error_code error;
   if (!std::filesystem::is_regular_file(config.patient, error))
@@ -195,6 +195,7 @@ HapticsConfig load_config(const std::filesystem::path& file) {
   config.stats_topic = top.name("stats_topic", config.stats_topic, "\"/haptics/stats\"");
   config.field_stale_ms = int(top.integer("field_stale_ms", config.field_stale_ms, 1, 60'000));
   config.realtime_priority = int(top.integer("realtime_priority", config.realtime_priority, 0, 99));
+  config.spin_us = int(top.integer("spin_us", config.spin_us, 0, 900));
   config.reconnect_ms = int(top.integer("reconnect_ms", config.reconnect_ms, 1, 60'000));
 
   const toml::table* device_table = top.table("device");

@@ -55,9 +55,10 @@ struct HapticsConfig {
   std::string stats_topic = "/haptics/stats";
   int field_stale_ms = 100;    // no new field for this long: FLAG_FIELD_STALE
   int realtime_priority = 80;  // SCHED_FIFO priority; 0: normal priority
-  int reconnect_ms = 100;      // between attempts to reopen a failed device
-  std::string backend;         // sim, topic, serial, hid, spacenav
-  std::string device_name;     // DeviceState.device
+  int spin_us = 0;  // wake this long before each tick and spin to it (late timers, e.g. a VM)
+  int reconnect_ms = 100;   // between attempts to reopen a failed device
+  std::string backend;      // sim, topic, serial, hid, spacenav
+  std::string device_name;  // DeviceState.device
   std::variant<SimSettings, TopicSettings, SerialSettings, HidSettings, SpacenavSettings> device;
   haptic::Calibration calibration;
   haptic::NeedleSettings needle;

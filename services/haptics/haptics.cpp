@@ -255,23 +255,14 @@ void HapticsService::run(const std::atomic<bool>& stop) {
     fmt::print(stderr,
                "tidal-haptics: warning: mlockall failed ({}): page faults may delay ticks\n",
                std::strerror(errno));
-  timespec deadline{};
-  ::clock_gettime(CLOCK_MONOTONIC, &deadline);
+  const std::uint64_t spin_ns = std::uint64_t(config_.spin_us) * 1000u;
+  std::uint64_t deadline = monotonic_ns();
   while (!stop.load(std::memory_order_relaxed)) {
-    deadline.tv_nsec += long(kPeriodNs);
-    if (deadline.tv_nsec >= 1'000'000'000) {
-      deadline.tv_nsec -= 1'000'000'000;
-      ++deadline.tv_sec;
-    }
-    while (::clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &deadline, nullptr) == EINTR) {
-    }
-    const std::uint64_t start = monotonic_ns();
-    const std::uint64_t deadline_ns =
-        std::uint64_t(deadline.tv_sec) * 1'000'000'000u + std::uint64_t(deadline.tv_nsec);
-    if (start > deadline_ns + kPeriodNs) {  // a whole period late: count it, do not burst
+    deadline += kPeriodNs;
+    const std::uint64_t start = sleep_until_ns(deadline, spin_ns);
+    if (start > deadline + kPeriodNs) {  // a whole period late: count it, do not burst
       ++counters_.overruns;
-      deadline.tv_sec = time_t(start / 1'000'000'000u);
-      deadline.tv_nsec = long(start % 1'000'000'000u);
+      deadline = start;
     }
     tick();
     const std::uint64_t end = monotonic_ns();

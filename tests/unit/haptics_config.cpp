@@ -189,5 +189,12 @@ TEST_F(HapticsConfig_, NamesAMissingPatientAndAnUnknownBackend) {
                   .starts_with(at(3, 11) + "[device] key \"backend\" is \"falcon\""));
 }
 
+TEST_F(HapticsConfig_, ReadsTheSpinAndNamesOneOutOfRange) {
+  EXPECT_EQ(load_config(write("spin_us = 300\n" + std::string(kSim))).spin_us, 300);
+  EXPECT_EQ(load_config(write(kSim)).spin_us, 0);
+  const std::string error = error_of("spin_us = 1500\n" + std::string(kSim));
+  EXPECT_TRUE(error.starts_with(at(1, 11) + "key \"spin_us\"")) << error;
+}
+
 }  // namespace
 }  // namespace tidal::services::haptics
