@@ -9,7 +9,6 @@ target_link_libraries(tidal_haptics_service
 tidal_part_definitions(tidal_haptics_service HID SPACENAV)
 if(TIDAL_HAVE_HID)
   target_sources(tidal_haptics_service PRIVATE devices/hidapi.cpp)
-  target_link_libraries(tidal_haptics_service PRIVATE PkgConfig::HID)
 endif()
 if(TIDAL_HAVE_SPACENAV)
   target_sources(tidal_haptics_service PRIVATE devices/libspnav.cpp)

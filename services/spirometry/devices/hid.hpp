@@ -17,6 +17,7 @@
 #include <string_view>
 #include <vector>
 
+#include "hid/hidapi_device.hpp"
 #include "hid/report_values.hpp"
 #include "services/spirometry/device.hpp"
 
@@ -105,14 +106,7 @@ std::unique_ptr<Device> make_hid_device(const HidSettings& settings);
 
 // What hidapi sees (hid_enumerate), for `--list-hid` and error messages. Throws DeviceError
 // when hidapi cannot start.
-struct HidDeviceInfo {
-  std::string path;
-  std::uint16_t vendor_id = 0;
-  std::uint16_t product_id = 0;
-  std::string manufacturer;
-  std::string product;
-  int interface_number = -1;
-};
+using HidDeviceInfo = hid::DeviceInfo;
 std::vector<HidDeviceInfo> list_hid_devices();
 
 }  // namespace tidal::services::spirometry
