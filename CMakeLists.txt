@@ -65,6 +65,22 @@ tidal_pkg_part(V4L2 libv4l2 libv4l-dev "tidal-spirometry's v4l2 backend on a rea
 tidal_pkg_part(MODBUS libmodbus libmodbus-dev
                "tidal-spirometry's modbus backends and tidal-device-emulator (libmodbus)")
 
+# libopenigtlink's CMake file names its library and headers but makes no target: one is made here.
+tidal_part(IGTL "tidal-igtlink, the OpenIGTLink server for 3D Slicer (libopenigtlink)")
+if(TIDAL_LOOK_IGTL)
+  find_package(OpenIGTLink CONFIG QUIET)
+  if(OpenIGTLink_FOUND)
+    find_library(TIDAL_IGTL_LIBRARY OpenIGTLink HINTS ${OpenIGTLink_LIBRARY_DIRS})
+  endif()
+  tidal_missing(igtl_missing TIDAL_IGTL_LIBRARY libopenigtlink-dev)
+endif()
+tidal_part_found(IGTL "${igtl_missing}")
+if(TIDAL_HAVE_IGTL)
+  add_library(TidalOpenIGTLink INTERFACE IMPORTED)
+  target_include_directories(TidalOpenIGTLink SYSTEM INTERFACE ${OpenIGTLink_INCLUDE_DIRS})
+  target_link_libraries(TidalOpenIGTLink INTERFACE ${TIDAL_IGTL_LIBRARY})
+endif()
+
 tidal_part(DICOM "DICOM series import, `tidal import dicom` (GDCM)")
 if(TIDAL_LOOK_DICOM)
   find_package(GDCM QUIET)
@@ -124,6 +140,9 @@ add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to s
 add_subdirectory(services/haptics)   # tidal-haptics: the needle at 1 kHz
 if(TIDAL_HAVE_GL)
   add_subdirectory(services/render)  # tidal-render: the breathing patient in stereo
+endif()
+if(TIDAL_HAVE_IGTL)
+  add_subdirectory(services/igtlink)  # tidal-igtlink: the needle to 3D Slicer (OpenIGTLink)
 endif()
 if(TIDAL_HAVE_MODBUS)
   add_subdirectory(tools/device_emulator) # tidal-device-emulator: a Modbus breathing device
