@@ -17,6 +17,11 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// The kernel's send buffer for each client (it doubles it): small, so that a slow client's
+// backlog is this much plus our queue, a few hundred messages, not the seconds of transforms
+// that the kernel's own growth to 4 MiB would hold back.
+constexpr int kSendBufferBytes = 16384;
+
 // "address:port" of a socket address, "[address]:port" for IPv6.
 std::string endpoint_of(const sockaddr* address, socklen_t size) {
   char host[NI_MAXHOST], service[NI_MAXSERV];
@@ -173,6 +178,7 @@ void IgtlinkService::accept_clients() {
     }
     const int on = 1;
     ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &on, sizeof on);  // a transform is not batched
+    ::setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &kSendBufferBytes, sizeof kSendBufferBytes);
     auto client = std::make_unique<Client>(fd, peer);
     for (std::size_t s = 0; s < kStreams; ++s)  // the newest values at once, as a tracker does
       if (!latest_[s].empty()) client->queue(Stream(s), latest_[s]);
