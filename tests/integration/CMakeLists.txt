@@ -97,3 +97,9 @@ if(TIDAL_HAVE_GL)
     LIBS tidal_bus tidal_msg tidal_volume tidal_motion
     RUNS TIDAL_RENDER_EXE=tidal-render TIDAL_HAPTICS_EXE=tidal-haptics)
 endif()
+# tidal-igtlink as a real process with libopenigtlink clients over TCP: the needle at 50 Hz or
+# more with the values published, garbage and unknown types, a client that never reads (TIDAL_IGTL).
+if(TIDAL_HAVE_IGTL)
+  tidal_integration_test(igtlink_tests igtlink_server.cpp
+    LIBS tidal_bus tidal_msg TidalOpenIGTLink Threads::Threads RUNS TIDAL_IGTLINK_EXE=tidal-igtlink)
+endif()
