@@ -32,14 +32,17 @@ std::string header_problem(std::span<const std::byte, 58> bytes) {
   igtl_header header;
   std::memcpy(&header, bytes.data(), sizeof header);
   igtl_header_convert_byte_order(&header);
-  if (header.version != 1 && header.version != 2)
-    return fmt::format("header version {} (OpenIGTLink has 1 and 2)", header.version);
+  // Copies: the struct is packed, and a reference to its fields (fmt takes them so) is misaligned.
+  const std::uint16_t version = header.version;
+  const std::uint64_t body_size = header.body_size;
+  if (version != 1 && version != 2)
+    return fmt::format("header version {} (OpenIGTLink has 1 and 2)", version);
   const std::optional<std::string> type = field_text(header.name, sizeof header.name);
   if (!type || type->empty()) return "a message type that is not a name of printable ASCII";
   if (!field_text(header.device_name, sizeof header.device_name))
     return fmt::format("a {} message whose device name is not printable ASCII", *type);
-  if (header.body_size > kMaxBodyBytes)
-    return fmt::format("a {} message of {} bytes (at most {} are taken)", *type, header.body_size,
+  if (body_size > kMaxBodyBytes)
+    return fmt::format("a {} message of {} bytes (at most {} are taken)", *type, body_size,
                        kMaxBodyBytes);
   return {};
 }

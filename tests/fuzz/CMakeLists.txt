@@ -1,5 +1,5 @@
 # libFuzzer targets for the parsers: volume files, MCAP logs (readers, check and recover),
-# .msg files, the spirometry service's TOML. libFuzzer comes with Clang only, so they are
+# .msg files, the spirometry service's TOML, what tidal-igtlink reads from its clients. libFuzzer comes with Clang only, so they are
 # built when the project is configured with it; tests/fuzz/run.sh builds and runs them all
 # (.ci/run does, 30 s each):
 #   bash tests/fuzz/run.sh build-fuzz 300        # or one by hand:
@@ -59,4 +59,15 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   target_compile_options(spirometry_config_fuzz PRIVATE ${fuzz_flags})
   target_link_options(spirometry_config_fuzz PRIVATE ${fuzz_flags})
   target_link_libraries(spirometry_config_fuzz PRIVATE tidal_spirometry_service)
+
+  # What a client sends tidal-igtlink (TIDAL_IGTL): the incoming stream, cut by headers.
+  if(TIDAL_HAVE_IGTL)
+    set(igtlink ${PROJECT_SOURCE_DIR}/services/igtlink)
+    add_executable(igtlink_incoming_fuzz igtlink_incoming_fuzz.cpp ${igtlink}/client.cpp)
+    tidal_include_root_of(services/igtlink igtlink_root)
+    target_include_directories(igtlink_incoming_fuzz PRIVATE ${igtlink_root})
+    target_compile_options(igtlink_incoming_fuzz PRIVATE ${fuzz_flags})
+    target_link_options(igtlink_incoming_fuzz PRIVATE ${fuzz_flags})
+    target_link_libraries(igtlink_incoming_fuzz PRIVATE TidalOpenIGTLink fmt::fmt)
+  endif()
 endif()

@@ -21,7 +21,8 @@ cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 
 # target and the seed folder it starts from
 targets=(volume_files_fuzz:volume_files mcap_reader_fuzz:mcap mcap_recover_fuzz:mcap
-         msg_parser_fuzz:msg_parser spirometry_config_fuzz:spirometry_config)
+         msg_parser_fuzz:msg_parser spirometry_config_fuzz:spirometry_config
+         igtlink_incoming_fuzz:igtlink_incoming)
 cmake --build "$build" --target "${targets[@]%%:*}"
 
 for entry in "${targets[@]}"; do
