@@ -73,6 +73,17 @@ int bound_port(int fd) {
              : ntohs(reinterpret_cast<const sockaddr_in*>(&address)->sin_port);
 }
 
+// Says once that a topic cannot be read (another type on it, a broken file), and again if it
+// was readable in between; the subscriber keeps looking, in case a right publisher replaces it.
+template <typename T>
+void report_unreadable(const bus::Subscriber<T>& topic, bool& said) {
+  const bool unreadable = topic.status() == bus::SubscriberStatus::SchemaMismatch ||
+                          topic.status() == bus::SubscriberStatus::Broken;
+  if (unreadable && !said)
+    fmt::print(stderr, "tidal-igtlink: cannot read {}: {}\n", topic.topic(), topic.error());
+  said = unreadable;
+}
+
 }  // namespace
 
 IgtlinkService::IgtlinkService(IgtlinkConfig config)
@@ -92,14 +103,13 @@ std::string IgtlinkService::endpoint() const {
              : fmt::format("{}:{}", config_.address, port_);
 }
 
-const IgtlinkCounters& IgtlinkService::counters() const {
-  counters_.replaced = replaced_by_gone_;
-  counters_.skipped = skipped_by_gone_;
+IgtlinkCounters IgtlinkService::counters() const {
+  IgtlinkCounters counters = counters_;
   for (const auto& client : clients_) {
-    counters_.replaced += client->replaced();
-    counters_.skipped += client->incoming().messages();
+    counters.replaced += client->replaced();
+    counters.skipped += client->incoming().messages();
   }
-  return counters_;
+  return counters;
 }
 
 void IgtlinkService::run(const std::atomic<bool>& stop) {
@@ -146,6 +156,8 @@ void IgtlinkService::read_topics() {
     ++counters_.breathing_messages;
   }
   if (!breathing_message.empty()) broadcast(Stream::breathing, breathing_message);
+  report_unreadable(needle_, needle_unreadable_);
+  report_unreadable(surrogate_, surrogate_unreadable_);
 }
 
 void IgtlinkService::broadcast(Stream stream, std::span<const std::byte> message) {
@@ -216,8 +228,8 @@ void IgtlinkService::serve_clients() {
 
 void IgtlinkService::drop(std::size_t index, const std::string& why) {
   const Client& client = *clients_[index];
-  replaced_by_gone_ += client.replaced();
-  skipped_by_gone_ += client.incoming().messages();
+  counters_.replaced += client.replaced();
+  counters_.skipped += client.incoming().messages();
   fmt::print(stderr, "tidal-igtlink: {} {}: disconnected ({} clients left)\n", client.peer(), why,
              clients_.size() - 1);
   clients_.erase(clients_.begin() + std::ptrdiff_t(index));

@@ -64,7 +64,7 @@ class IgtlinkService {
   int port() const { return port_; }
   // "0.0.0.0:18944"
   std::string endpoint() const;
-  const IgtlinkCounters& counters() const;
+  IgtlinkCounters counters() const;
 
  private:
   void read_topics();
@@ -85,8 +85,8 @@ class IgtlinkService {
   std::array<std::vector<std::byte>, kStreams> latest_;  // for a client that connects later
   std::vector<std::unique_ptr<Client>> clients_;
   std::vector<pollfd> polled_;
-  mutable IgtlinkCounters counters_;
-  std::uint64_t replaced_by_gone_ = 0, skipped_by_gone_ = 0;  // of clients no longer here
+  IgtlinkCounters counters_;  // replaced and skipped: of the clients gone (counters() adds)
+  bool needle_unreadable_ = false, surrogate_unreadable_ = false;  // said so on stderr
 };
 
 }  // namespace tidal::services::igtlink

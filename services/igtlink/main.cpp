@@ -43,7 +43,7 @@ int main(int argc, char** argv) {
                config.surrogate_topic, config.rate_hz);
     std::fflush(stdout);
     service.run(stop_requested);
-    const IgtlinkCounters& c = service.counters();
+    const IgtlinkCounters c = service.counters();
     fmt::print(stderr,
                "tidal-igtlink: stopped after {} clients ({} dropped for garbage, {} refused "
                "beyond max_clients); {} {} and {} {} messages to each; {} replaced unsent by a "

@@ -481,6 +481,23 @@ TEST_F(IgtlinkServer, RefusesClientsBeyondMaxClientsAndServesTheOthers) {
   EXPECT_TRUE(testing::contains(output, "1 refused beyond max_clients")) << output;
 }
 
+TEST_F(IgtlinkServer, SaysThatATopicOfAnotherTypeCannotBeReadAndServesTheOther) {
+  auto server = start();
+  Client client(port_);
+  ASSERT_TRUE(client.connected());
+  bus::Publisher<msg::SurrogateSample> wrong("/haptics/needle");  // not a NeedleState
+  msg::SurrogateSample sample;
+  sample.header = {1'700'000'000'000'000'001, 1};
+  EXPECT_NE(wrong.publish(sample), 0u);
+  publish_surrogate(sample);
+  const std::optional<Received> got = client.next();
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->type, "STRING");
+  const std::string output = stop(*server);
+  EXPECT_TRUE(testing::contains(output, "tidal-igtlink: cannot read /haptics/needle: ")) << output;
+  EXPECT_TRUE(testing::contains(output, " 0 NeedleToReference and 1 BreathingState")) << output;
+}
+
 TEST_F(IgtlinkServer, ExitsOneForABadFileOrATakenPortAndTwoForBadUsage) {
   std::ofstream(config_) << "port = 70000\n";
   testing::Result result = testing::run({TIDAL_IGTLINK_EXE, "--config", config_.string()});
