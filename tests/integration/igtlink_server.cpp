@@ -502,7 +502,7 @@ TEST_F(IgtlinkServer, ExitsOneForABadFileOrATakenPortAndTwoForBadUsage) {
   std::ofstream(config_) << "port = 70000\n";
   testing::Result result = testing::run({TIDAL_IGTLINK_EXE, "--config", config_.string()});
   EXPECT_EQ(result.exit_code, 1) << result.output;
-  EXPECT_TRUE(testing::contains(result.output, config_.string() + ":1:8: [] key \"port\""))
+  EXPECT_TRUE(testing::contains(result.output, config_.string() + ":1:8: key \"port\""))
       << result.output;
 
   auto server = start();
