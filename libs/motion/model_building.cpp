@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <optional>
 #include <string_view>
@@ -190,6 +191,114 @@ RegressionModel transfer_model(const RegressionModel& reference,
     return compose(psi_inverse, compose(phi, psi, threads), threads);
   };
   return fit_regression_model(states, transferred, {.threads = threads, .progress = {}});
+}
+
+namespace {
+
+// The states of an n × n grid over the range, corners included.
+std::vector<BreathingState> state_grid(const SurrogateRange& range, int n) {
+  std::vector<BreathingState> states;
+  for (int a = 0; a < n; ++a)
+    for (int b = 0; b < n; ++b) {
+      const double s = double(a) / (n - 1), t = double(b) / (n - 1);
+      states.push_back({range.volume_min_ml + s * (range.volume_max_ml - range.volume_min_ml),
+                        range.flow_min_ml_s + t * (range.flow_max_ml_s - range.flow_min_ml_s)});
+    }
+  return states;
+}
+
+// 1 where det < min_determinant at any state; the smallest det and the most folded voxels.
+std::vector<std::uint8_t> tearing_voxels(const RegressionModel& model,
+                                         std::span<const BreathingState> states,
+                                         const UnfoldOptions& options, double& min_det,
+                                         std::size_t& folded) {
+  std::vector<std::uint8_t> torn(model.voxel_count(), 0);
+  min_det = INFINITY;
+  folded = 0;
+  for (const BreathingState& state : states) {
+    const JacobianDeterminant jacobian =
+        jacobian_determinant(model.evaluate(state, options.threads), options.threads);
+    min_det = std::min(min_det, jacobian.min);
+    folded = std::max(folded, jacobian.folded_voxels);
+    for (std::size_t v = 0; v < torn.size(); ++v)
+      if (jacobian.determinant.voxels[v] < options.min_determinant) torn[v] = 1;
+  }
+  return torn;
+}
+
+// `mask` grown by one voxel along each axis.
+std::vector<std::uint8_t> dilated(const std::vector<std::uint8_t>& mask, const glm::ivec3& n) {
+  std::vector<std::uint8_t> out(mask);
+  const std::size_t step[3] = {1, std::size_t(n.x), std::size_t(n.x) * std::size_t(n.y)};
+  for (int k = 0; k < n.z; ++k)
+    for (int j = 0; j < n.y; ++j)
+      for (int i = 0; i < n.x; ++i) {
+        const std::size_t v = step[1] * j + step[2] * k + std::size_t(i);
+        if (!mask[v]) continue;
+        const int at[3] = {i, j, k};
+        for (int axis = 0; axis < 3; ++axis) {
+          if (at[axis] > 0) out[v - step[axis]] = 1;
+          if (at[axis] + 1 < n[axis]) out[v + step[axis]] = 1;
+        }
+      }
+  return out;
+}
+
+// Each masked voxel's value replaced by the mean of itself and its neighbours in the grid.
+void smooth_where(std::vector<float>& values, const std::vector<std::uint8_t>& mask,
+                  const glm::ivec3& n) {
+  const std::vector<float> old(values);
+  const std::size_t step[3] = {1, std::size_t(n.x), std::size_t(n.x) * std::size_t(n.y)};
+  for (int k = 0; k < n.z; ++k)
+    for (int j = 0; j < n.y; ++j)
+      for (int i = 0; i < n.x; ++i) {
+        const std::size_t v = step[1] * j + step[2] * k + std::size_t(i);
+        if (!mask[v]) continue;
+        const int at[3] = {i, j, k};
+        for (int c = 0; c < 3; ++c) {
+          float sum = old[3 * v + c];
+          int count = 1;
+          for (int axis = 0; axis < 3; ++axis) {
+            if (at[axis] > 0) sum += old[3 * (v - step[axis]) + c], ++count;
+            if (at[axis] + 1 < n[axis]) sum += old[3 * (v + step[axis]) + c], ++count;
+          }
+          values[3 * v + c] = sum / float(count);
+        }
+      }
+}
+
+}  // namespace
+
+RegressionModel unfold_model(const RegressionModel& model, Unfolding& report,
+                             const UnfoldOptions& options) {
+  const std::vector<BreathingState> states =
+      state_grid(model.training_range(), std::max(2, options.states_per_axis));
+  const glm::ivec3 n = model.grid().size;
+  std::vector<float> a[3];
+  for (int k = 0; k < 3; ++k) {
+    const std::span<const float> values = model.coefficient_values(k + 1);
+    a[k].assign(values.begin(), values.end());
+  }
+  std::vector<std::uint8_t> smoothed(model.voxel_count(), 0);
+  RegressionModel current = model;
+  report = {};
+  for (;; ++report.rounds) {
+    double min_det = 0;
+    std::size_t folded = 0;
+    const std::vector<std::uint8_t> torn =
+        tearing_voxels(current, states, options, min_det, folded);
+    if (report.rounds == 0) report.min_before = min_det, report.folded_before = folded;
+    report.min_after = min_det;
+    report.folded_after = folded;
+    report.settled = min_det >= options.min_determinant;
+    if (report.settled || report.rounds == options.max_rounds) break;
+    const std::vector<std::uint8_t> mask = dilated(torn, n);
+    for (std::size_t v = 0; v < mask.size(); ++v) smoothed[v] |= mask[v];
+    for (std::vector<float>& values : a) smooth_where(values, mask, n);
+    current = RegressionModel(model.grid(), a[0], a[1], a[2], model.training_range());
+  }
+  report.voxels_smoothed = std::size_t(std::count(smoothed.begin(), smoothed.end(), 1));
+  return current;
 }
 
 SurrogateCalibration calibrate_surrogate(std::span<const BreathingState> own,

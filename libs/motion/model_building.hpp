@@ -87,6 +87,31 @@ LeaveOneOut leave_one_phase_out(std::span<const BreathingState> states,
 // whatever the reference's phases were.
 std::vector<BreathingState> training_grid(const SurrogateRange& range);
 
+// A model that folds nowhere over its training range. Composing the reference's motion with ψ
+// and ψ⁻¹ and refitting can fold a transferred model near the body wall at the range's corners
+// (the sliding tear carried onto another grid; ~1 % of the voxels at 96³), although the
+// reference and ψ fold nowhere. Where det(I + ∂u/∂x) < min_determinant at any state of an n × n
+// grid over the training range (dilated by one voxel), each coefficient a1, a2, a3 is replaced
+// by the mean of itself and its six neighbours, round after round, until no state folds: the
+// motion is smoothed only where it tore, and the least there.
+struct UnfoldOptions {
+  double min_determinant = 0.05;
+  int states_per_axis = 5;  // n: the corners, the edges' midpoints, the inside
+  int max_rounds = 400;
+  unsigned threads = 0;
+};
+struct Unfolding {
+  int rounds = 0;                 // smoothing rounds it took (0: it folded nowhere)
+  bool settled = false;           // no state below min_determinant after the last round
+  std::size_t folded_before = 0;  // the most voxels with det ≤ 0 at any state
+  std::size_t folded_after = 0;
+  double min_before = 0;  // the smallest det at any state
+  double min_after = 0;
+  std::size_t voxels_smoothed = 0;  // in the region smoothed, over all rounds
+};
+RegressionModel unfold_model(const RegressionModel& model, Unfolding& report,
+                             const UnfoldOptions& options = {});
+
 // The reference model carried to a new patient (paper eqs. 3–4): for each state,
 // φ3D = ψ⁻¹ ∘ φ ∘ ψ (first ψ: target → reference, then the reference's motion, then
 // ψ⁻¹ back), and the regression model refitted on those fields. ψ is the registration of the

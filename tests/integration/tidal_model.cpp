@@ -231,6 +231,10 @@ TEST_F(TidalModelTool, TransferToPatientBCarriesLabelsAndMotion) {
   EXPECT_NEAR(out["surrogate_calibration"]["scale"].get<double>(), 1.30, 0.01);
   EXPECT_LT(mean_error_mm(out, "liver"), 2.9);
   EXPECT_LT(mean_error_mm(out, "lungs"), 6.9);
+  // Folding nowhere over the training range: the transfer smoothed where it tore.
+  EXPECT_TRUE(report["unfolding"]["settled"].get<bool>());
+  EXPECT_EQ(out["jacobian"]["folded_voxels"].get<int>(), 0);
+  EXPECT_GT(out["jacobian"]["min"].get<double>(), 0.0);
 }
 
 TEST_F(TidalModelTool, RefusesAStudyWithoutAPhaseImage) {

@@ -5,6 +5,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <fstream>
 
 #include "motion/field_algebra.hpp"
@@ -207,6 +208,58 @@ TEST(TransferModel, AWholeVoxelShiftCarriesTheMotionOverByThatShift) {
   const DisplacementField a = reference.evaluate(state), b = moved.evaluate(state);
   for (int k = 0; k + 1 < 6; ++k)  // far below the top, where φ's border continues
     EXPECT_LT(glm::length(b.at(3, 3, k) - a.at(3, 3, k + 1)), 1e-3) << "k " << k;
+}
+
+// A model whose x-motion at full inhalation jumps back by 6 mm over one 2 mm voxel in a small
+// block: det(I + ∂u/∂x) < 0 there at the largest volumes, 1 elsewhere.
+RegressionModel tearing_model(const Geometry& g) {
+  const std::size_t values = 3 * g.voxel_count();
+  std::vector<float> a1(values, 0.0f), a2(values, 0.0f), a3(values, 0.0f);
+  for (int k = 5; k < 8; ++k)
+    for (int j = 5; j < 8; ++j)
+      for (int i = 6; i < 16; ++i) a1[3 * g.index(i, j, k)] = -6.0f / 800;  // x: -6 mm at 800 ml
+  return RegressionModel(g, a1, a2, a3, {100, 800, -300, 300});
+}
+
+TEST(UnfoldModel, SmoothsOnlyWhereTheModelTearsUntilItFoldsNowhere) {
+  const Geometry g = grid(glm::ivec3(16, 12, 12));
+  const RegressionModel torn = tearing_model(g);
+  Unfolding report;
+  const RegressionModel unfolded = unfold_model(torn, report);
+  EXPECT_GT(report.folded_before, 0u);
+  EXPECT_LT(report.min_before, 0.0);
+  EXPECT_TRUE(report.settled);
+  EXPECT_EQ(report.folded_after, 0u);
+  EXPECT_GE(report.min_after, 0.05);
+  EXPECT_GT(report.rounds, 0);
+  for (const BreathingState& state : training_grid(torn.training_range()))
+    EXPECT_EQ(jacobian_determinant(unfolded.evaluate(state)).folded_voxels, 0u);
+  // Far from the tear (i = 6 at j, k = 5 … 7) the coefficients are untouched, bit for bit.
+  std::size_t changed = 0;
+  for (int k = 0; k < 12; ++k)
+    for (int j = 0; j < 12; ++j)
+      for (int i = 0; i < 16; ++i) {
+        const std::size_t v = 3 * g.index(i, j, k);
+        const bool moved = unfolded.coefficient_values(1)[v] != torn.coefficient_values(1)[v];
+        changed += moved;
+        const bool near = std::abs(i - 6) <= 4 && j >= 1 && j <= 11 && k >= 1 && k <= 11;
+        if (!near) {
+          EXPECT_FALSE(moved) << i << " " << j << " " << k;
+        }
+      }
+  EXPECT_GT(changed, 0u);
+  EXPECT_LE(changed, report.voxels_smoothed);
+}
+
+TEST(UnfoldModel, KeepsAModelThatFoldsNowhere) {
+  const RegressionModel model = smooth_model(grid());
+  Unfolding report;
+  const RegressionModel same = unfold_model(model, report);
+  EXPECT_EQ(report.rounds, 0);
+  EXPECT_TRUE(report.settled);
+  EXPECT_EQ(report.voxels_smoothed, 0u);
+  for (int c = 1; c <= 3; ++c)
+    EXPECT_TRUE(std::ranges::equal(same.coefficient_values(c), model.coefficient_values(c)));
 }
 
 TEST(SurrogateCalibration, MapsTheOwnVolumeRangeOntoTheTrainingRange) {

@@ -64,8 +64,14 @@ void transfer(const TransferArguments& args) {
 
     const std::vector<motion::BreathingState> states =
         motion::training_grid(reference_model.training_range());
-    const motion::RegressionModel model =
-        motion::transfer_model(reference_model, psi.field, inverse.field, states);
+    motion::Unfolding unfolding;
+    const motion::RegressionModel model = motion::unfold_model(
+        motion::transfer_model(reference_model, psi.field, inverse.field, states), unfolding);
+    fmt::print(stderr,
+               "tidal model transfer: folding over the training range: {} voxels (det min "
+               "{:.3f}) → {} (det min {:.3f}) after {} smoothing rounds on {} voxels\n",
+               unfolding.folded_before, unfolding.min_before, unfolding.folded_after,
+               unfolding.min_after, unfolding.rounds, unfolding.voxels_smoothed);
     patient.labels = motion::warp_labels(reference.labels, psi.field);
     store_model(patient, model, reference.meta.reference_phase, int(states.size()));
     patient.meta.provenance = fmt::format(
@@ -114,6 +120,14 @@ void transfer(const TransferArguments& args) {
           {"iterations", inverse.iterations},
           {"converged", inverse.converged}}},
         {"refit_states", states.size()},
+        {"unfolding",
+         {{"rounds", unfolding.rounds},
+          {"settled", unfolding.settled},
+          {"folded_voxels_before", unfolding.folded_before},
+          {"folded_voxels_after", unfolding.folded_after},
+          {"jacobian_min_before", unfolding.min_before},
+          {"jacobian_min_after", unfolding.min_after},
+          {"voxels_smoothed", unfolding.voxels_smoothed}}},
         {"dice", dice},
         {"seconds",
          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()}};
