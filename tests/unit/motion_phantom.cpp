@@ -68,6 +68,29 @@ TEST(Phantom, SameSeedGivesTheSameVolumesBitForBit) {
   EXPECT_TRUE(std::equal(a.field.voxels.begin(), a.field.voxels.end(), b.field.voxels.begin()));
 }
 
+// FNV-1a over the bytes of a volume's voxels: a fingerprint of the ideal phantom's output.
+template <typename T>
+std::uint64_t fingerprint(const volume::Volume<T>& volume) {
+  std::uint64_t hash = 0xcbf29ce484222325ull;
+  const auto* bytes = reinterpret_cast<const unsigned char*>(volume.voxels.data());
+  for (std::size_t n = 0; n < volume.voxels.size() * sizeof(T); ++n)
+    hash = (hash ^ bytes[n]) * 0x100000001b3ull;
+  return hash;
+}
+
+// The ideal phantom (the default) is what the tests, benchmarks and recorded numbers were made
+// on: the clinical options must leave it unchanged to the bit. The fingerprints were taken
+// before the clinical options existed.
+TEST(Phantom, IdealOutputIsUnchangedToTheBit) {
+  const Breather breather(5, cube(32, 12.0));
+  const Phantom::Frame frame = breather.phantom.frame(breather.acquisition.phases[6].state, 2);
+  EXPECT_EQ(fingerprint(frame.ct), 8638831550976568303ull);
+  EXPECT_EQ(fingerprint(frame.labels), 18004746141537125923ull);
+  EXPECT_EQ(fingerprint(frame.field), 816141316806105598ull);
+  EXPECT_EQ(fingerprint(breather.phantom.field(breather.acquisition.phases[9].state)),
+            11600224181903290728ull);
+}
+
 TEST(Phantom, DifferentSeedsGiveDifferentPatients) {
   const Breather one(1, cube(48, 8.0)), two(2, cube(48, 8.0));
   EXPECT_NE(one.patient.anatomy.body_half_width_mm, two.patient.anatomy.body_half_width_mm);
