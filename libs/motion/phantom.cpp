@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <numbers>
 
@@ -324,6 +325,7 @@ enum TextureSeed : std::uint64_t {  // explicit, so that patients stay the same 
   kTumourShape = 17,
   kCtNoise = 18,
   kSignalWaves = 19,
+  kPhaseNoise = 20,
 };
 
 }  // namespace
@@ -644,7 +646,10 @@ struct Phantom::Shape {
     return std::max({std::abs(p.x) - 15.0, std::abs(ring - 6.0) - 5.5, along});
   }
 
-  Point evaluate(const dvec3& p, double edge_mm) const {
+  // `lung_density()`: the factor on the parenchyma's HU + 1000 (1: the reference's), asked
+  // for only where a lung is painted.
+  template <typename LungDensity>
+  Point evaluate(const dvec3& p, double edge_mm, LungDensity&& lung_density) const {
     const double body_d = body(p);
     if (body_d > edge_mm) return {};
     Paint paint{edge_mm};
@@ -652,7 +657,7 @@ struct Phantom::Shape {
     paint.layer(body_d + 2.0, -100, Tissue::body);           // subcutaneous fat
     paint.layer(body_d + 2.0 + a.fat_mm, 45, Tissue::body);  // muscle
     const double inner_d = inner(p);
-    if (inner_d < edge_mm) paint_cavity(p, inner_d, paint);
+    if (inner_d < edge_mm) paint_cavity(p, inner_d, paint, lung_density);
     paint_spine_block(p, paint);
     bool cartilage = false;
     const double rib_d = rib_distance(p, cartilage);
@@ -672,7 +677,9 @@ struct Phantom::Shape {
     return {static_cast<float>(paint.hu), static_cast<std::int32_t>(paint.label)};
   }
 
-  void paint_cavity(const dvec3& p, double inner_d, Paint& paint) const {
+  template <typename LungDensity>
+  void paint_cavity(const dvec3& p, double inner_d, Paint& paint,
+                    LungDensity&& lung_density) const {
     const double edge = paint.edge_mm;
     const double above = above_diaphragm(p);
     paint.layer(inner_d, 35, Tissue::body);  // mediastinum, diaphragm, bowel wall
@@ -692,7 +699,9 @@ struct Phantom::Shape {
         const Tissue lung = p.x > 0 ? Tissue::lung_left : Tissue::lung_right;
         // Dependent (posterior) lung is denser in a supine patient.
         const double gravity = 40.0 * std::clamp((p.y - cavity_y) / cavity_depth, -1.0, 1.0);
-        paint.layer(lung_d, -850 + gravity, lung);
+        const double parenchyma = -850 + gravity, density = lung_density();
+        paint.layer(lung_d, density == 1.0 ? parenchyma : -1000 + (parenchyma + 1000) * density,
+                    lung);
         const VesselTree& vessels = p.x > 0 ? lung_vessels_left : lung_vessels_right;
         paint.layer(std::max(lung_d, vessels.distance(p)), 40, lung);
       }
@@ -825,15 +834,25 @@ struct Phantom::Shape {
 
 // --- The phantom.
 
-Phantom::Phantom(const Patient& patient, const volume::Geometry& grid, BreathingState reference)
+Scanner Scanner::clinical(const volume::Geometry& grid) {
+  return {.noise_per_phase = true,
+          .noise_hu = 20,
+          .lung_density_follows_volume = true,
+          .slice_thickness_mm = grid.spacing_mm.z};
+}
+
+Phantom::Phantom(const Patient& patient, const volume::Geometry& grid, BreathingState reference,
+                 const Scanner& scanner)
     : patient_(patient),
       grid_(grid),
       reference_(reference),
+      scanner_(scanner),
       edge_mm_(std::min({grid.spacing_mm.x, grid.spacing_mm.y, grid.spacing_mm.z})),
-      noise_(grid),
+      noise_(scanner.noise_per_phase ? volume::Geometry{} : grid),
       shape_(std::make_shared<const Shape>(patient)) {
+  if (scanner.noise_per_phase) return;
   const std::uint64_t seed = mix(patient.seed ^ kCtNoise);
-  const float sigma = static_cast<float>(patient.anatomy.noise_hu);
+  const float sigma = static_cast<float>(noise_hu());
   for (int k = 0; k < grid.size.z; ++k)
     for (int j = 0; j < grid.size.y; ++j)
       for (int i = 0; i < grid.size.x; ++i)
@@ -841,7 +860,49 @@ Phantom::Phantom(const Patient& patient, const volume::Geometry& grid, Breathing
 }
 
 Phantom::Point Phantom::anatomy_at(const glm::dvec3& xyz) const {
-  return shape_->evaluate(xyz, edge_mm_);
+  return shape_->evaluate(xyz, edge_mm_, [] { return 1.0; });
+}
+
+double Phantom::noise_hu() const {
+  return scanner_.noise_hu > 0 ? scanner_.noise_hu : patient_.anatomy.noise_hu;
+}
+
+double Phantom::local_volume_change(const glm::dvec3& xyz, BreathingState state) const {
+  constexpr double h = 0.25;  // mm: straddles the sliding interface only within h of it
+  glm::dmat3 jacobian(1.0);
+  for (int axis = 0; axis < 3; ++axis) {
+    dvec3 step(0.0);
+    step[axis] = h;
+    jacobian[axis] += (displacement(xyz + step, state) - displacement(xyz - step, state)) / (2 * h);
+  }
+  return glm::determinant(jacobian);
+}
+
+Phantom::Point Phantom::clinical_anatomy_at(const glm::dvec3& xyz, const glm::dvec3& u,
+                                            BreathingState state) const {
+  double density = 0;  // computed once, where a lung is painted first
+  auto lung_density = [&] {
+    if (!scanner_.lung_density_follows_volume) return 1.0;
+    // Beyond these, the differences straddle the pleura, where the field jumps.
+    if (density == 0) density = std::clamp(local_volume_change(xyz, state), 0.5, 2.0);
+    return density;
+  };
+  Point centre = shape_->evaluate(xyz + u, edge_mm_, lung_density);
+  // The slice profile: a box as wide as the slice along k, sampled by the midpoint rule at
+  // an odd number of points (the centre among them) about one edge width apart.
+  const double thickness = scanner_.slice_thickness_mm;
+  const int samples =
+      thickness > edge_mm_ ? 2 * int(std::ceil(0.5 * (thickness / edge_mm_ - 1))) + 1 : 1;
+  if (samples == 1) return centre;
+  const dvec3 along = grid_.direction[2];
+  double hu = centre.hu;
+  for (int m = -(samples / 2); m <= samples / 2; ++m) {
+    if (m == 0) continue;
+    const dvec3 at = xyz + along * (thickness * m / samples);
+    hu += shape_->evaluate(at + displacement(at, state), edge_mm_, lung_density).hu;
+  }
+  centre.hu = static_cast<float>(hu / samples);
+  return centre;
 }
 
 glm::dvec3 Phantom::displacement(const glm::dvec3& xyz, BreathingState state) const {
@@ -853,43 +914,62 @@ namespace {
 
 // Fills field (and, when given, ct and labels) voxel by voxel on `threads` threads.
 void render(const Phantom& phantom, const volume::Image& noise, BreathingState state,
-            unsigned threads, volume::DisplacementField& field, volume::Image* ct,
-            volume::Labels* labels) {
+            const MisSortedSlab* slab, unsigned threads, volume::DisplacementField& field,
+            volume::Image* ct, volume::Labels* labels) {
   const volume::Geometry& g = phantom.grid();
   const glm::dmat3 to_ijk = glm::transpose(g.direction);
-  parallel_for(static_cast<std::size_t>(g.size.z), threads,
-               [&](std::size_t begin, std::size_t end) {
-                 for (int k = int(begin); k < int(end); ++k)
-                   for (int j = 0; j < g.size.y; ++j)
-                     for (int i = 0; i < g.size.x; ++i) {
-                       const dvec3 ijk(i, j, k);
-                       const dvec3 xyz = g.to_xyz(ijk);
-                       const dvec3 u = phantom.displacement(xyz, state);
-                       const std::size_t n = g.index(i, j, k);
-                       field.voxels[n] = glm::vec3(u);
-                       if (!ct) continue;
-                       const Phantom::Point tissue = phantom.anatomy_at(xyz + u);
-                       // The reference's noise, carried by the same motion (trilinear, like a
-                       // warp).
-                       const dvec3 noise_ijk = ijk + (to_ijk * u) / g.spacing_mm;
-                       ct->voxels[n] = tissue.hu + volume::sample_linear_ijk(noise, noise_ijk);
-                       labels->voxels[n] = tissue.label;
-                     }
-               });
+  const bool ideal = phantom.scanner().is_ideal();
+  // A phase's own noise: seeded by the patient and the phase's breathing state.
+  const std::uint64_t phase_seed = mix(mix(phantom.patient().seed ^ kPhaseNoise) ^
+                                       mix(std::bit_cast<std::uint64_t>(state.volume_ml)) ^
+                                       std::bit_cast<std::uint64_t>(state.flow_ml_s));
+  const double sigma = phantom.noise_hu();
+  parallel_for(
+      static_cast<std::size_t>(g.size.z), threads, [&](std::size_t begin, std::size_t end) {
+        for (int k = int(begin); k < int(end); ++k) {
+          const BreathingState seen = slab && slab->contains(k) ? slab->state : state;
+          for (int j = 0; j < g.size.y; ++j)
+            for (int i = 0; i < g.size.x; ++i) {
+              const dvec3 ijk(i, j, k);
+              const dvec3 xyz = g.to_xyz(ijk);
+              const dvec3 u = phantom.displacement(xyz, seen);
+              const std::size_t n = g.index(i, j, k);
+              field.voxels[n] = glm::vec3(u);
+              if (!ct) continue;
+              if (ideal) {
+                const Phantom::Point tissue = phantom.anatomy_at(xyz + u);
+                // The reference's noise, carried by the same motion (trilinear, like
+                // a warp).
+                const dvec3 noise_ijk = ijk + (to_ijk * u) / g.spacing_mm;
+                ct->voxels[n] = tissue.hu + volume::sample_linear_ijk(noise, noise_ijk);
+                labels->voxels[n] = tissue.label;
+                continue;
+              }
+              const Phantom::Point tissue = phantom.clinical_anatomy_at(xyz, u, seen);
+              const double own_noise =
+                  phantom.scanner().noise_per_phase
+                      ? sigma * gaussian(phase_seed, i, j, k)
+                      : volume::sample_linear_ijk(noise, ijk + (to_ijk * u) / g.spacing_mm);
+              ct->voxels[n] = static_cast<float>(tissue.hu + own_noise);
+              labels->voxels[n] = tissue.label;
+            }
+        }
+      });
 }
 
 }  // namespace
 
-Phantom::Frame Phantom::frame(BreathingState state, unsigned threads) const {
+Phantom::Frame Phantom::frame(BreathingState state, unsigned threads,
+                              const MisSortedSlab* slab) const {
   Frame frame{volume::Image(grid_), volume::Labels(grid_),
               volume::DisplacementField(grid_, glm::vec3(0.0f))};
-  render(*this, noise_, state, threads, frame.field, &frame.ct, &frame.labels);
+  render(*this, noise_, state, slab, threads, frame.field, &frame.ct, &frame.labels);
   return frame;
 }
 
 volume::DisplacementField Phantom::field(BreathingState state, unsigned threads) const {
   volume::DisplacementField field(grid_, glm::vec3(0.0f));
-  render(*this, noise_, state, threads, field, nullptr, nullptr);
+  render(*this, noise_, state, nullptr, threads, field, nullptr, nullptr);
   return field;
 }
 

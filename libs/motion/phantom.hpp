@@ -13,6 +13,12 @@
 // by trilinear interpolation at x + u(x): the phase's noise is the reference's noise carried
 // by the same motion, so warping the reference image by the true field reproduces a phase
 // image up to the interpolation error of the (partial-volume) anatomy alone.
+//
+// That ideal scanner (the default) commits the "inverse crime" on purpose: noise becomes
+// texture that moves with the ground truth, which favours dense SSD. Scanner::clinical()
+// images the same patient as a real 4D CT does: noise drawn anew for every phase, lung
+// parenchyma whose density follows its local volume change, a slice profile along z as long
+// as the slice, and optionally slabs of slices sorted into the wrong phase.
 #pragma once
 
 #include <cstdint>
@@ -138,11 +144,45 @@ struct Acquisition {
 // The first full cycle that ends of inhalation after `after_s`.
 Acquisition acquire_cycle(const SpirometrySignal& signal, int phases, double after_s = 10.0);
 
+// How the phases are imaged (docs/phantom.md, "Realism"). The defaults are the ideal scanner.
+struct Scanner {
+  // false: the reference's noise carried by the motion; true: every phase image gets noise of
+  // its own, white and independent of the motion, as every acquisition of a real scanner does.
+  bool noise_per_phase = false;
+  double noise_hu = 0;  // standard deviation; 0: the patient's own (Anatomy::noise_hu)
+  // Lung parenchyma as dense as its air content makes it: HU + 1000 scales with the local
+  // volume change det(I + ∂u/∂x) of the motion, so the lungs are denser at exhalation.
+  bool lung_density_follows_volume = false;
+  // Width in mm of the slice sensitivity profile along z, a box (partial volume over the
+  // slice); 0: partial volume over one voxel alone, the same along every axis.
+  double slice_thickness_mm = 0;
+
+  static Scanner ideal() { return {}; }
+  // Independent noise of σ 20 HU, lung density following the motion, slices as thick as
+  // `grid`'s z spacing (contiguous slices, as DIR-Lab's 2.5 mm).
+  static Scanner clinical(const volume::Geometry& grid);
+  bool is_ideal() const {
+    return !noise_per_phase && !lung_density_follows_volume && slice_thickness_mm == 0;
+  }
+};
+
+// A 4D CT sorting artefact: slices first_slice … last_slice (k indices, inclusive) of a phase
+// image were acquired while the patient breathed at `state`, another phase's. The phase's
+// true field and labels in those slices are that state's too: they say what the image shows.
+struct MisSortedSlab {
+  int first_slice = 0;
+  int last_slice = -1;
+  int from_phase = 0;  // the phase whose state the slab shows
+  BreathingState state;
+  bool contains(int k) const { return k >= first_slice && k <= last_slice; }
+};
+
 class Phantom {
  public:
   // The patient on `grid` (its CT noise lives on that grid), breathing relative to `reference`
-  // (the state of the reference image: maximum inhalation).
-  Phantom(const Patient& patient, const volume::Geometry& grid, BreathingState reference);
+  // (the state of the reference image: maximum inhalation), imaged by `scanner`.
+  Phantom(const Patient& patient, const volume::Geometry& grid, BreathingState reference,
+          const Scanner& scanner = {});
 
   struct Point {
     float hu = -1000;
@@ -161,22 +201,34 @@ class Phantom {
     volume::Labels labels;            // ids of Tissue
     volume::DisplacementField field;  // the true u into the reference
   };
-  // The patient at `state` on the grid; `threads` 0: one per core.
-  Frame frame(BreathingState state, unsigned threads = 0) const;
+  // The patient at `state` on the grid; `threads` 0: one per core. With a `slab`, its slices
+  // show the slab's state instead (field and labels included).
+  Frame frame(BreathingState state, unsigned threads = 0,
+              const MisSortedSlab* slab = nullptr) const;
   // Only the true field (cheaper, for patients whose phase images are not needed).
   volume::DisplacementField field(BreathingState state, unsigned threads = 0) const;
 
   const Patient& patient() const { return patient_; }
   const volume::Geometry& grid() const { return grid_; }
   BreathingState reference() const { return reference_; }
+  const Scanner& scanner() const { return scanner_; }
+  double noise_hu() const;  // the standard deviation of the CT noise
+
+  // For the clinical scanner: the noise-free HU of the voxel centred at `xyz`, seen at
+  // `state` (u its displacement there), averaged over the slice profile, and the label at
+  // its centre.
+  Point clinical_anatomy_at(const glm::dvec3& xyz, const glm::dvec3& u, BreathingState state) const;
+  // det(I + ∂u/∂x) at `xyz`: how much larger the tissue seen there was in the reference.
+  double local_volume_change(const glm::dvec3& xyz, BreathingState state) const;
 
  private:
   struct Shape;  // the organs' placement, derived once from the Anatomy
   Patient patient_;
   volume::Geometry grid_;
   BreathingState reference_;
+  Scanner scanner_;
   double edge_mm_;       // width of the partial-volume edge: one voxel
-  volume::Image noise_;  // CT noise on the reference voxels, HU
+  volume::Image noise_;  // CT noise on the reference voxels, HU (ideal noise only)
   std::shared_ptr<const Shape> shape_;
 };
 

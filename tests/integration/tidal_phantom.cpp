@@ -146,10 +146,46 @@ TEST_F(TidalPhantom, PicturesSayWhatTheyShow) {
   testing::expect_explained(ct_png, b_shown->second);
 }
 
+TEST_F(TidalPhantom, ClinicalRealismWritesAnisotropicPhasesWithNoiseOfTheirOwn) {
+  const Result run = tidal({"phantom", "--out", folder_.string(), "--size", "24,24,20", "--realism",
+                            "clinical", "--phases", "4"});
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const fs::path a = folder_ / "patient-a";
+  const volume::Image first = volume::read_image(a / phase_file("phase", 0));
+  const volume::Image second = volume::read_image(a / phase_file("phase", 2));
+  EXPECT_EQ(first.geometry.size, glm::ivec3(24, 24, 20));
+  EXPECT_NEAR(first.geometry.spacing_mm.x, 16.0, 1e-6);  // 384 mm across the body
+  EXPECT_NEAR(first.geometry.spacing_mm.z, 16.0 * 5 / 3, 1e-6);
+  // Behind the spine nothing moves; there the two phases differ by their noise alone.
+  const volume::DisplacementField field = volume::read_field(a / phase_file("true-field", 2));
+  std::size_t still = 0, differ = 0;
+  for (std::size_t n = 0; n < field.voxels.size(); ++n)
+    if (field.voxels[n] == glm::vec3(0.0f) && first.voxels[n] > -500) {
+      ++still;
+      differ += first.voxels[n] != second.voxels[n];
+    }
+  EXPECT_GT(still, 100u);
+  EXPECT_EQ(differ, still);
+  std::ifstream about_file(folder_ / "phantom.json");
+  const auto about = nlohmann::json::parse(about_file);
+  EXPECT_EQ(about["realism"], "clinical");
+  EXPECT_EQ(about["noise"], "per phase");
+
+  const Result spaced = tidal({"phantom", "--out", (folder_ / "spaced").string(), "--size", "16",
+                               "--spacing", "20,20,30", "--phases", "3"});
+  ASSERT_EQ(spaced.exit_code, 0) << spaced.output;
+  const volume::Image ct = volume::read_image(folder_ / "spaced" / "patient-b" / "ct.nii.gz");
+  EXPECT_EQ(ct.geometry.spacing_mm, glm::dvec3(20, 20, 30));
+  EXPECT_NEAR(ct.geometry.origin_mm.z, -7.5 * 30, 1e-6);  // centred on the body's axis
+}
+
 TEST_F(TidalPhantom, RefusesSizesAndPhasesThatCannotWork) {
   EXPECT_EQ(tidal({"phantom", "--out", folder_.string(), "--size", "4"}).exit_code, 2);
   EXPECT_EQ(tidal({"phantom", "--out", folder_.string(), "--phases", "2"}).exit_code, 2);
   EXPECT_EQ(tidal({"phantom"}).exit_code, 2);  // --out is required
+  const Result two = tidal({"phantom", "--out", folder_.string(), "--size", "16,16"});
+  EXPECT_EQ(two.exit_code, 2);
+  EXPECT_TRUE(contains(two.output, "--size: give one value or three")) << two.output;
 }
 
 // Values that were ignored (--spacing 0 or nan: the default spacing) or wrapped (--seed -1:
@@ -159,7 +195,8 @@ TEST_F(TidalPhantom, RefusesNonsenseFlagsNamingThem) {
       {{"--spacing", "0"}, "--spacing"},      {{"--spacing", "nan"}, "--spacing"},
       {{"--spacing", "-2"}, "--spacing"},     {{"--seed", "-1"}, "--seed"},
       {{"--seed", "1.5"}, "--seed"},          {{"--phases", "nan"}, "--phases"},
-      {{"--threads", "100000"}, "--threads"},
+      {{"--threads", "100000"}, "--threads"}, {{"--spacing", "1,2"}, "--spacing"},
+      {{"--spacing", "1,0,2"}, "--spacing"},  {{"--realism", "real"}, "--realism"},
   };
   for (const auto& [flags, flag] : cases) {
     std::vector<std::string> args = {"phantom", "--out", folder_.string(), "--size", "16"};

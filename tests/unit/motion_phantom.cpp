@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <map>
 #include <set>
 
@@ -33,11 +34,11 @@ struct Breather {
   Acquisition acquisition;
   Phantom phantom;
 
-  Breather(std::uint64_t seed, const volume::Geometry& grid)
+  Breather(std::uint64_t seed, const volume::Geometry& grid, const Scanner& scanner = {})
       : patient(Patient::from_seed(seed)),
         signal(patient),
         acquisition(acquire_cycle(signal, 14)),
-        phantom(patient, grid, acquisition.phases[acquisition.reference].state) {}
+        phantom(patient, grid, acquisition.phases[acquisition.reference].state, scanner) {}
 
   BreathingState reference() const { return acquisition.phases[acquisition.reference].state; }
   BreathingState deepest_exhale() const {
@@ -359,6 +360,117 @@ TEST(PhantomWarp, WarpingTheReferenceByTheTrueFieldReproducesEachPhase) {
     EXPECT_GE(dice(id(Tissue::lung_right)), 0.98);
     EXPECT_GE(dice(-1), 0.98);
   }
+}
+
+// --- The clinical scanner.
+
+// Pearson's correlation of the CT noise of two phases where neither moves (the field is exactly
+// 0 in both, behind the front of the spine): there the anatomy is the same, so it cancels.
+double noise_correlation(const Breather& breather, BreathingState a, BreathingState b,
+                         double* sd_hu) {
+  const Phantom::Frame first = breather.phantom.frame(a), second = breather.phantom.frame(b);
+  const volume::Geometry& g = first.ct.geometry;
+  double sum_a = 0, sum_b = 0, sum_aa = 0, sum_bb = 0, sum_ab = 0;
+  std::size_t count = 0;
+  for (int k = 0; k < g.size.z; ++k)
+    for (int j = 0; j < g.size.y; ++j)
+      for (int i = 0; i < g.size.x; ++i) {
+        const std::size_t n = g.index(i, j, k);
+        if (first.field.voxels[n] != glm::vec3(0.0f) || second.field.voxels[n] != glm::vec3(0.0f) ||
+            first.labels.voxels[n] == id(Tissue::background))
+          continue;
+        const dvec3 xyz = g.to_xyz(dvec3(i, j, k));
+        const double anatomy = breather.phantom.clinical_anatomy_at(xyz, dvec3(0.0), a).hu;
+        const double na = first.ct.voxels[n] - anatomy, nb = second.ct.voxels[n] - anatomy;
+        sum_a += na, sum_b += nb, sum_aa += na * na, sum_bb += nb * nb, sum_ab += na * nb;
+        ++count;
+      }
+  EXPECT_GT(count, 5000u);  // so that an uncorrelated noise's ρ is within ±0.05 (3.5 σ)
+  const double mean_a = sum_a / count, mean_b = sum_b / count;
+  const double var_a = sum_aa / count - mean_a * mean_a, var_b = sum_bb / count - mean_b * mean_b;
+  *sd_hu = std::sqrt(var_a);
+  return (sum_ab / count - mean_a * mean_b) / std::sqrt(var_a * var_b);
+}
+
+TEST(PhantomClinical, EveryPhaseHasNoiseOfItsOwn) {
+  const volume::Geometry grid = cube(40, 10.0);
+  const Breather clinical(3, grid, Scanner::clinical(grid));
+  const BreathingState reference = clinical.reference(), exhale = clinical.deepest_exhale();
+  double sd_hu = 0;
+  EXPECT_LT(std::abs(noise_correlation(clinical, reference, exhale, &sd_hu)), 0.05);
+  EXPECT_NEAR(sd_hu, 20.0, 1.0);
+  // The ideal scanner carries one noise by the motion: where nothing moves, it is the same.
+  Scanner ideal_noise = Scanner::clinical(grid);
+  ideal_noise.noise_per_phase = false;
+  const Breather carried(3, grid, ideal_noise);
+  EXPECT_GT(noise_correlation(carried, reference, exhale, &sd_hu), 0.99);
+}
+
+// The mean HU of lung parenchyma (lung labels, vessels left out by their HU).
+double lung_parenchyma_hu(const Phantom::Frame& frame) {
+  double sum = 0;
+  std::size_t count = 0;
+  for (std::size_t n = 0; n < frame.ct.voxels.size(); ++n) {
+    const std::int32_t label = frame.labels.voxels[n];
+    if ((label == id(Tissue::lung_left) || label == id(Tissue::lung_right)) &&
+        frame.ct.voxels[n] < -600) {
+      sum += frame.ct.voxels[n];
+      ++count;
+    }
+  }
+  return sum / count;
+}
+
+TEST(PhantomClinical, LungsAreDenserAtExhalationByTheirLostAir) {
+  const volume::Geometry grid = cube(48, 8.0);
+  for (std::uint64_t seed : {1, 4}) {
+    SCOPED_TRACE(testing::Message() << "seed " << seed);
+    const Breather clinical(seed, grid, Scanner::clinical(grid));
+    const double denser = lung_parenchyma_hu(clinical.phantom.frame(clinical.deepest_exhale())) -
+                          lung_parenchyma_hu(clinical.phantom.frame(clinical.reference()));
+    EXPECT_GT(denser, 12.0);  // HU; measured 17 and 21
+    EXPECT_LT(denser, 80.0);
+    const Breather ideal(seed, grid);
+    const double ideal_denser = lung_parenchyma_hu(ideal.phantom.frame(ideal.deepest_exhale())) -
+                                lung_parenchyma_hu(ideal.phantom.frame(ideal.reference()));
+    EXPECT_LT(std::abs(ideal_denser), 5.0);
+  }
+}
+
+// The distance over which HU rises from 10 % to 90 % of the way from `low_hu` to `high_hu`
+// along a line (the first crossing of each), sampled every 0.05 mm.
+double rise_mm(const std::function<double(double)>& hu_at, double from, double to, double low_hu,
+               double high_hu) {
+  double at_10 = NAN, at_90 = NAN;
+  for (double t = from; t <= to; t += 0.05) {
+    const double fraction = (hu_at(t) - low_hu) / (high_hu - low_hu);
+    if (std::isnan(at_10) && fraction >= 0.1) at_10 = t;
+    if (std::isnan(at_90) && fraction >= 0.9) at_90 = t;
+  }
+  return at_90 - at_10;
+}
+
+TEST(PhantomClinical, SlicesBlurAlongZOverTheirThickness) {
+  // 1.5 mm in plane, 5 mm slices: at the top of the right dome, up from the diaphragm muscle
+  // (35 HU) into the lung (−850), the edge is as wide as a slice.
+  volume::Geometry grid = cube(16, 1.5);
+  grid.spacing_mm.z = 5.0;
+  const Breather ideal(2, grid), clinical(2, grid, Scanner::clinical(grid));
+  const BreathingState reference = ideal.reference();
+  const Patient& patient = ideal.patient;
+  const double cavity_width = patient.anatomy.body_half_width_mm - 2.0 - patient.anatomy.fat_mm -
+                              patient.anatomy.chest_wall_mm;
+  const dvec3 top(-0.42 * cavity_width, 0.0, patient.anatomy.dome_right_z_mm);
+  auto along_z = [&](const Breather& b) {
+    return [&, top](double dz) {
+      return double(b.phantom.clinical_anatomy_at(top + dvec3(0, 0, dz), dvec3(0.0), reference).hu);
+    };
+  };
+  const double ideal_rise = rise_mm(along_z(ideal), -2.0, 12.0, 35, -850);
+  const double clinical_rise = rise_mm(along_z(clinical), -2.0, 12.0, 35, -850);
+  EXPECT_NEAR(ideal_rise, 0.8 * 1.5, 0.3);
+  EXPECT_GT(clinical_rise, 3.0);  // about 0.8 of the 5 mm box, widened by the edge
+  EXPECT_LT(clinical_rise, 6.0);
 }
 
 }  // namespace

@@ -29,23 +29,43 @@ using Clock = std::chrono::steady_clock;
 struct Options {
   std::string out;
   std::uint64_t seed = 1;
-  int size = 128;
-  double spacing_mm = 0;  // 0: the field of view is 384 mm whatever the size
+  std::vector<int> size{128};      // one for every axis, or X,Y,Z
+  std::vector<double> spacing_mm;  // empty: the realism's default; one, or X,Y,Z
   int phases = 14;
   unsigned threads = 2;
+  std::string realism = "ideal";
 };
 
 constexpr double kFieldOfViewMm = 384;
+// Clinical slices are this much thicker than the in-plane voxel: 3 × 3 × 5 mm at 128 voxels
+// (the 2.7 × 2.7 × 5 mm of a clinical 4D CT), 1.5 × 1.5 × 2.5 mm at 256 (DIR-Lab's slices).
+constexpr double kClinicalSliceRatio = 5.0 / 3.0;
 
-// A cube of voxels centred on the body's axis, LPS axes.
+// One value for every axis, or one for each; anything else is bad usage naming the flag.
+template <typename T>
+glm::vec<3, T, glm::defaultp> per_axis(const std::vector<T>& values, const char* flag) {
+  if (values.size() == 1) return glm::vec<3, T, glm::defaultp>(values[0]);
+  if (values.size() == 3) return {values[0], values[1], values[2]};
+  throw BadUsage(fmt::format("{}: give one value or three (X,Y,Z), not {}", flag, values.size()));
+}
+
+// Voxels centred on the body's axis, LPS axes. By default the field of view is 384 mm along
+// every axis (ideal), or across the body with slices kClinicalSliceRatio thicker (clinical).
 volume::Geometry phantom_grid(const Options& options) {
-  const double spacing =
-      options.spacing_mm > 0 ? options.spacing_mm : kFieldOfViewMm / options.size;
   volume::Geometry grid;
-  grid.size = glm::ivec3(options.size);
-  grid.spacing_mm = glm::dvec3(spacing);
-  grid.origin_mm = glm::dvec3(-0.5 * (options.size - 1) * spacing);
+  grid.size = per_axis(options.size, "--size");
+  if (!options.spacing_mm.empty()) {
+    grid.spacing_mm = per_axis(options.spacing_mm, "--spacing");
+  } else {
+    grid.spacing_mm = kFieldOfViewMm / glm::dvec3(grid.size);
+    if (options.realism == "clinical") grid.spacing_mm.z = kClinicalSliceRatio * grid.spacing_mm.x;
+  }
+  grid.origin_mm = -0.5 * glm::dvec3(grid.size - 1) * grid.spacing_mm;
   return grid;
+}
+
+motion::Scanner phantom_scanner(const Options& options, const volume::Geometry& grid) {
+  return options.realism == "clinical" ? motion::Scanner::clinical(grid) : motion::Scanner::ideal();
 }
 
 std::string numbered(const char* stem, int phase, const char* extension) {
@@ -101,6 +121,25 @@ void write_labels_json(const fs::path& path) {
   for (const auto& [tissue, name] : motion::tissue_names())
     names[std::to_string(static_cast<int>(tissue))] = std::string(name);
   volume::write_file_atomically(path, names.dump(2) + "\n");
+}
+
+// How the folder was made: what a benchmark reads to name the phantom it ran on.
+void write_phantom_json(const fs::path& path, const Options& options, const volume::Geometry& grid,
+                        const motion::Scanner& scanner) {
+  auto triple = [](const auto& v) { return nlohmann::json::array({v.x, v.y, v.z}); };
+  nlohmann::ordered_json about;
+  about["realism"] = options.realism;
+  about["seed"] = options.seed;
+  about["phases"] = options.phases;
+  about["size"] = triple(grid.size);
+  about["spacing_mm"] = triple(grid.spacing_mm);
+  about["origin_mm"] = triple(grid.origin_mm);
+  about["noise"] = scanner.noise_per_phase ? "per phase" : "carried by the motion";
+  about["noise_hu"] = scanner.noise_hu > 0 ? nlohmann::json(scanner.noise_hu)
+                                           : nlohmann::json("the patient's (14-22)");
+  about["lung_density_follows_volume"] = scanner.lung_density_follows_volume;
+  about["slice_thickness_mm"] = scanner.slice_thickness_mm;
+  volume::write_file_atomically(path, about.dump(2) + "\n");
 }
 
 void write_surrogate_csv(const fs::path& path, const motion::Acquisition& acquisition) {
@@ -294,7 +333,8 @@ struct PatientRun {
         patient(motion::Patient::from_seed(seed)),
         signal(patient),
         acquisition(motion::acquire_cycle(signal, options.phases)),
-        phantom(patient, grid, acquisition.phases[acquisition.reference].state),
+        phantom(patient, grid, acquisition.phases[acquisition.reference].state,
+                phantom_scanner(options, grid)),
         folder(std::move(where)) {}
   motion::BreathingState state(int phase) const { return acquisition.phases[phase].state; }
 };
@@ -394,8 +434,8 @@ void phantom(const Options& options) {
     throw Failure(fmt::format("cannot create {}: {}. Choose a folder you can write to.",
                               out.string(), error.message()));
 
-  fmt::print(stderr, "tidal phantom: {} in {} (seed {}, patient-b seed {})\n", grid.describe(),
-             out.string(), options.seed, options.seed + 1);
+  fmt::print(stderr, "tidal phantom: {}, {}, in {} (seed {}, patient-b seed {})\n", grid.describe(),
+             options.realism, out.string(), options.seed, options.seed + 1);
   const PatientRun a(options.seed, options, grid, out / "patient-a");
   const PatientRun b(options.seed + 1, options, grid, out / "patient-b");
   const int exhale_a = exhale_phase(a.acquisition), exhale_b = exhale_phase(b.acquisition);
@@ -436,6 +476,7 @@ void phantom(const Options& options) {
   }
   try {
     write_labels_json(out / "labels.json");
+    write_phantom_json(out / "phantom.json", options, grid, a.phantom.scanner());
     for (const PatientRun* run : {&a, &b}) {
       write_surrogate_csv(run->folder / "surrogate.csv", run->acquisition);
       write_spirometry_csv(run->folder / "spirometry.csv", run->signal);
@@ -465,11 +506,21 @@ void add_phantom_command(CLI::App& app) {
   cmd->add_option("--out", options.out, "Folder to write (created if missing)")->required();
   cmd->add_option("--seed", options.seed, "Patient-a's seed; patient-b gets seed + 1 (default 1)")
       ->check(program::integer_in(0, program::kNoLimit));
-  cmd->add_option("--size", options.size, "Voxels along each axis (default 128)")
-      ->check(program::integer_in(16, 512));
+  cmd->add_option("--size", options.size, "Voxels along each axis, or along X,Y,Z (default 128)")
+      ->check(program::integer_in(16, 512))
+      ->delimiter(',')
+      ->expected(1, 3);
   cmd->add_option("--spacing", options.spacing_mm,
-                  "Voxel size in mm (default: 384 mm field of view / size)")
-      ->check(program::number_above(0, 100));
+                  "Voxel size in mm, or X,Y,Z (default: a 384 mm field of view; clinical: "
+                  "slices 5/3 as thick, 3 × 3 × 5 mm at 128)")
+      ->check(program::number_above(0, 100))
+      ->delimiter(',')
+      ->expected(1, 3);
+  cmd->add_option("--realism", options.realism,
+                  "ideal (noise carried by the motion, no slice profile) or clinical (noise of "
+                  "its own per phase, lung density following the motion, slice profile; "
+                  "docs/phantom.md) (default ideal)")
+      ->check(CLI::IsMember({"ideal", "clinical"}));
   cmd->add_option("--phases", options.phases,
                   "Phases of the 4D CT (default 14, as in the paper; a model needs at least 3)")
       ->check(program::integer_in(3, 100));
