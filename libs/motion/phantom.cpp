@@ -326,6 +326,7 @@ enum TextureSeed : std::uint64_t {  // explicit, so that patients stay the same 
   kCtNoise = 18,
   kSignalWaves = 19,
   kPhaseNoise = 20,
+  kSortingArtefacts = 21,
 };
 
 }  // namespace
@@ -460,6 +461,33 @@ Acquisition acquire_cycle(const SpirometrySignal& signal, int phases, double aft
       acquisition.reference = j;
   }
   return acquisition;
+}
+
+std::vector<std::optional<MisSortedSlab>> mis_sorted_slabs(const Patient& patient,
+                                                           const Acquisition& acquisition,
+                                                           const volume::Geometry& grid, int count,
+                                                           double slab_mm) {
+  const int phases = int(acquisition.phases.size());
+  std::vector<std::optional<MisSortedSlab>> slabs(phases);
+  Draw draw(mix(patient.seed ^ kSortingArtefacts));
+  std::vector<int> candidates;
+  for (int phase = 0; phase < phases; ++phase)
+    if (phase != acquisition.reference) candidates.push_back(phase);
+  const int slices = std::max(1, int(std::lround(slab_mm / grid.spacing_mm.z)));
+  for (int n = 0; n < std::min(count, int(candidates.size())); ++n) {
+    // A partial Fisher–Yates shuffle: distinct phases.
+    const int pick =
+        n + std::min(int(draw.uniform(0, candidates.size() - n)), int(candidates.size()) - n - 1);
+    std::swap(candidates[n], candidates[pick]);
+    const int phase = candidates[n];
+    const int from = (phase + (draw.uniform(0, 1) < 0.5 ? phases - 1 : 1)) % phases;
+    const double centre_z = patient.anatomy.dome_right_z_mm + draw.uniform(-40, 80);
+    const int centre_k = int(std::lround(grid.to_ijk(glm::dvec3(0, 0, centre_z)).z));
+    const int first = std::clamp(centre_k - slices / 2, 0, std::max(0, grid.size.z - slices));
+    slabs[phase] = MisSortedSlab{first, std::min(first + slices, grid.size.z) - 1, from,
+                                 acquisition.phases[from].state};
+  }
+  return slabs;
 }
 
 // --- The anatomy's placement, derived once.

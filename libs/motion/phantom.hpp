@@ -23,6 +23,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string_view>
 #include <vector>
@@ -176,6 +177,15 @@ struct MisSortedSlab {
   BreathingState state;
   bool contains(int k) const { return k >= first_slice && k <= last_slice; }
 };
+
+// Sorting artefacts in `count` phases of `acquisition` (never the reference), drawn from the
+// patient's seed: in each, one slab of slices `slab_mm` thick (a cine 4D CT's detector
+// coverage) placed where the lower lungs and the domes move, showing a neighbouring phase. One
+// entry per phase, empty where the phase is sorted right.
+std::vector<std::optional<MisSortedSlab>> mis_sorted_slabs(const Patient& patient,
+                                                           const Acquisition& acquisition,
+                                                           const volume::Geometry& grid, int count,
+                                                           double slab_mm = 40);
 
 class Phantom {
  public:

@@ -473,5 +473,51 @@ TEST(PhantomClinical, SlicesBlurAlongZOverTheirThickness) {
   EXPECT_LT(clinical_rise, 6.0);
 }
 
+TEST(PhantomSorting, SlabsGoToDistinctPhasesButTheReferenceAndShowANeighbour) {
+  const volume::Geometry grid = cube(64, 6.0);
+  const Breather breather(2, grid);
+  const auto slabs = mis_sorted_slabs(breather.patient, breather.acquisition, grid, 5);
+  ASSERT_EQ(slabs.size(), 14u);
+  int count = 0;
+  for (int phase = 0; phase < 14; ++phase) {
+    if (!slabs[phase]) continue;
+    ++count;
+    const MisSortedSlab& slab = *slabs[phase];
+    EXPECT_NE(phase, breather.acquisition.reference);
+    EXPECT_TRUE(slab.from_phase == (phase + 1) % 14 || slab.from_phase == (phase + 13) % 14);
+    EXPECT_EQ(slab.state, breather.acquisition.phases[slab.from_phase].state);
+    EXPECT_EQ(slab.last_slice - slab.first_slice + 1, 7);  // 40 mm of 6 mm slices
+    EXPECT_GE(slab.first_slice, 0);
+    EXPECT_LT(slab.last_slice, grid.size.z);
+  }
+  EXPECT_EQ(count, 5);
+  for (const auto& none : mis_sorted_slabs(breather.patient, breather.acquisition, grid, 0))
+    EXPECT_FALSE(none);
+}
+
+// In the slab's slices a phase is the neighbour's, field and labels included (so the truth
+// says what the image shows); elsewhere it is its own.
+TEST(PhantomSorting, ASlabShowsItsPhaseInItsSlicesAndNowhereElse) {
+  const volume::Geometry grid = cube(32, 12.0);
+  const Breather breather(2, grid);
+  const BreathingState own = breather.acquisition.phases[4].state;
+  const MisSortedSlab slab{12, 15, 5, breather.acquisition.phases[5].state};
+  const Phantom::Frame sorted = breather.phantom.frame(own, 2, &slab);
+  const Phantom::Frame right = breather.phantom.frame(own),
+                       neighbour = breather.phantom.frame(slab.state);
+  std::size_t differ = 0;
+  for (int k = 0; k < grid.size.z; ++k)
+    for (int j = 0; j < grid.size.y; ++j)
+      for (int i = 0; i < grid.size.x; ++i) {
+        const std::size_t n = grid.index(i, j, k);
+        const Phantom::Frame& expected = slab.contains(k) ? neighbour : right;
+        ASSERT_EQ(sorted.ct.voxels[n], expected.ct.voxels[n]) << i << " " << j << " " << k;
+        ASSERT_EQ(sorted.labels.voxels[n], expected.labels.voxels[n]);
+        ASSERT_EQ(sorted.field.voxels[n], expected.field.voxels[n]);
+        differ += slab.contains(k) && right.field.voxels[n] != neighbour.field.voxels[n];
+      }
+  EXPECT_GT(differ, 1000u);  // the neighbour breathes differently there
+}
+
 }  // namespace
 }  // namespace tidal::motion

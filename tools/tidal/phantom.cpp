@@ -34,6 +34,7 @@ struct Options {
   int phases = 14;
   unsigned threads = 2;
   std::string realism = "ideal";
+  int sorting_artefacts = 0;  // phases with a slab of slices from a neighbouring phase
 };
 
 constexpr double kFieldOfViewMm = 384;
@@ -139,7 +140,19 @@ void write_phantom_json(const fs::path& path, const Options& options, const volu
                                            : nlohmann::json("the patient's (14-22)");
   about["lung_density_follows_volume"] = scanner.lung_density_follows_volume;
   about["slice_thickness_mm"] = scanner.slice_thickness_mm;
+  about["sorting_artefacts"] = options.sorting_artefacts;
   volume::write_file_atomically(path, about.dump(2) + "\n");
+}
+
+// Which slices of which phase show another phase (k indices from 0, inclusive).
+void write_sorting_csv(const fs::path& path,
+                       const std::vector<std::optional<motion::MisSortedSlab>>& slabs) {
+  std::string text = "phase,first_slice,last_slice,from_phase\n";
+  for (std::size_t phase = 0; phase < slabs.size(); ++phase)
+    if (const auto& slab = slabs[phase])
+      text += fmt::format("{},{},{},{}\n", phase, slab->first_slice, slab->last_slice,
+                          slab->from_phase);
+  volume::write_file_atomically(path, text);
 }
 
 void write_surrogate_csv(const fs::path& path, const motion::Acquisition& acquisition) {
@@ -439,6 +452,8 @@ void phantom(const Options& options) {
   const PatientRun a(options.seed, options, grid, out / "patient-a");
   const PatientRun b(options.seed + 1, options, grid, out / "patient-b");
   const int exhale_a = exhale_phase(a.acquisition), exhale_b = exhale_phase(b.acquisition);
+  const auto slabs =
+      motion::mis_sorted_slabs(a.patient, a.acquisition, grid, options.sorting_artefacts);
 
   Shown shown;
   shown.exhale_a = exhale_a;
@@ -448,7 +463,8 @@ void phantom(const Options& options) {
   Progress progress(2 * options.phases + 1);
   for (int phase = 0; phase < options.phases; ++phase) {
     jobs.push_back([&, phase] {
-      motion::Phantom::Frame frame = a.phantom.frame(a.state(phase), 1);
+      const auto& slab = slabs[phase];
+      motion::Phantom::Frame frame = a.phantom.frame(a.state(phase), 1, slab ? &*slab : nullptr);
       volume::write_image(a.folder / numbered("phase", phase, ".nii.gz"), frame.ct);
       volume::write_labels(a.folder / numbered("labels", phase, ".nii.gz"), frame.labels);
       volume::write_field(a.folder / numbered("true-field", phase, ".nii.gz"), frame.field);
@@ -481,6 +497,7 @@ void phantom(const Options& options) {
       write_surrogate_csv(run->folder / "surrogate.csv", run->acquisition);
       write_spirometry_csv(run->folder / "spirometry.csv", run->signal);
     }
+    if (options.sorting_artefacts > 0) write_sorting_csv(a.folder / "sorting-artefacts.csv", slabs);
     run_jobs(jobs, options.threads);
 
     write_pictures_a(a, shown);
@@ -521,6 +538,11 @@ void add_phantom_command(CLI::App& app) {
                   "its own per phase, lung density following the motion, slice profile; "
                   "docs/phantom.md) (default ideal)")
       ->check(CLI::IsMember({"ideal", "clinical"}));
+  cmd->add_option("--sorting-artefacts", options.sorting_artefacts,
+                  "Phases (never the reference) in which a 40 mm slab of slices shows a "
+                  "neighbouring phase, as a 4D CT's sorting does; their true fields and labels "
+                  "show it too (default 0)")
+      ->check(program::integer_in(0, 99));
   cmd->add_option("--phases", options.phases,
                   "Phases of the 4D CT (default 14, as in the paper; a model needs at least 3)")
       ->check(program::integer_in(3, 100));
