@@ -1,7 +1,8 @@
-# Field algebra, the regression motion model and the phantom.
+# Field algebra, the regression motion model, the phantom and its landmarks.
 add_library(tidal_motion STATIC
   evaluation.cpp
   field_algebra.cpp
+  landmarks.cpp
   model_building.cpp
   phantom.cpp
   regression_model.cpp

@@ -194,6 +194,11 @@ class VesselTree {
   struct Sprout {
     dvec3 start, direction;
     double length_mm, radius_mm;
+    int parent = -1;  // the segment it grows from; -1: a root
+  };
+  struct Branching {
+    dvec3 at;
+    double radius_mm;  // of the vessel that splits
   };
 
   VesselTree() = default;
@@ -227,6 +232,8 @@ class VesselTree {
       if (!fits(sprout)) continue;
       const dvec3 end = sprout.start + sprout.direction * sprout.length_mm;
       segments_.push_back({sprout.start, end, sprout.radius_mm});
+      children_.push_back(0);
+      if (sprout.parent >= 0) ++children_[sprout.parent];
       if (sprout.radius_mm * 0.85 < thinnest_mm) continue;
       // A random axis perpendicular to the branch; the children turn either way about it.
       const dvec3 helper = std::abs(sprout.direction.z) < 0.9 ? dvec3(0, 0, 1) : dvec3(1, 0, 0);
@@ -240,10 +247,18 @@ class VesselTree {
         const dvec3 direction = glm::normalize(std::cos(turn) * sprout.direction +
                                                side * std::sin(turn) * axis + 0.25 * outward);
         growing.push_back({end, direction, sprout.length_mm * draw.uniform(0.78, 0.92),
-                           sprout.radius_mm * (side > 0 ? 0.85 : 0.75)});
+                           sprout.radius_mm * (side > 0 ? 0.85 : 0.75), int(segments_.size()) - 1});
       }
     }
     index_segments();
+  }
+
+  // Where a vessel splits into two that both grew: the Y junctions a landmark sits on.
+  std::vector<Branching> branchings() const {
+    std::vector<Branching> found;
+    for (std::size_t n = 0; n < segments_.size(); ++n)
+      if (children_[n] >= 2) found.push_back({segments_[n].b, segments_[n].radius_mm});
+    return found;
   }
 
   // Distance to the nearest vessel wall in mm (negative inside); beyond kReachMm of every
@@ -296,6 +311,7 @@ class VesselTree {
   }
 
   std::vector<Segment> segments_;
+  std::vector<int> children_;  // per segment, how many grew from its end
   dvec3 low_{0.0};
   glm::ivec3 cells_{0};
   std::vector<std::vector<std::uint32_t>> near_;  // per cell, the segments within reach
@@ -674,6 +690,43 @@ struct Phantom::Shape {
     return std::max({std::abs(p.x) - 15.0, std::abs(ring - 6.0) - 5.5, along});
   }
 
+  struct Candidate {
+    dvec3 at;
+    Tissue tissue;
+    std::string_view kind;
+  };
+  // Landmark candidates in the reference: vessel branchings at least `visible_mm` in radius
+  // and 4 mm inside their organ, the anterior and lateral corners of the vertebral bodies at
+  // every disc, the kidneys' poles, the tumour's centre.
+  std::vector<Candidate> landmark_candidates(double visible_mm) const {
+    std::vector<Candidate> found;
+    for (const VesselTree* tree : {&lung_vessels_right, &lung_vessels_left})
+      for (const auto& branching : tree->branchings())
+        if (branching.radius_mm >= visible_mm && lung_distance(branching.at) < -4.0)
+          found.push_back({branching.at,
+                           branching.at.x > 0 ? Tissue::lung_left : Tissue::lung_right,
+                           "vessel branching"});
+    for (const auto& branching : liver_vessels.branchings())
+      if (branching.radius_mm >= visible_mm && liver_distance(branching.at) < -4.0 &&
+          glm::length(branching.at - a.tumour_centre_mm) > a.tumour_radius_mm + 8.0)
+        found.push_back({branching.at, Tissue::liver, "vessel branching"});
+    constexpr double pitch = 30.0, disc = 6.0;  // as paint_spine_block's
+    for (int level = -12; level <= 8; ++level)
+      for (double z : {level * pitch, level * pitch + disc})
+        for (const dvec3 corner : {dvec3(0, a.spine_y_mm - 16.0, z), dvec3(19, a.spine_y_mm, z),
+                                   dvec3(-19, a.spine_y_mm, z)})
+          found.push_back({corner, Tissue::spine, "vertebra corner"});
+    for (int side = 0; side < 2; ++side) {
+      const Ellipsoid& kidney = side ? kidney_left : kidney_right;
+      const dvec3 axis = glm::transpose(kidney.to_local) * dvec3(0, 0, kidney.radii.z);
+      for (int end : {1, -1})
+        found.push_back({kidney.centre + double(end) * axis,
+                         side ? Tissue::kidney_left : Tissue::kidney_right, "kidney pole"});
+    }
+    found.push_back({a.tumour_centre_mm, Tissue::tumour, "tumour centre"});
+    return found;
+  }
+
   // `lung_density()`: the factor on the parenchyma's HU + 1000 (1: the reference's), asked
   // for only where a lung is painted.
   template <typename LungDensity>
@@ -931,6 +984,76 @@ Phantom::Point Phantom::clinical_anatomy_at(const glm::dvec3& xyz, const glm::dv
   }
   centre.hu = static_cast<float>(hu / samples);
   return centre;
+}
+
+std::optional<glm::dvec3> Phantom::seen_at(const glm::dvec3& reference_xyz, BreathingState state,
+                                           const MisSortedSlab* slab) const {
+  auto solve = [&](BreathingState by) -> std::optional<dvec3> {
+    dvec3 x = reference_xyz;
+    for (int iteration = 0; iteration < 200; ++iteration) {
+      const dvec3 next = reference_xyz - displacement(x, by);
+      if (glm::length(next - x) < 1e-7) return next;
+      x = next;
+    }
+    return std::nullopt;
+  };
+  const std::optional<dvec3> own = solve(state);
+  if (!slab) return own;
+  auto in_slab = [&](const std::optional<dvec3>& x) {
+    return x && slab->contains(int(std::floor(grid_.to_ijk(*x).z + 0.5)));
+  };
+  const std::optional<dvec3> from_slab = solve(slab->state);
+  const bool own_shown = own && !in_slab(own), slab_shown = in_slab(from_slab);
+  if (own_shown == slab_shown) return std::nullopt;  // hidden, or seen twice
+  return own_shown ? own : from_slab;
+}
+
+std::vector<Landmark> Phantom::landmarks(
+    int count, std::span<const BreathingState> phases,
+    std::span<const std::optional<MisSortedSlab>> slabs) const {
+  const double visible_mm = 0.5 * std::min(grid_.spacing_mm.x, grid_.spacing_mm.y);
+  auto inside = [&](const dvec3& xyz) {
+    const dvec3 ijk = grid_.to_ijk(xyz);
+    return glm::all(glm::greaterThanEqual(ijk, dvec3(1.0))) &&
+           glm::all(glm::lessThanEqual(ijk, dvec3(grid_.size - 2)));
+  };
+  // Per region (lungs, liver, the rest), the candidates found in every phase.
+  std::array<std::vector<Landmark>, 3> regions;
+  for (const auto& candidate : shape_->landmark_candidates(visible_mm)) {
+    // A branching where another organ covers the vessel's (the stomach the left lobe) is none.
+    if (candidate.kind == "vessel branching" &&
+        anatomy_at(candidate.at).label != std::int32_t(candidate.tissue))
+      continue;
+    Landmark landmark{candidate.at, candidate.tissue, candidate.kind, {}};
+    for (std::size_t phase = 0; phase < phases.size(); ++phase) {
+      const MisSortedSlab* slab = phase < slabs.size() && slabs[phase] ? &*slabs[phase] : nullptr;
+      const std::optional<dvec3> seen = seen_at(candidate.at, phases[phase], slab);
+      if (!seen || !inside(*seen)) break;
+      landmark.seen_xyz.push_back(*seen);
+    }
+    if (landmark.seen_xyz.size() != phases.size() || !inside(candidate.at)) continue;
+    const bool lung =
+        candidate.tissue == Tissue::lung_left || candidate.tissue == Tissue::lung_right;
+    regions[lung ? 0 : candidate.tissue == Tissue::liver ? 1 : 2].push_back(std::move(landmark));
+  }
+  const int lungs = int(std::lround(count * 2.0 / 3.0)), liver = int(std::lround(count / 5.0));
+  const std::array<int, 3> quotas{lungs, liver, count - lungs - liver};
+  std::vector<Landmark> chosen;
+  for (int region = 0; region < 3; ++region) {
+    // Farthest-point sampling: each next one is the candidate farthest from those chosen.
+    std::vector<Landmark>& pool = regions[region];
+    std::vector<double> nearest(pool.size(), 1e300);
+    for (int n = 0; n < std::min<int>(quotas[region], int(pool.size())); ++n) {
+      const std::size_t pick =
+          n == 0 ? 0
+                 : std::size_t(std::max_element(nearest.begin(), nearest.end()) - nearest.begin());
+      for (std::size_t m = 0; m < pool.size(); ++m)
+        nearest[m] =
+            std::min(nearest[m], glm::length(pool[m].reference_xyz - pool[pick].reference_xyz));
+      chosen.push_back(pool[pick]);
+    }
+  }
+  return chosen;
 }
 
 glm::dvec3 Phantom::displacement(const glm::dvec3& xyz, BreathingState state) const {

@@ -187,6 +187,15 @@ std::vector<std::optional<MisSortedSlab>> mis_sorted_slabs(const Patient& patien
                                                            const volume::Geometry& grid, int count,
                                                            double slab_mm = 40);
 
+// A point of distinctive structure, as a reader would mark it on a CT (a vessel branching, a
+// vertebra's corner, a kidney's pole), and where it is seen in every phase.
+struct Landmark {
+  glm::dvec3 reference_xyz{0.0};     // in the reference, mm
+  Tissue tissue = Tissue::body;      // what it lies in (lung_left, liver, spine, ...)
+  std::string_view kind;             // "vessel branching", "vertebra corner", ...
+  std::vector<glm::dvec3> seen_xyz;  // per phase: the x with x + u(x) = reference_xyz
+};
+
 class Phantom {
  public:
   // The patient on `grid` (its CT noise lives on that grid), breathing relative to `reference`
@@ -215,6 +224,23 @@ class Phantom {
   // show the slab's state instead (field and labels included).
   Frame frame(BreathingState state, unsigned threads = 0,
               const MisSortedSlab* slab = nullptr) const;
+  // Where the tissue at `reference_xyz` is seen at `state`: the x with x + u(x) =
+  // reference_xyz, by the fixed-point iteration x ← reference_xyz − u(x) to 1e-6 mm. With a
+  // `slab`, u is the field that phase's image shows (the slab's state in its slices). Empty
+  // where no single x exists: the iteration does not settle, or the slab hides the point or
+  // shows it twice.
+  std::optional<glm::dvec3> seen_at(const glm::dvec3& reference_xyz, BreathingState state,
+                                    const MisSortedSlab* slab = nullptr) const;
+
+  // About `count` landmarks, two thirds in the lungs and a fifth in the liver (branchings of
+  // vessels at least a voxel wide, 4 mm or more inside the organ), the rest in the body
+  // (corners of vertebral bodies, kidney poles, the tumour's centre), each spread out from
+  // the others (farthest first), and each found by seen_at in every one of `phases` (with
+  // `slabs`: one per phase, or none) at least a voxel inside the grid. Fewer where the
+  // anatomy has fewer.
+  std::vector<Landmark> landmarks(int count, std::span<const BreathingState> phases,
+                                  std::span<const std::optional<MisSortedSlab>> slabs = {}) const;
+
   // Only the true field (cheaper, for patients whose phase images are not needed).
   volume::DisplacementField field(BreathingState state, unsigned threads = 0) const;
 

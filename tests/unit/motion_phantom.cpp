@@ -10,6 +10,7 @@
 #include <functional>
 #include <map>
 #include <set>
+#include <string>
 
 #include "motion/field_algebra.hpp"
 
@@ -517,6 +518,76 @@ TEST(PhantomSorting, ASlabShowsItsPhaseInItsSlicesAndNowhereElse) {
         differ += slab.contains(k) && right.field.voxels[n] != neighbour.field.voxels[n];
       }
   EXPECT_GT(differ, 1000u);  // the neighbour breathes differently there
+}
+
+// --- Landmarks.
+
+std::vector<BreathingState> states_of(const Breather& breather) {
+  std::vector<BreathingState> states;
+  for (const PhaseSample& phase : breather.acquisition.phases) states.push_back(phase.state);
+  return states;
+}
+
+TEST(PhantomLandmarks, LieAtStructureInTheirOrgansAndAreSeenWhereTheMotionCarriesThem) {
+  volume::Geometry grid = cube(64, 6.0);
+  grid.spacing_mm.z = 10.0;
+  grid.origin_mm.z = -315.0;
+  const Breather breather(1, grid, Scanner::clinical(grid));
+  const std::vector<BreathingState> states = states_of(breather);
+  const std::vector<Landmark> landmarks = breather.phantom.landmarks(300, states);
+  std::map<std::string, int> regions;
+  double worst_mm = 0, largest_motion_mm = 0;
+  for (const Landmark& landmark : landmarks) {
+    ASSERT_EQ(landmark.seen_xyz.size(), states.size());
+    const std::int32_t label = breather.phantom.anatomy_at(landmark.reference_xyz).label;
+    if (landmark.kind == "vessel branching") {
+      EXPECT_EQ(label, id(landmark.tissue));
+    }
+    const bool lung = landmark.tissue == Tissue::lung_left || landmark.tissue == Tissue::lung_right;
+    ++regions[lung ? "lungs" : landmark.tissue == Tissue::liver ? "liver" : "body"];
+    for (std::size_t phase = 0; phase < states.size(); ++phase) {
+      const dvec3 x = landmark.seen_xyz[phase];
+      const dvec3 carried = x + breather.phantom.displacement(x, states[phase]);
+      worst_mm = std::max(worst_mm, glm::length(carried - landmark.reference_xyz));
+      largest_motion_mm = std::max(largest_motion_mm, glm::length(x - landmark.reference_xyz));
+      const dvec3 ijk = grid.to_ijk(x);
+      EXPECT_TRUE(glm::all(glm::greaterThanEqual(ijk, dvec3(1.0))) &&
+                  glm::all(glm::lessThanEqual(ijk, dvec3(grid.size - 2))));
+    }
+  }
+  EXPECT_EQ(landmarks.size(), 300u);
+  EXPECT_EQ(regions["lungs"], 200);
+  EXPECT_EQ(regions["liver"], 60);
+  EXPECT_EQ(regions["body"], 40);
+  EXPECT_LT(worst_mm, 1e-3);
+  EXPECT_GT(largest_motion_mm, 15.0);  // they move with the lungs and liver, by centimetres
+  // Spread out: no two closer than a voxel.
+  for (std::size_t a = 0; a < landmarks.size(); ++a)
+    for (std::size_t b = a + 1; b < landmarks.size(); ++b)
+      ASSERT_GT(glm::length(landmarks[a].reference_xyz - landmarks[b].reference_xyz), 6.0);
+}
+
+// In a phase with a mis-sorted slab, a landmark is where that phase's image shows it: in the
+// slab by the slab's state, elsewhere by the phase's own.
+TEST(PhantomLandmarks, FollowTheSlabThatAPhaseShows) {
+  const volume::Geometry grid = cube(48, 8.0);
+  const Breather breather(1, grid);
+  const std::vector<BreathingState> states = states_of(breather);
+  const auto slabs = mis_sorted_slabs(breather.patient, breather.acquisition, grid, 6);
+  const std::vector<Landmark> landmarks = breather.phantom.landmarks(300, states, slabs);
+  ASSERT_GT(landmarks.size(), 100u);  // fewer vessels are a voxel wide at 8 mm
+  int in_slabs = 0;
+  for (const Landmark& landmark : landmarks)
+    for (std::size_t phase = 0; phase < states.size(); ++phase) {
+      const dvec3 x = landmark.seen_xyz[phase];
+      const int k = int(std::floor(grid.to_ijk(x).z + 0.5));
+      const bool in_slab = slabs[phase] && slabs[phase]->contains(k);
+      in_slabs += in_slab;
+      const BreathingState shown = in_slab ? slabs[phase]->state : states[phase];
+      EXPECT_LT(glm::length(x + breather.phantom.displacement(x, shown) - landmark.reference_xyz),
+                1e-3);
+    }
+  EXPECT_GT(in_slabs, 20);
 }
 
 }  // namespace

@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "cli.hpp"
+#include "motion/landmarks.hpp"
 #include "motion/phantom.hpp"
 #include "motion_cli.hpp"
 #include "program/flags.hpp"
@@ -35,6 +36,7 @@ struct Options {
   unsigned threads = 2;
   std::string realism = "ideal";
   int sorting_artefacts = 0;  // phases with a slab of slices from a neighbouring phase
+  int landmarks = 300;
 };
 
 constexpr double kFieldOfViewMm = 384;
@@ -141,6 +143,7 @@ void write_phantom_json(const fs::path& path, const Options& options, const volu
   about["lung_density_follows_volume"] = scanner.lung_density_follows_volume;
   about["slice_thickness_mm"] = scanner.slice_thickness_mm;
   about["sorting_artefacts"] = options.sorting_artefacts;
+  about["landmarks"] = options.landmarks;
   volume::write_file_atomically(path, about.dump(2) + "\n");
 }
 
@@ -153,6 +156,29 @@ void write_sorting_csv(const fs::path& path,
       text += fmt::format("{},{},{},{}\n", phase, slab->first_slice, slab->last_slice,
                           slab->from_phase);
   volume::write_file_atomically(path, text);
+}
+
+// landmarks.csv (what each is, where in the reference), and for every phase where it is seen:
+// landmarks-NN.txt (DIR-Lab: voxel indices from 1) and landmarks-NN.pts (elastix: mm).
+void write_landmarks(const fs::path& folder, const std::vector<motion::Landmark>& landmarks,
+                     const volume::Geometry& grid, int phases) {
+  std::string table = "landmark,tissue,kind,x_mm,y_mm,z_mm\n";
+  for (std::size_t n = 0; n < landmarks.size(); ++n) {
+    const motion::Landmark& landmark = landmarks[n];
+    table +=
+        fmt::format("{},{},{},{:.4f},{:.4f},{:.4f}\n", n + 1,
+                    motion::tissue_names()[std::size_t(landmark.tissue)].name, landmark.kind,
+                    landmark.reference_xyz.x, landmark.reference_xyz.y, landmark.reference_xyz.z);
+  }
+  volume::write_file_atomically(folder / "landmarks.csv", table);
+  for (int phase = 0; phase < phases; ++phase) {
+    std::vector<glm::dvec3> seen;
+    for (const motion::Landmark& landmark : landmarks) seen.push_back(landmark.seen_xyz[phase]);
+    volume::write_file_atomically(folder / fmt::format("landmarks-{:02}.txt", phase),
+                                  motion::dirlab_points(seen, grid));
+    volume::write_file_atomically(folder / fmt::format("landmarks-{:02}.pts", phase),
+                                  motion::elastix_points(seen));
+  }
 }
 
 void write_surrogate_csv(const fs::path& path, const motion::Acquisition& acquisition) {
@@ -498,6 +524,12 @@ void phantom(const Options& options) {
       write_spirometry_csv(run->folder / "spirometry.csv", run->signal);
     }
     if (options.sorting_artefacts > 0) write_sorting_csv(a.folder / "sorting-artefacts.csv", slabs);
+    if (options.landmarks > 0) {
+      std::vector<motion::BreathingState> states;
+      for (int phase = 0; phase < options.phases; ++phase) states.push_back(a.state(phase));
+      write_landmarks(a.folder, a.phantom.landmarks(options.landmarks, states, slabs), grid,
+                      options.phases);
+    }
     run_jobs(jobs, options.threads);
 
     write_pictures_a(a, shown);
@@ -543,6 +575,10 @@ void add_phantom_command(CLI::App& app) {
                   "neighbouring phase, as a 4D CT's sorting does; their true fields and labels "
                   "show it too (default 0)")
       ->check(program::integer_in(0, 99));
+  cmd->add_option("--landmarks", options.landmarks,
+                  "About this many landmarks of patient-a, with their true position in every "
+                  "phase, in DIR-Lab and elastix files (default 300; 0: none)")
+      ->check(program::integer_in(0, 10000));
   cmd->add_option("--phases", options.phases,
                   "Phases of the 4D CT (default 14, as in the paper; a model needs at least 3)")
       ->check(program::integer_in(3, 100));
