@@ -37,7 +37,7 @@ std::string lowercase(std::string text) {
   return text;
 }
 
-// The point file's lines, numbered from 1, blank ones left out.
+// The point file's lines, numbered from 1, blank ones and comments (#) left out.
 std::vector<std::pair<int, std::string>> content_lines(const std::filesystem::path& path) {
   std::ifstream in(path);
   if (!in)
@@ -48,8 +48,10 @@ std::vector<std::pair<int, std::string>> content_lines(const std::filesystem::pa
                     path.string()));
   std::vector<std::pair<int, std::string>> lines;
   std::string line;
-  for (int number = 1; std::getline(in, line); ++number)
-    if (line.find_first_not_of(" \t\r") != std::string::npos) lines.emplace_back(number, line);
+  for (int number = 1; std::getline(in, line); ++number) {
+    const std::size_t start = line.find_first_not_of(" \t\r");
+    if (start != std::string::npos && line[start] != '#') lines.emplace_back(number, line);
+  }
   if (lines.empty())
     throw PointFileError(fmt::format("{}: the file holds no points", path.string()));
   return lines;
@@ -68,7 +70,8 @@ PointFile read_points(const std::filesystem::path& path, PointFormat format,
                        (format == PointFormat::automatic && (first == "point" || first == "index"));
   PointFile file{path, "dirlab", {}, {}};
   std::size_t body = 0;  // the first line with a point
-  bool voxel_indices = true;
+  bool voxel_indices = format != PointFormat::millimetres;
+  if (!voxel_indices) file.format = "millimetres";
   double index_base = 1;  // DIR-Lab counts voxels from 1, elastix (ITK) from 0
   std::optional<std::size_t> promised;
   if (elastix) {
@@ -98,7 +101,9 @@ PointFile read_points(const std::filesystem::path& path, PointFormat format,
     if (!x || !y || !z)
       throw fail(number,
                  fmt::format("'{}' is not a point: give three numbers x y z{}", line.substr(0, 60),
-                             elastix ? "" : " (DIR-Lab voxel indices from 1)"));
+                             elastix         ? ""
+                             : voxel_indices ? " (DIR-Lab voxel indices from 1)"
+                                             : " in mm"));
     const glm::dvec3 value(*x, *y, *z);
     file.xyz_mm.push_back(voxel_indices ? grid.to_xyz(value - index_base) : value);
     file.lines.push_back(number);

@@ -27,21 +27,23 @@ struct PointFileError : Error {
 };
 
 enum class PointFormat {
-  automatic,  // elastix when the first word is "point" or "index", else DIR-Lab
-  dirlab,     // one point a line, "x y z": voxel indices from 1 (i, j, k of the image file)
-  elastix,    // "point" (mm, LPS) or "index" (voxel indices from 0), the count, then the points
+  automatic,    // elastix when the first word is "point" or "index", else DIR-Lab
+  dirlab,       // one point a line, "x y z": voxel indices from 1 (i, j, k of the image file)
+  elastix,      // "point" (mm, LPS) or "index" (voxel indices from 0), the count, the points
+  millimetres,  // one point a line, "x y z" in mm (LPS)
 };
 
 struct PointFile {
   std::filesystem::path path;
-  std::string format;              // "dirlab", "elastix point" or "elastix index"
+  std::string format;              // "dirlab", "elastix point", "elastix index" or "millimetres"
   std::vector<glm::dvec3> xyz_mm;  // physical points, LPS
   std::vector<int> lines;          // the line of each point in the file, from 1
 };
 
 // Reads `path`; voxel indices (DIR-Lab, elastix index) become points through `grid`, the
 // geometry of the image the points were marked on. Whitespace of any kind separates the
-// numbers; decimals are allowed (DIR-Lab's own files hold whole numbers). Throws
+// numbers; decimals are allowed (DIR-Lab's own files hold whole numbers); blank lines and
+// lines that start with # are skipped. Throws
 // PointFileError for a file that cannot be opened, a line that is not three finite numbers,
 // an elastix count that differs from the points that follow, or no points at all.
 PointFile read_points(const std::filesystem::path& path, PointFormat format,

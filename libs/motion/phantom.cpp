@@ -1024,6 +1024,11 @@ std::vector<Landmark> Phantom::landmarks(
     if (candidate.kind == "vessel branching" &&
         anatomy_at(candidate.at).label != std::int32_t(candidate.tissue))
       continue;
+    // Farther from the sliding interface than a voxel's diagonal, so that no voxel of the
+    // trilinear stencil around it lies across the jump of the field: there a voxel field,
+    // the true one included, cannot hold the motion.
+    if (std::abs(shape_->inner(candidate.at)) < std::max(4.0, glm::length(grid_.spacing_mm)))
+      continue;
     Landmark landmark{candidate.at, candidate.tissue, candidate.kind, {}};
     for (std::size_t phase = 0; phase < phases.size(); ++phase) {
       const MisSortedSlab* slab = phase < slabs.size() && slabs[phase] ? &*slabs[phase] : nullptr;

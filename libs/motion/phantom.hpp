@@ -234,8 +234,10 @@ class Phantom {
 
   // About `count` landmarks, two thirds in the lungs and a fifth in the liver (branchings of
   // vessels at least a voxel wide, 4 mm or more inside the organ), the rest in the body
-  // (corners of vertebral bodies, kidney poles, the tumour's centre), each spread out from
-  // the others (farthest first), and each found by seen_at in every one of `phases` (with
+  // (corners of vertebral bodies, kidney poles, the tumour's centre), all farther than a
+  // voxel's diagonal from the sliding interface (where no voxel field holds the motion), each
+  // spread out from the others (farthest first), and each found by seen_at in every one of
+  // `phases` (with
   // `slabs`: one per phase, or none) at least a voxel inside the grid. Fewer where the
   // anatomy has fewer.
   std::vector<Landmark> landmarks(int count, std::span<const BreathingState> phases,

@@ -37,6 +37,9 @@ tidal_integration_test(tool_tests tidal_topic.cpp
 # `tidal phantom`: the folder layout, read back with Tidal's readers.
 tidal_integration_test(phantom_tool_tests tidal_phantom.cpp
   LIBS tidal_motion tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
+# `tidal eval landmarks`: DIR-Lab and elastix files, hand-computed TRE, the phantom's landmarks.
+tidal_integration_test(eval_tool_tests tidal_eval.cpp
+  LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)
 # The motion verbs (model, warp, field) on small volumes, and against plastimatch (TIDAL_PEERS).
 tidal_integration_test(motion_tool_tests tidal_motion.cpp
   LIBS tidal_volume nlohmann_json::nlohmann_json RUNS TIDAL_EXE=tidal)

@@ -529,9 +529,9 @@ std::vector<BreathingState> states_of(const Breather& breather) {
 }
 
 TEST(PhantomLandmarks, LieAtStructureInTheirOrgansAndAreSeenWhereTheMotionCarriesThem) {
-  volume::Geometry grid = cube(64, 6.0);
-  grid.spacing_mm.z = 10.0;
-  grid.origin_mm.z = -315.0;
+  volume::Geometry grid = cube(128, 3.0);  // the clinical default: 3 × 3 × 5 mm
+  grid.spacing_mm.z = 5.0;
+  grid.origin_mm.z = -317.5;
   const Breather breather(1, grid, Scanner::clinical(grid));
   const std::vector<BreathingState> states = states_of(breather);
   const std::vector<Landmark> landmarks = breather.phantom.landmarks(300, states);
@@ -561,7 +561,7 @@ TEST(PhantomLandmarks, LieAtStructureInTheirOrgansAndAreSeenWhereTheMotionCarrie
   EXPECT_EQ(regions["body"], 40);
   EXPECT_LT(worst_mm, 1e-3);
   EXPECT_GT(largest_motion_mm, 15.0);  // they move with the lungs and liver, by centimetres
-  // Spread out: no two closer than a voxel.
+  // Spread out: no two closer than two voxels.
   for (std::size_t a = 0; a < landmarks.size(); ++a)
     for (std::size_t b = a + 1; b < landmarks.size(); ++b)
       ASSERT_GT(glm::length(landmarks[a].reference_xyz - landmarks[b].reference_xyz), 6.0);

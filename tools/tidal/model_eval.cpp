@@ -7,16 +7,15 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <optional>
-#include <sstream>
 
 #include "cli.hpp"
 #include "model_cli.hpp"
 #include "motion/field_algebra.hpp"
+#include "motion/landmarks.hpp"
 #include "motion/model_building.hpp"
 #include "motion/surrogate_table.hpp"
 #include "motion_cli.hpp"
 #include "volume/io.hpp"
-#include "volume/sampling.hpp"
 
 namespace tidal::cli {
 namespace {
@@ -33,29 +32,6 @@ struct EvalArguments {
   bool json = false;
   bool calibrate = false;
 };
-
-// One point per line, "x y z" in mm (LPS); blank lines and lines starting with # are skipped.
-std::vector<glm::dvec3> read_points(const std::string& path) {
-  std::ifstream in(path);
-  if (!in)
-    throw Failure(
-        fmt::format("{}: cannot open it; give a landmark file with one point per line, "
-                    "\"x y z\" in mm (LPS)",
-                    path));
-  std::vector<glm::dvec3> points;
-  std::string line;
-  for (int number = 1; std::getline(in, line); ++number) {
-    if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
-    std::istringstream fields(line);
-    glm::dvec3 p;
-    std::string rest;
-    if (!(fields >> p.x >> p.y >> p.z) || (fields >> rest))
-      throw Failure(fmt::format("{}:{}: '{}' is not a point; write \"x y z\" in mm (LPS)", path,
-                                number, line));
-    points.push_back(p);
-  }
-  return points;
-}
 
 volume::Image magnitude(const DisplacementField& u) {
   volume::Image out(u.geometry);
@@ -214,26 +190,20 @@ struct LandmarkScore {
 };
 
 LandmarkScore score_landmarks(const EvalArguments& args, const motion::RegressionModel& model) {
-  const std::vector<glm::dvec3> seen = read_points(args.landmarks[0]);
-  const std::vector<glm::dvec3> reference = read_points(args.landmarks[1]);
-  if (seen.size() != reference.size() || seen.empty())
-    throw Failure(fmt::format(
-        "{} holds {} points and {} {}; give the same points, in the same order, in both",
-        args.landmarks[0], seen.size(), args.landmarks[1], reference.size()));
-  const motion::BreathingState state{*args.landmark_volume_ml, args.landmark_flow_ml_s};
-  const DisplacementField phi = model.evaluate(state);
-  // As a row of points, so that the statistics are those of every other error.
-  volume::Geometry row;
-  row.size = {int(seen.size()), 1, 1};
-  DisplacementField moved(row), target(row), unmoved(row);
-  for (std::size_t n = 0; n < seen.size(); ++n) {
-    moved.voxels[n] = glm::vec3(seen[n] + glm::dvec3(volume::sample_linear(phi, seen[n])));
-    unmoved.voxels[n] = glm::vec3(seen[n]);
-    target.voxels[n] = glm::vec3(reference[n]);
-  }
-  const motion::Mask all(row, 1);
-  return {seen.size(), state, motion::field_error(moved, target, all),
-          motion::field_error(unmoved, target, all)};
+  const DisplacementField phi =
+      model.evaluate(motion::BreathingState{*args.landmark_volume_ml, args.landmark_flow_ml_s});
+  auto read = [&](const std::string& path) {
+    return motion::read_points(path, motion::PointFormat::millimetres, phi.geometry);
+  };
+  const motion::PointFile seen = read(args.landmarks[0]), reference = read(args.landmarks[1]);
+  // In the shape of every other error Tidal prints (evaluation.hpp).
+  auto stats = [](const motion::TargetRegistrationError& e) {
+    return motion::ErrorStats{e.mean_mm, e.p95_mm, e.max_mm, e.per_point_mm.size()};
+  };
+  return {seen.xyz_mm.size(),
+          {*args.landmark_volume_ml, args.landmark_flow_ml_s},
+          stats(motion::target_registration_error(seen, reference, &phi)),
+          stats(motion::target_registration_error(seen, reference, nullptr))};
 }
 
 void add_landmarks(Report& report, const LandmarkScore& s) {
