@@ -2,12 +2,14 @@
 // phantom patient with a 128³ field (24 MiB, as tidal-model publishes it): the time of a frame
 // at 128², 256², 512² and 640×480 per eye, mono and stereo, bent and straight rays, naive and
 // with empty-space skipping, all in one run so that the ratios compare like with like; and the
-// upload of one 128³ field through the pixel buffer (docs/performance.md, "Rendering").
+// upload of one 128³ field through the pixel buffer, with the part of it that finds the blocks
+// bent rays skip (docs/performance.md, "Rendering").
 // Wall-clock time to glFinish: GL timer queries mean nothing on llvmpipe.
 //
 //   render_bench [--json] [--quick]      (--quick: 128² only, shorter; set LP_NUM_THREADS)
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -84,6 +86,28 @@ void measure(VolumeRenderer& renderer, Row& row, double seconds, int frames) {
   }
 }
 
+// Of each upload: finding the blocks bent rays skip for the field (skip_grid.hpp), and how many
+// blocks straight and bent rays skip.
+struct Skipping {
+  double ms = 0;
+  std::size_t blocks = 0, straight = 0, bent = 0;
+};
+Skipping skipping_blocks(const Patient& patient, int repeats) {
+  const SkipGrid grid = build_skip_grid(patient.labels, default_transfer());
+  const volume::DisplacementView view{patient.grid, patient.field.data()};
+  const auto count = [](const std::vector<std::uint8_t>& empty) {
+    return std::size_t(std::count(empty.begin(), empty.end(), 1));
+  };
+  Skipping result{
+      .blocks = grid.tissue.size(),
+      .straight = count(empty_blocks(grid, patient.ct.geometry, displacement_bricks({})))};
+  const auto start = Clock::now();
+  for (int i = 0; i < repeats; ++i)
+    result.bent = count(empty_blocks(grid, patient.ct.geometry, displacement_bricks(view)));
+  result.ms = 1e3 * std::chrono::duration<double>(Clock::now() - start).count() / repeats;
+  return result;
+}
+
 double upload_ms(VolumeRenderer& renderer, const Patient& patient, int repeats) {
   const volume::DisplacementView view{patient.grid, patient.field.data()};
   renderer.upload_field(view);
@@ -114,6 +138,7 @@ int main(int argc, char** argv) {
     const Patient patient = make_patient(128);
     VolumeRenderer renderer(patient.ct, patient.labels, default_transfer());
     const double field_ms = upload_ms(renderer, patient, quick ? 3 : 20);
+    const Skipping skipping = skipping_blocks(patient, quick ? 3 : 20);
     std::vector<glm::ivec2> sizes{{128, 128}};
     if (!quick) sizes.insert(sizes.end(), {{256, 256}, {512, 512}, {640, 480}});
     std::vector<Row> rows;
@@ -130,10 +155,17 @@ int main(int argc, char** argv) {
     if (!json) {
       fmt::print("render_bench on {}: 128³ patient, 128³ field (upload {:.1f} ms), {} rounds\n",
                  describe_gl(), field_ms, rounds);
+      fmt::print(
+          "skipped blocks of 8³: straight rays {}, bent rays {} of {} (found in {:.1f} ms of "
+          "the upload)\n",
+          skipping.straight, skipping.bent, skipping.blocks, skipping.ms);
       fmt::print("{:>9} {:>5} {:>9} {:>9} {:>8} {:>9} {:>9}\n", "per eye", "eyes", "rays",
                  "skipping", "fps", "best fps", "ms/eye");
     } else {
-      fmt::print(stderr, "render_bench: a 128³ field uploads in {:.1f} ms\n", field_ms);
+      fmt::print(stderr,
+                 "render_bench: a 128³ field uploads in {:.1f} ms ({:.1f} ms of it for the {} of "
+                 "{} blocks bent rays skip; straight rays {})\n",
+                 field_ms, skipping.ms, skipping.bent, skipping.blocks, skipping.straight);
     }
     for (const Row& row : rows) {
       const Config& c = row.config;

@@ -24,7 +24,7 @@ const char* const kRayCastFragment = "#version 450 core\n" TIDAL_DISPLACEMENT R"
 layout(location = 0) out vec4 colour;
 uniform sampler3D ct;            // HU, trilinear
 uniform usampler3D labels;       // label ids, fetched at the nearest voxel
-uniform usampler3D skip;         // per 8³ block: Chebyshev distance to tissue, in blocks
+uniform usampler3D skip;         // per 8³ block: 1 where no sample in it can read tissue
 uniform sampler1D styles;        // per label: colour, opacity of one step
 uniform sampler2D needle_depth;  // the needle pass (1: no needle)
 uniform sampler2D needle_colour;
@@ -39,7 +39,6 @@ uniform bool jitter;
 uniform uint seed;
 uniform float termination;
 uniform bool skipping;
-uniform int dilation;            // blocks the field's largest displacement reaches across
 uniform bool cut_enabled;
 uniform vec3 cut_point;
 uniform vec3 cut_normal;
@@ -86,7 +85,7 @@ void main() {
     vec3 ijk = origin_ijk + step_ijk * t;
     if (skipping) {
       ivec3 block = clamp(ivec3(floor((ijk + 0.5) / 8.0)), ivec3(0), textureSize(skip, 0) - 1);
-      if (int(texelFetch(skip, block, 0).r) > dilation) {
+      if (texelFetch(skip, block, 0).r != 0u) {
         // To the first sample beyond this block; the samples stay where the naive ray has them.
         vec3 low = vec3(block * 8) - 0.5;
         float out_mm = box_span(origin_ijk, step_ijk, low, low + 8.0).y;

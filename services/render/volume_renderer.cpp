@@ -147,17 +147,24 @@ VolumeRenderer::VolumeRenderer(const volume::Image& ct, const volume::Labels& la
   empty_vertices_ = make_vertex_array();
   needle_vertices_ = make_vertex_array();
   needle_buffer_ = make_buffer();
-  clear_field();
   set_look(look);
+  clear_field();
 }
 
 void VolumeRenderer::set_look(const TransferFunction& look) {
   look_ = look;
   styles_step_mm_ = -1;
   skip_grid_ = build_skip_grid(labels_, look_);
-  skip_ = texture_3d(GL_R8UI, skip_grid_.size, GL_NEAREST);
-  glTextureSubImage3D(skip_, 0, 0, 0, 0, skip_grid_.size.x, skip_grid_.size.y, skip_grid_.size.z,
-                      GL_RED_INTEGER, GL_UNSIGNED_BYTE, skip_grid_.distance.data());
+  upload_blocks(skip_straight_, empty_blocks(skip_grid_, ct_grid_, displacement_bricks({})));
+  upload_blocks(skip_bent_, empty_blocks(skip_grid_, ct_grid_, field_bricks_));
+}
+
+void VolumeRenderer::upload_blocks(GlName& texture, const std::vector<std::uint8_t>& empty) {
+  const glm::ivec3 size = skip_grid_.size;
+  if (texture == 0u) texture = texture_3d(GL_R8UI, size, GL_NEAREST);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTextureSubImage3D(texture, 0, 0, 0, 0, size.x, size.y, size.z, GL_RED_INTEGER, GL_UNSIGNED_BYTE,
+                      empty.data());
 }
 
 void VolumeRenderer::clear_field() {
@@ -166,7 +173,8 @@ void VolumeRenderer::clear_field() {
   field_ = texture_3d(GL_RGBA32F, field_grid_.size, GL_LINEAR);
   const float zero[4] = {0, 0, 0, 0};
   glTextureSubImage3D(field_, 0, 0, 0, 0, 1, 1, 1, GL_RGBA, GL_FLOAT, zero);
-  max_displacement_mm_ = 0;
+  field_bricks_ = displacement_bricks({});
+  upload_blocks(skip_bent_, empty_blocks(skip_grid_, ct_grid_, field_bricks_));
 }
 
 void VolumeRenderer::upload_field(const volume::DisplacementView& field) {
@@ -195,15 +203,13 @@ void VolumeRenderer::upload_field(const volume::DisplacementView& field) {
     glDeleteSync(staging.fence);
     staging.fence = nullptr;
   }
-  // Four floats a texel (RGBA32F, a format every driver filters); the copy also finds max |u|.
-  float largest_squared = 0;
+  // Four floats a texel (RGBA32F, a format every driver filters).
   const float* u = field.displacement_mm;
   float* texel = staging.mapped;
-  for (std::size_t v = 0; v < voxels; ++v, u += 3, texel += 4) {
+  for (std::size_t v = 0; v < voxels; ++v, u += 3, texel += 4)
     texel[0] = u[0], texel[1] = u[1], texel[2] = u[2], texel[3] = 0.0f;
-    largest_squared = std::max(largest_squared, u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
-  }
-  max_displacement_mm_ = std::sqrt(double(largest_squared));
+  field_bricks_ = displacement_bricks(field);
+  upload_blocks(skip_bent_, empty_blocks(skip_grid_, ct_grid_, field_bricks_));
   glBindBuffer(GL_PIXEL_UNPACK_BUFFER, staging.buffer);
   glTextureSubImage3D(field_, 0, 0, 0, 0, field.geometry.size.x, field.geometry.size.y,
                       field.geometry.size.z, GL_RGBA, GL_FLOAT, nullptr);
@@ -277,8 +283,9 @@ void VolumeRenderer::cast(const EyeBuffers& buffers, const EyeView& eye,
   glViewport(0, 0, eye.width, eye.height);
   const GLuint p = ray_program_;
   glUseProgram(p);
+  const GLuint skip = settings.bent ? skip_bent_ : skip_straight_;
   const GLuint textures[] = {
-      ct_, labels_texture_, skip_, styles_, buffers.needle_depth, buffers.needle_colour, field_};
+      ct_, labels_texture_, skip, styles_, buffers.needle_depth, buffers.needle_colour, field_};
   const char* names[] = {"ct",           "labels",        "skip", "styles",
                          "needle_depth", "needle_colour", "field"};
   for (int unit = 0; unit < 7; ++unit) {
@@ -299,8 +306,6 @@ void VolumeRenderer::cast(const EyeBuffers& buffers, const EyeView& eye,
   glUniform1ui(at(p, "seed"), settings.jitter_seed);
   glUniform1f(at(p, "termination"), settings.termination_opacity);
   glUniform1i(at(p, "skipping"), settings.skipping);
-  glUniform1i(at(p, "dilation"),
-              settings.bent ? dilation_blocks(max_displacement_mm_, ct_grid_) : 0);
   glUniform1i(at(p, "cut_enabled"), settings.cut.enabled);
   glUniform3fv(at(p, "cut_point"), 1, glm::value_ptr(glm::vec3(settings.cut.point_mm)));
   glUniform3fv(at(p, "cut_normal"), 1, glm::value_ptr(glm::vec3(settings.cut.normal)));

@@ -1,8 +1,8 @@
 // The GPU side of tidal-render: the reference CT and labels as 3D textures, the newest motion
 // field uploaded through a pixel buffer, and per eye a fragment shader that casts rays bent by
 // the field (x reads the CT at x + u(x)), with early ray termination, empty-space skipping
-// (skip_grid.hpp, dilated by the field's largest displacement), jitter, a cut-away plane and
-// the needle drawn first so that rays stop at its surface. The eyes are then composed into the
+// (skip_grid.hpp: per block, where the field can make its samples read), jitter, a cut-away plane
+// and the needle drawn first so that rays stop at its surface. The eyes are then composed into the
 // stereo mode's picture.
 //
 //   OffscreenContext gl;                               // or a window's context
@@ -64,15 +64,15 @@ class VolumeRenderer {
   VolumeRenderer(const volume::Image& ct, const volume::Labels& labels,
                  const TransferFunction& look);
 
-  // New colours and opacities: the styles and the skip grid are rebuilt.
+  // New colours and opacities: the styles and the skipping's blocks are rebuilt.
   void set_look(const TransferFunction& look);
   const TransferFunction& look() const { return look_; }
   // Copies the field into a pixel buffer and from there into the field texture, so the
-  // caller's borrow can end at once; its grid may differ from the CT's.
+  // caller's borrow can end at once; its grid may differ from the CT's. The blocks bent rays
+  // skip are found from it here (skip_grid.hpp: one pass over the field).
   void upload_field(const volume::DisplacementView& field);
   // u = 0 from now on.
   void clear_field();
-  double max_displacement_mm() const { return max_displacement_mm_; }
 
   // The eyes (one for mono, left and right otherwise) into `target` as `mode` lays them out
   // (quad: target is a window's framebuffer with GL_BACK_LEFT and GL_BACK_RIGHT).
@@ -91,6 +91,7 @@ class VolumeRenderer {
     GlName needle_colour, needle_depth, needle_frame;  // the needle pass
   };
   void upload_look(float step_mm);
+  void upload_blocks(GlName& texture, const std::vector<std::uint8_t>& empty);
   void prepare(EyeBuffers& eye, glm::ivec2 size);
   void draw_needle(const EyeBuffers& buffers, const EyeView& eye, const RaySettings& settings,
                    const std::optional<NeedlePose>& needle);
@@ -103,8 +104,9 @@ class VolumeRenderer {
   TransferFunction look_;
   float styles_step_mm_ = -1;  // the step the styles' opacities were computed for
   SkipGrid skip_grid_;
-  double max_displacement_mm_ = 0;
-  GlName ct_, labels_texture_, skip_, styles_, field_;
+  DisplacementBricks field_bricks_ = displacement_bricks({});
+  GlName ct_, labels_texture_, styles_, field_;
+  GlName skip_straight_, skip_bent_;  // per block: 1 where straight / bent rays skip it
   struct FieldBuffer {  // a pixel buffer mapped for good, and the upload that reads it
     GlName buffer;
     float* mapped = nullptr;

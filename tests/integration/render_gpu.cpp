@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <glm/gtc/type_ptr.hpp>
 #include <random>
 
 #include "services/render/reference.hpp"
@@ -103,22 +104,30 @@ TEST_F(GpuRenderer, ReadsBackTheCpuHeadersDisplacedPointsToAThousandthOfAVoxel) 
 }
 
 TEST_F(GpuRenderer, SkippingEmptySpaceChangesNoPixel) {
-  const EyeView eye = eye_view({.distance_mm = 900, .azimuth_deg = 30}, {}, Eye::centre, 128, 96);
   // The whole look, and the liver alone: most blocks empty, the liver moving by centimetres
-  // into blocks that are empty in the reference (only the dilation keeps them).
+  // into blocks that are empty in the reference (only the field's range over them keeps them),
+  // seen from the front and from the side (the craniocaudal motion in profile).
   TransferFunction liver;
   liver.set("liver", look_.at(*label_named("liver")));
-  for (const TransferFunction& look : {look_, liver}) {
-    renderer_.set_look(look);
-    for (const auto state : {patient_->inhale, patient_->exhale}) {
-      const auto field = patient_->field(state);
-      renderer_.upload_field(field.view());
-      const volume::Picture naive = gpu(eye, {.skipping = false});
-      const volume::Picture skipped = gpu(eye, {.skipping = true});
-      EXPECT_LE(difference(naive, skipped).max, 1.0);
+  double largest_u = 0;
+  for (const double azimuth : {30.0, 90.0}) {
+    const EyeView eye =
+        eye_view({.distance_mm = 900, .azimuth_deg = azimuth}, {}, Eye::centre, 128, 96);
+    for (const TransferFunction& look : {look_, liver}) {
+      renderer_.set_look(look);
+      for (const auto state :
+           {patient_->inhale, patient_->exhale, motion::BreathingState{300, 250}}) {
+        const auto field = patient_->field(state);
+        for (std::size_t v = 0; v < field.values.size(); v += 3)
+          largest_u = std::max(largest_u, double(glm::length(glm::make_vec3(&field.values[v]))));
+        renderer_.upload_field(field.view());
+        const volume::Picture naive = gpu(eye, {.skipping = false});
+        const volume::Picture skipped = gpu(eye, {.skipping = true});
+        EXPECT_LE(difference(naive, skipped).max, 1.0) << "azimuth " << azimuth;
+      }
     }
   }
-  EXPECT_GT(renderer_.max_displacement_mm(), 10.0);
+  EXPECT_GT(largest_u, 20.0);
   renderer_.set_look(look_);
 }
 
