@@ -49,11 +49,7 @@ echo "   spirometer -> tidal-spirometry -> tidal-model -> tidal-haptics + tidal-
 station_seconds=$((SECONDS - started))
 live="$out/station-run/station.mcap"
 
-frames="$out/station-run/frames"
-if command -v ffmpeg >/dev/null 2>&1 && [ -e "$frames/frame-0000.png" ]; then
-  echo "== the rendered frames as a video ($out/station.mp4)"
-  ffmpeg -loglevel error -y -framerate 4 -i "$frames/frame-%04d.png" -pix_fmt yuv420p "$out/station.mp4"
-fi
+frames="$out/station-run/frames"  # tidal-render's PNG frames, and frames.mp4 where ffmpeg is
 
 echo "== evaluation against the true motion and labels"
 a="$out/phantom/patient-a"
@@ -119,7 +115,7 @@ sed -n '2p' "$out/eval-b.txt"
 grep -E '^(body|lungs|liver|tumour) ' "$out/eval-b.txt"
 echo "shared memory afterwards: $(cat "$out/doctor.txt")"
 echo "pictures: $(cd "$out" && find . -maxdepth 1 -name '*.png' | sort | tr '\n' ' ')"
-echo "          and the rendered frames in $frames/$([ -e "$out/station.mp4" ] && echo ", as a video in $out/station.mp4")"
+echo "          and the rendered frames in $frames/$([ -e "$frames/frames.mp4" ] && echo ", as a video in $frames/frames.mp4")"
 echo "files:"
 find "$out" -maxdepth 2 -type f -not -path "$out/phantom/*" | sort |
   while read -r f; do printf '  %s (%s bytes)\n' "$f" "$(stat -c %s "$f")"; done

@@ -11,8 +11,8 @@ target_link_libraries(tidal_render_core PUBLIC tidal_base tidal_volume tidal_mot
 add_library(tidal_render_gl STATIC gl.cpp shaders.cpp volume_renderer.cpp)
 target_link_libraries(tidal_render_gl PUBLIC tidal_render_core PkgConfig::EPOXY)
 
-# The service: the topics, the frame loop's parts, the HUD.
-add_library(tidal_render_service STATIC render_service.cpp hud.cpp window.cpp)
+# The service: the topics, the frame loop's parts, the HUD, the window, the video.
+add_library(tidal_render_service STATIC render_service.cpp hud.cpp window.cpp video.cpp)
 target_link_libraries(tidal_render_service PUBLIC tidal_render_gl tidal_bus tidal_msg PRIVATE glfw)
 
 add_executable(tidal-render main.cpp)

@@ -15,6 +15,7 @@
 #include "program/output.hpp"
 #include "services/render/gl.hpp"
 #include "services/render/render_service.hpp"
+#include "services/render/video.hpp"
 #include "services/render/window.hpp"
 #include "volume/picture.hpp"
 
@@ -26,7 +27,8 @@ std::atomic<bool> stop_requested{false};
 struct Run {
   bool offscreen = false, window = false;
   int frames = 0;             // 0: until stopped (a window), 1 offscreen
-  std::filesystem::path out;  // PNG frames (offscreen), screenshots (window)
+  std::filesystem::path out;  // PNG frames and their video (offscreen), screenshots (window)
+  double video_fps = 25;
 };
 
 // "640x480" → {640, 480}; CLI11 has already checked the shape.
@@ -78,11 +80,22 @@ int run_offscreen(const RenderOptions& options, const Run& run) {
              describe_gl(), name_of(options.stereo), options.eye_size.x, options.eye_size.y,
              run.frames, run.out.string());
   std::fflush(stdout);
+  VideoWriter video(run.out / "frames.mp4", target.size(), run.video_fps);
+  if (!video.recording()) fmt::print(stderr, "tidal-render: {}\n", video.problem());
   double total_ms = 0;
   for (int frame = 0; frame < run.frames && !stop_requested; ++frame) {
     total_ms += service.frame(target.framebuffer()).frame_ms;
-    write_png(run.out / fmt::format("frame-{:04d}.png", frame),
-              read_picture(target.framebuffer(), target.size()));
+    const tidal::volume::Picture picture = read_picture(target.framebuffer(), target.size());
+    write_png(run.out / fmt::format("frame-{:04d}.png", frame), picture);
+    if (video.recording() && !video.write(picture))
+      fmt::print(stderr, "tidal-render: {}; the PNG frames go on\n", video.problem());
+  }
+  if (video.recording()) {  // else it said why when it stopped
+    if (video.finish())
+      fmt::print(stderr, "tidal-render: video {} ({} frames at {} fps)\n",
+                 (run.out / "frames.mp4").string(), video.frames(), run.video_fps);
+    else
+      fmt::print(stderr, "tidal-render: {}\n", video.problem());
   }
   fmt::print(stderr,
              "tidal-render: stopped after {} frames, {:.1f} ms a frame, last field seq {}\n",
@@ -153,7 +166,12 @@ void declare_flags(CLI::App& app, Flags& f) {
   app.add_option("--frames", f.run.frames,
                  "frames to render (offscreen default 1; window: until closed)")
       ->check(program::integer_in(1, 1'000'000));
-  app.add_option("--out", f.run.out, "folder for PNG frames (offscreen) or screenshots (window)");
+  app.add_option("--out", f.run.out,
+                 "folder for PNG frames and frames.mp4 (offscreen) or screenshots (window)");
+  app.add_option("--video-fps", f.run.video_fps,
+                 "frames per second of DIR/frames.mp4 (offscreen, with ffmpeg on PATH)")
+      ->check(program::number_above(0, 1000))
+      ->capture_default_str();
   declare_view_flags(app, f);
   const auto topic = [&](const char* flag, std::string& value, const char* what) {
     app.add_option(flag, value, what)->check(program::topic_name())->capture_default_str();

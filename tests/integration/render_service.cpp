@@ -131,6 +131,86 @@ TEST_F(RenderService, WritesPngFramesAndPublishesTheirStats) {
   EXPECT_EQ(seen.back().header.seq, 3u);
 }
 
+TEST_F(RenderService, WritesItsFramesAsAVideoThroughFfmpeg) {
+  if (!std::filesystem::exists("/usr/bin/ffmpeg") || !std::filesystem::exists("/usr/bin/ffprobe"))
+    GTEST_SKIP() << "ffmpeg is not installed (scripts/install-deps.sh lists it)";
+  publish(patient_->field(patient_->exhale), 0);
+  const auto result = testing::run(
+      render_args({"--frames", "5", "--size", "96x64", "--stereo", "side-by-side", "--no-hud"}));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  const std::filesystem::path video = folder_ / "frames" / "frames.mp4";
+  EXPECT_TRUE(testing::contains(result.output, video.string() + " (5 frames at 25 fps)"))
+      << result.output;
+  const auto probe =
+      testing::run({"/usr/bin/ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
+                    "-show_entries", "stream=codec_name,width,height,nb_read_frames", "-of",
+                    "csv=p=0", video.string()});
+  ASSERT_EQ(probe.exit_code, 0) << probe.output;
+  EXPECT_EQ(probe.output, "h264,192,64,5\n");
+  // Its last frame is the last PNG, but for the encoding's loss.
+  const auto last =
+      testing::run({"/usr/bin/ffmpeg", "-nostdin", "-v", "error", "-sseof", "-0.04", "-i",
+                    video.string(), "-frames:v", "1", "-y", (folder_ / "last.png").string()});
+  ASSERT_EQ(last.exit_code, 0) << last.output;
+  const volume::Picture png = volume::read_png(folder_ / "frames" / "frame-0004.png");
+  const volume::Picture decoded = volume::read_png(folder_ / "last.png");
+  ASSERT_EQ(decoded.width, png.width);
+  double difference = 0, brightness = 0;
+  for (std::size_t i = 0; i < png.pixels.size(); ++i) {
+    const volume::Rgb a = png.pixels[i], b = decoded.pixels[i];
+    difference += std::abs(a.r - b.r) + std::abs(a.g - b.g) + std::abs(a.b - b.b);
+    brightness += a.r + a.g + a.b;
+  }
+  difference /= 3.0 * double(png.pixels.size());
+  brightness /= 3.0 * double(png.pixels.size());
+  std::printf("video's last frame against the PNG: mean difference %.2f of 255 (brightness %.1f)\n",
+              difference, brightness);
+  EXPECT_GT(brightness, 10.0);
+  EXPECT_LE(difference, 4.0);
+}
+
+TEST_F(RenderService, StoppedBySigintItsVideoHoldsEveryFrameWrittenSoFar) {
+  if (!std::filesystem::exists("/usr/bin/ffmpeg") || !std::filesystem::exists("/usr/bin/ffprobe"))
+    GTEST_SKIP() << "ffmpeg is not installed (scripts/install-deps.sh lists it)";
+  // In a process group of its own (setsid keeps the pid), as tidal launch starts it.
+  std::vector<std::string> args{"/usr/bin/setsid"};
+  for (const std::string& arg : render_args({"--frames", "100000", "--size", "64x48", "--no-hud"}))
+    args.push_back(arg);
+  ChildProcess render(args);
+  ASSERT_TRUE(render.read_line(30s).value_or("").starts_with("tidal-render: ready"));
+  const std::filesystem::path frames = folder_ / "frames";
+  const auto deadline = std::chrono::steady_clock::now() + 60s;
+  while (!std::filesystem::exists(frames / "frame-0003.png") &&
+         std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(10ms);
+  ::kill(-render.pid(), SIGINT);  // to the group, as a terminal's Ctrl-C or tidal launch does
+  ASSERT_EQ(render.wait_for(30s), std::optional<int>(0));
+  int pngs = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(frames))
+    pngs += entry.path().extension() == ".png";
+  ASSERT_GE(pngs, 4);
+  const auto probe =
+      testing::run({"/usr/bin/ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0",
+                    "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0",
+                    (frames / "frames.mp4").string()});
+  ASSERT_EQ(probe.exit_code, 0) << probe.output;
+  EXPECT_EQ(probe.output, fmt::format("{}\n", pngs));
+}
+
+TEST_F(RenderService, WithoutFfmpegOnPathSaysTheVideoIsSkippedAndWritesTheFrames) {
+  std::vector<std::string> args{"/usr/bin/env", "PATH=" + folder_.string()};  // no ffmpeg there
+  for (const std::string& arg : render_args({"--frames", "2", "--size", "64x48"}))
+    args.push_back(arg);
+  const auto result = testing::run(args);
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  const std::string line = "tidal-render: no video " +
+                           (folder_ / "frames" / "frames.mp4").string() + ": ffmpeg is not on PATH";
+  EXPECT_TRUE(testing::contains(result.output, line)) << result.output;
+  EXPECT_EQ(result.output.find("video"), result.output.rfind("video")) << result.output;  // once
+  EXPECT_EQ(volume::read_png(folder_ / "frames" / "frame-0001.png").width, 64);
+  EXPECT_FALSE(std::filesystem::exists(folder_ / "frames" / "frames.mp4"));
+}
+
 TEST_F(RenderService, EveryFramesFieldIsOneTheHapticsUsedWithinOneFieldUpdate) {
   const std::vector<testing::RenderPatient::Field> breaths{
       patient_->field(patient_->inhale), patient_->field({200, -300}),
