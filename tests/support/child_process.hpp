@@ -129,29 +129,37 @@ class ChildProcess {
       throw std::runtime_error("cannot type on the child's terminal");
   }
 
-  void signal(int sig) { ::kill(pid_, sig); }
+  // Nothing once it has been waited for: kill(-1, sig) would signal every process we may.
+  void signal(int sig) {
+    if (pid_ > 0) ::kill(pid_, sig);
+  }
   // Its exit code (as wait() gives it) if it ends within `timeout`; nothing while it runs on.
+  // Once it has ended, the same code again (waitpid(-1) would reap any child of the test).
   std::optional<int> wait_for(std::chrono::milliseconds timeout) {
     const auto deadline = std::chrono::steady_clock::now() + timeout;
-    while (true) {
+    while (pid_ > 0) {
       int status = 0;
-      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
-        pid_ = -1;
-        return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
-      }
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) return ended(status);
       if (std::chrono::steady_clock::now() >= deadline) return std::nullopt;
       ::usleep(10'000);
     }
+    return exit_code_;
   }
   // Waits for the process to end; returns its exit code, or -signal if a signal ended it.
   int wait() {
     int status = 0;
-    ::waitpid(pid_, &status, 0);
-    pid_ = -1;
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+    if (pid_ > 0 && ::waitpid(pid_, &status, 0) == pid_) return ended(status);
+    return exit_code_.value_or(-1);
   }
 
  private:
+  int ended(int status) {
+    pid_ = -1;
+    exit_code_ = WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+    return *exit_code_;
+  }
+
+  std::optional<int> exit_code_;
   pid_t pid_ = -1;
   int out_ = -1;
   int terminal_ = -1;  // our end of its stdin's pty
