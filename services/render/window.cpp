@@ -18,8 +18,9 @@ std::string last_glfw_error;
 // What the mouse and keys are doing between frames.
 struct Controls {
   RenderService* service = nullptr;
-  int dragging = -1;  // the mouse button held, -1: none
-  double x = 0, y = 0;
+  int dragging = -1;    // the mouse button held, -1: none
+  double x = 0, y = 0;  // the cursor, as the last motion event had it
+  bool seen_cursor = false;
   bool screenshot = false;
 };
 
@@ -30,7 +31,9 @@ Controls& controls_of(GLFWwindow* window) {
 void on_button(GLFWwindow* window, int button, int action, int) {
   Controls& c = controls_of(window);
   c.dragging = action == GLFW_PRESS ? button : -1;
-  glfwGetCursorPos(window, &c.x, &c.y);
+  // Not glfwGetCursorPos after the first motion: it asks the display where the pointer is now,
+  // past the motion events still queued behind this press, and their movement would be lost.
+  if (!c.seen_cursor) glfwGetCursorPos(window, &c.x, &c.y);
 }
 
 // Left drag orbits, right or middle drag pans (docs/rendering.md "Keys and mouse").
@@ -38,6 +41,7 @@ void on_move(GLFWwindow* window, double x, double y) {
   Controls& c = controls_of(window);
   const double dx = x - c.x, dy = y - c.y;
   c.x = x, c.y = y;
+  c.seen_cursor = true;
   Camera& camera = c.service->camera();
   if (c.dragging == GLFW_MOUSE_BUTTON_LEFT) {
     camera.azimuth_deg -= 0.4 * dx;

@@ -1,6 +1,7 @@
 // tidal-render (services/render) as a real process on EGL surfaceless (llvmpipe): PNG frames and
-// /render/stats, each frame's field_seq against what tidal-haptics used at that moment, the
-// HUD's extrapolation warning in pixels, and its errors.
+// their video, /render/stats, each frame's field_seq against what tidal-haptics used at that
+// moment, the HUD's extrapolation warning in pixels, and its errors; under Xvfb its window, driven
+// by real X events (xdotool): mouse orbit, pan and zoom, the CT window's keys, presets, closing.
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -183,6 +184,7 @@ TEST_F(RenderService, StoppedBySigintItsVideoHoldsEveryFrameWrittenSoFar) {
   while (!std::filesystem::exists(frames / "frame-0003.png") &&
          std::chrono::steady_clock::now() < deadline)
     std::this_thread::sleep_for(10ms);
+  ASSERT_GT(render.pid(), 1);
   ::kill(-render.pid(), SIGINT);  // to the group, as a terminal's Ctrl-C or tidal launch does
   ASSERT_EQ(render.wait_for(30s), std::optional<int>(0));
   int pngs = 0;
@@ -361,6 +363,221 @@ TEST_F(RenderService, AWindowUnderXvfbTakesTheOffscreenPictureAsItsScreenshotAnd
   const auto quad = testing::run(args);
   EXPECT_EQ(quad.exit_code, 1);
   EXPECT_TRUE(testing::contains(quad.output, "no stereo (quad-buffered) visual")) << quad.output;
+}
+
+// tidal-render --window on a virtual display of its own, driven by real X events (xdotool,
+// through the X test extension), each step ending with the S key and its screenshot.
+class DrivenWindow {
+ public:
+  DrivenWindow(std::vector<std::string> args) : render_(std::move(args)) {
+    ready_ = display_.ok() &&
+             render_.read_line(30s).value_or("").starts_with("tidal-render: ready, window");
+  }
+  ~DrivenWindow() {
+    render_.signal(SIGINT);
+    render_.wait_for(10s);
+  }
+  bool ready() const { return ready_; }
+  // xdotool's `commands` on the window (%1), then the screenshot key: the screenshot.
+  volume::Picture after(const std::vector<std::string>& commands) {
+    std::vector<std::string> args{"/usr/bin/xdotool", "search",      "--sync", "--name",
+                                  "tidal-render",     "windowfocus", "--sync"};
+    args.insert(args.end(), commands.begin(), commands.end());
+    args.insert(args.end(), {"key", "s"});
+    const auto typed = testing::run(args);
+    EXPECT_EQ(typed.exit_code, 0) << typed.output;
+    const std::string line = render_.read_line(30s).value_or("");
+    const std::string prefix = "tidal-render: screenshot ";
+    EXPECT_TRUE(line.starts_with(prefix)) << line;
+    ++screenshots_;
+    return line.starts_with(prefix) ? volume::read_png(line.substr(prefix.size()))
+                                    : volume::Picture(1, 1);
+  }
+  int screenshots() const { return screenshots_; }
+  // Types `key` and waits for the window to close: its exit code.
+  std::optional<int> close_with(const std::string& key) {
+    const auto typed = testing::run({"/usr/bin/xdotool", "search", "--sync", "--name",
+                                     "tidal-render", "windowfocus", "--sync", "key", key});
+    EXPECT_EQ(typed.exit_code, 0) << typed.output;
+    return render_.wait_for(10s);
+  }
+
+ private:
+  VirtualDisplay display_;  // before the window, gone after it
+  ChildProcess render_;
+  bool ready_ = false;
+  int screenshots_ = 0;
+};
+
+// A drag with a mouse button (1 left, 2 middle, 3 right) from one window pixel to another.
+std::vector<std::string> drag(int button, glm::ivec2 from, glm::ivec2 to) {
+  const auto at = [](glm::ivec2 p) {
+    return std::vector<std::string>{"mousemove", "--window", "%1", std::to_string(p.x),
+                                    std::to_string(p.y)};
+  };
+  std::vector<std::string> commands = at(from);
+  commands.insert(commands.end(), {"mousedown", std::to_string(button)});
+  for (const std::string& part : at(to)) commands.push_back(part);
+  commands.insert(commands.end(), {"mouseup", std::to_string(button)});
+  return commands;
+}
+
+std::vector<std::string> repeated(std::vector<std::string> command, int times) {
+  std::vector<std::string> commands;
+  for (int n = 0; n < times; ++n) commands.insert(commands.end(), command.begin(), command.end());
+  return commands;
+}
+
+// The patient's pixels (brighter than the black background): how many, where, how bright.
+struct Silhouette {
+  int pixels = 0;
+  glm::dvec2 centre{0.0};
+  double mean = 0, spread = 0;  // of the brightness (r + g + b) / 3
+};
+Silhouette silhouette_of(const volume::Picture& picture) {
+  Silhouette s;
+  double sum_squares = 0;
+  for (int y = 0; y < picture.height; ++y)
+    for (int x = 0; x < picture.width; ++x) {
+      const volume::Rgb p = picture.at(x, y);
+      const double brightness = (p.r + p.g + p.b) / 3.0;
+      if (brightness < 3) continue;
+      ++s.pixels;
+      s.centre += glm::dvec2(x, y);
+      s.mean += brightness;
+      sum_squares += brightness * brightness;
+    }
+  if (s.pixels == 0) return s;
+  s.centre /= double(s.pixels);
+  s.mean /= s.pixels;
+  s.spread = std::sqrt(std::max(0.0, sum_squares / s.pixels - s.mean * s.mean));
+  return s;
+}
+
+// The largest channel difference of two pictures of one size.
+int largest_difference(const volume::Picture& a, const volume::Picture& b) {
+  EXPECT_EQ(a.width, b.width);
+  EXPECT_EQ(a.height, b.height);
+  if (a.pixels.size() != b.pixels.size()) return 255;
+  int worst = 0;
+  for (std::size_t i = 0; i < a.pixels.size(); ++i) {
+    const volume::Rgb p = a.pixels[i], q = b.pixels[i];
+    worst = std::max({worst, std::abs(p.r - q.r), std::abs(p.g - q.g), std::abs(p.b - q.b)});
+  }
+  return worst;
+}
+
+class RenderWindow : public RenderService {
+ protected:
+  void SetUp() override {
+    RenderService::SetUp();
+    publish(patient_->field(patient_->exhale), 0);
+  }
+  // The same view offscreen at `azimuth` and `more`, for pictures the window must match (before
+  // the window opens: one publisher of /render/stats at a time).
+  volume::Picture offscreen(const std::string& azimuth, std::vector<std::string> more = {}) {
+    std::vector<std::string> args = view_;
+    args.insert(args.end(), {"--azimuth", azimuth});
+    args.insert(args.end(), more.begin(), more.end());
+    const auto result = testing::run(render_args(args));
+    EXPECT_EQ(result.exit_code, 0) << result.output;
+    return volume::read_png(folder_ / "frames" / "frame-0000.png");
+  }
+  std::vector<std::string> window_args() {
+    std::vector<std::string> args{TIDAL_RENDER_EXE, "--patient", (folder_ / "patient.vdb").string(),
+                                  "--window",       "--out",     (folder_ / "shots").string()};
+    args.insert(args.end(), view_.begin(), view_.end());
+    args.insert(args.end(), {"--azimuth", "20"});
+    return args;
+  }
+  const std::vector<std::string> view_{"--size", "128x96", "--no-hud"};
+};
+
+TEST_F(RenderWindow, ALeftDragOrbitsByTheDegreesDocsRenderingMdGives) {
+  // 0.4° a pixel: 50 pixels right is azimuth 20 → 0, 25 pixels down elevation 0 → 10.
+  const volume::Picture expected = offscreen("0", {"--elevation", "10"});
+  DrivenWindow window(window_args());
+  ASSERT_TRUE(window.ready());
+  const volume::Picture before = window.after({});
+  const volume::Picture orbited = window.after(drag(1, {40, 30}, {90, 55}));
+  std::printf("orbit: %d of 255 from before, %d from the offscreen picture at 0°, 10°\n",
+              largest_difference(before, orbited), largest_difference(orbited, expected));
+  EXPECT_GT(largest_difference(before, orbited), 100);
+  EXPECT_LE(largest_difference(orbited, expected), 1);
+  EXPECT_TRUE(std::filesystem::exists(folder_ / "shots" / "screenshot-001.png"));
+}
+
+TEST_F(RenderWindow, ARightOrMiddleDragPansThePatientWithTheMouse) {
+  DrivenWindow window(window_args());
+  ASSERT_TRUE(window.ready());
+  const Silhouette before = silhouette_of(window.after({}));
+  const Silhouette right = silhouette_of(window.after(drag(3, {60, 40}, {100, 60})));
+  const Silhouette back = silhouette_of(window.after(drag(2, {100, 60}, {60, 40})));
+  // The target moves 0.0015 × distance mm a pixel: at its depth 96 px span 2·tan(15°)·distance.
+  const double expected = 0.0015 * 96 / (2 * std::tan(glm::radians(15.0)));
+  const glm::dvec2 moved = right.centre - before.centre;
+  std::printf("pan by (40, 20) px: the patient moved (%.1f, %.1f) px, %.2f a pixel expected\n",
+              moved.x, moved.y, expected);
+  EXPECT_NEAR(moved.x, 40 * expected, 0.3 * 40 * expected);
+  EXPECT_NEAR(moved.y, 20 * expected, 0.3 * 20 * expected);
+  EXPECT_NEAR(back.centre.x, before.centre.x, 0.5);
+  EXPECT_NEAR(back.centre.y, before.centre.y, 0.5);
+}
+
+TEST_F(RenderWindow, TheWheelZoomsInAndOut) {
+  DrivenWindow window(window_args());
+  ASSERT_TRUE(window.ready());
+  const Silhouette before = silhouette_of(window.after({}));
+  std::vector<std::string> wheel_up{"mousemove", "--window", "%1", "64", "48"};  // over it
+  for (const std::string& part : repeated({"click", "4"}, 3)) wheel_up.push_back(part);
+  const Silhouette in = silhouette_of(window.after(wheel_up));
+  const Silhouette out = silhouette_of(window.after(repeated({"click", "5"}, 6)));  // down
+  std::printf("zoom: %d pixels of patient, %d after 3 wheel steps in, %d after 6 out\n",
+              before.pixels, in.pixels, out.pixels);
+  // Each step brings the camera 10 % nearer: 3 steps about (1 / 0.729)² the area.
+  EXPECT_GT(in.pixels, 1.4 * before.pixels);
+  EXPECT_LT(in.pixels, 2.6 * before.pixels);
+  EXPECT_LT(out.pixels, 0.8 * before.pixels);
+}
+
+TEST_F(RenderWindow, TheArrowKeysMoveTheCtWindowsLevelAndWidth) {
+  const volume::Picture abdomen = offscreen("20");
+  DrivenWindow window(window_args());
+  ASSERT_TRUE(window.ready());
+  const Silhouette before = silhouette_of(window.after({}));
+  const Silhouette higher = silhouette_of(window.after(repeated({"key", "Up"}, 3)));
+  const Silhouette lower = silhouette_of(window.after(repeated({"key", "Down"}, 6)));
+  const volume::Picture reset = window.after(repeated({"key", "Up"}, 3));
+  const Silhouette wider = silhouette_of(window.after(repeated({"key", "Right"}, 3)));
+  const Silhouette narrower = silhouette_of(window.after(repeated({"key", "Left"}, 6)));
+  std::printf(
+      "brightness %.1f, level +60 HU %.1f, -60 HU %.1f; spread %.1f, wider %.1f, "
+      "narrower %.1f\n",
+      before.mean, higher.mean, lower.mean, before.spread, wider.spread, narrower.spread);
+  EXPECT_LT(higher.mean, before.mean - 1);  // a higher level: the same tissue darker
+  EXPECT_GT(lower.mean, before.mean + 1);
+  EXPECT_EQ(largest_difference(reset, abdomen), 0);  // back at 40 / 400
+  EXPECT_LT(wider.spread, before.spread - 0.5);      // a wider window: less contrast
+  EXPECT_GT(narrower.spread, before.spread + 0.5);
+  EXPECT_EQ(window.screenshots(), 6);
+}
+
+TEST_F(RenderWindow, TheNumberKeysPickTheCtPresets) {
+  const volume::Picture liver = offscreen("20", {"--preset", "liver"});
+  const volume::Picture bone = offscreen("20", {"--preset", "bone"});
+  DrivenWindow window(window_args());
+  ASSERT_TRUE(window.ready());
+  EXPECT_LE(largest_difference(window.after({"key", "2"}), liver), 1);
+  EXPECT_LE(largest_difference(window.after({"key", "4"}), bone), 1);
+  EXPECT_GT(largest_difference(liver, bone), 20);
+}
+
+TEST_F(RenderWindow, QOrEscapeClosesTheWindow) {
+  for (const std::string key : {"q", "Escape"}) {
+    DrivenWindow window(window_args());
+    ASSERT_TRUE(window.ready());
+    EXPECT_EQ(window.close_with(key), std::optional<int>(0)) << key;
+  }
 }
 
 TEST_F(RenderService, WithoutADisplayTheWindowSaysToUseOffscreen) {
