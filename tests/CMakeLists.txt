@@ -9,6 +9,7 @@ set(unit_part_files
   V4L2 spirometry_v4l2_camera.cpp
   GL render_camera.cpp
   GL render_transfer.cpp
+  GL render_config.cpp
   GL render_reference.cpp
   GL render_skip_grid.cpp)
 while(unit_part_files)

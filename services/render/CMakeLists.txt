@@ -1,11 +1,11 @@
 # tidal-render: the breathing patient in stereo, rays bent by /model/field (README.md). Built
 # with the GL part (TIDAL_GL) only.
 
-# The camera, transfer function and CPU reference ray caster: no GL, for the tests and the
-# service alike.
-add_library(tidal_render_core STATIC camera.cpp transfer.cpp rays.cpp reference.cpp skip_grid.cpp stereo.cpp)
+# The camera, transfer function (and its look file), CPU reference ray caster: no GL, for the
+# tests and the service alike.
+add_library(tidal_render_core STATIC camera.cpp transfer.cpp config.cpp rays.cpp reference.cpp skip_grid.cpp stereo.cpp)
 tidal_include_root(tidal_render_core services/render)
-target_link_libraries(tidal_render_core PUBLIC tidal_base tidal_volume tidal_motion fmt::fmt)
+target_link_libraries(tidal_render_core PUBLIC tidal_base tidal_volume tidal_motion tidal_config fmt::fmt)
 
 # The GPU renderer: OpenGL 4.5 core through libepoxy, offscreen through EGL surfaceless.
 add_library(tidal_render_gl STATIC gl.cpp shaders.cpp volume_renderer.cpp)

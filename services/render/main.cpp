@@ -13,6 +13,7 @@
 
 #include "program/flags.hpp"
 #include "program/output.hpp"
+#include "services/render/config.hpp"
 #include "services/render/gl.hpp"
 #include "services/render/render_service.hpp"
 #include "services/render/video.hpp"
@@ -111,6 +112,7 @@ struct Flags {
   std::string size = "640x480", stereo = "mono", preset = "abdomen";
   std::vector<double> cut;
   std::vector<std::string> labels;
+  std::filesystem::path look;
   bool straight = false, naive = false, no_hud = false;
 };
 
@@ -139,7 +141,10 @@ void declare_view_flags(CLI::App& app, Flags& f) {
       ->check(program::number_above(0, 100000));
   app.add_option("--preset", f.preset, "CT window: abdomen, liver, lung, bone")
       ->capture_default_str();
-  app.add_option("--label", f.labels, "a tissue's look: NAME=R,G,B,OPACITY_MM (repeatable)");
+  app.add_option("--look", f.look,
+                 "a TOML file of [label.NAME] colour and opacity_mm over the default table");
+  app.add_option("--label", f.labels,
+                 "a tissue's look: NAME=R,G,B,OPACITY_MM (repeatable; after --look)");
   app.add_option("--step", f.options.rays.step_mm,
                  "mm between samples (0: the CT's smallest spacing)")
       ->check(program::number_in(0, 100));
@@ -191,6 +196,7 @@ void apply_flags(Flags& f) {
                                fmt::format("is {}: give abdomen, liver, lung or bone", f.preset));
   options.look.window = *window;
   options.window_name = f.preset;
+  if (!f.look.empty()) options.look = read_look(f.look, options.look);  // ConfigError: exit 1
   for (const std::string& label : f.labels)
     if (const std::string problem = apply_label(options.look, label); !problem.empty())
       throw CLI::ValidationError("--label", problem);
@@ -232,6 +238,9 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& error) {
     const int code = app.exit(error);
     return code == 0 ? 0 : 2;  // --help is 0; bad usage is 2 (ARCHITECTURE §4)
+  } catch (const tidal::config::ConfigError& error) {  // the --look file: file:line: what to do
+    fmt::print(stderr, "tidal-render: {}\n", error.what());
+    return 1;
   }
   std::signal(SIGINT, [](int) { stop_requested = true; });
   std::signal(SIGTERM, [](int) { stop_requested = true; });

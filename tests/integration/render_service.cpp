@@ -289,6 +289,26 @@ TEST_F(RenderService, TheHudWarnsInRedWhileTheModelExtrapolates) {
   EXPECT_GT(counts[1], 3000);
 }
 
+TEST_F(RenderService, ALookFileRecoloursTheLabelsItNamesAndABadOneIsOneLine) {
+  // The skin opaque green: the picture is the body's silhouette in green.
+  std::ofstream(folder_ / "look.toml") << "[label.body]\ncolour = [0, 1, 0]\nopacity_mm = 1\n";
+  const auto result = testing::run(
+      render_args({"--size", "64x48", "--no-hud", "--look", (folder_ / "look.toml").string()}));
+  ASSERT_EQ(result.exit_code, 0) << result.output;
+  const volume::Picture picture = volume::read_png(folder_ / "frames" / "frame-0000.png");
+  const volume::Rgb centre = picture.at(32, 24);
+  EXPECT_EQ(centre.r, 0);
+  EXPECT_GT(centre.g, 80);
+  EXPECT_EQ(centre.b, 0);
+  std::ofstream(folder_ / "bad.toml") << "[label.liver]\nopacity_mm = 2\n";
+  const auto bad =
+      testing::run(render_args({"--look", (folder_ / "bad.toml").string(), "--size", "64x48"}));
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_TRUE(testing::contains(bad.output, (folder_ / "bad.toml").string() + ":2:")) << bad.output;
+  EXPECT_TRUE(testing::contains(bad.output, "opacity_mm")) << bad.output;
+  EXPECT_EQ(std::count(bad.output.begin(), bad.output.end(), '\n'), 1) << bad.output;
+}
+
 TEST_F(RenderService, BadUsageAndMissingFilesAreOneLineErrors) {
   const auto bad_size = testing::run(render_args({"--size", "64by64"}));
   EXPECT_EQ(bad_size.exit_code, 2);
