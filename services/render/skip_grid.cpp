@@ -29,8 +29,8 @@ struct Range {
 
 // The range of u (mm) over the CT ijk box low … high: the field's voxels that trilinear
 // interpolation reads anywhere in it, through the bricks that hold them. Nothing when the range
-// is not finite (an infinite u). A NaN u drops out of the bricks (std::min keeps the other
-// value), so a block is judged by the field's numbers around it.
+// is not finite (an infinite u, a grid of zero spacing). A NaN u drops out of the bricks (std::min
+// keeps the other value), so a block is judged by the field's numbers around it.
 std::optional<Range> displacement_over(const DisplacementBricks& bricks, const volume::Geometry& ct,
                                        const glm::dvec3& low, const glm::dvec3& high) {
   glm::dvec3 field_low(std::numeric_limits<double>::infinity()), field_high(-field_low);
@@ -41,6 +41,10 @@ std::optional<Range> displacement_over(const DisplacementBricks& bricks, const v
     field_low = glm::min(field_low, in_field);
     field_high = glm::max(field_high, in_field);
   }
+  const auto finite = [](const glm::dvec3& v) {
+    return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
+  };
+  if (!finite(field_low) || !finite(field_high)) return std::nullopt;  // a broken grid
   // A voxel's floor and the next, with a hundredth of a voxel for the GPU's float texture
   // coordinates; border voxels repeat outside.
   const glm::dvec3 last(bricks.field.size - 1);
@@ -57,9 +61,7 @@ std::optional<Range> displacement_over(const DisplacementBricks& bricks, const v
         range.low = glm::min(range.low, glm::dvec3(bricks.low[b]));
         range.high = glm::max(range.high, glm::dvec3(bricks.high[b]));
       }
-  const glm::dvec3 width = range.high - range.low;
-  if (!(std::isfinite(width.x) && std::isfinite(width.y) && std::isfinite(width.z)))
-    return std::nullopt;
+  if (!finite(range.high - range.low)) return std::nullopt;
   return range;
 }
 
