@@ -65,6 +65,18 @@ tidal_pkg_part(V4L2 libv4l2 libv4l-dev "tidal-spirometry's v4l2 backend on a rea
 tidal_pkg_part(MODBUS libmodbus libmodbus-dev
                "tidal-spirometry's modbus backends and tidal-device-emulator (libmodbus)")
 
+# Cyclone DDS's CMake package (cyclonedds-dev) and its idlc (cyclonedds-tools, for the tests'
+# plain DDS reader); SHA-256 for ROS 2 type hashes from OpenSSL (libssl-dev).
+tidal_part(DDS "tidal-bridge: topics to and from other hosts and ROS 2 over DDS (Cyclone DDS)")
+if(TIDAL_LOOK_DDS)
+  find_package(CycloneDDS CONFIG QUIET)
+  find_package(OpenSSL QUIET)
+  find_program(TIDAL_IDLC idlc)
+  tidal_missing(dds_missing CycloneDDS_FOUND cyclonedds-dev OPENSSL_FOUND libssl-dev
+                TIDAL_IDLC cyclonedds-tools)
+endif()
+tidal_part_found(DDS "${dds_missing}")
+
 tidal_part(DICOM "DICOM series import, `tidal import dicom` (GDCM)")
 if(TIDAL_LOOK_DICOM)
   find_package(GDCM QUIET)
@@ -124,6 +136,9 @@ add_subdirectory(services/spirometry) # tidal-spirometry: breathing devices to s
 add_subdirectory(services/haptics)   # tidal-haptics: the needle at 1 kHz
 if(TIDAL_HAVE_GL)
   add_subdirectory(services/render)  # tidal-render: the breathing patient in stereo
+endif()
+if(TIDAL_HAVE_DDS)
+  add_subdirectory(services/bridge)  # tidal-bridge: topics to other hosts and ROS 2 (DDS)
 endif()
 if(TIDAL_HAVE_MODBUS)
   add_subdirectory(tools/device_emulator) # tidal-device-emulator: a Modbus breathing device

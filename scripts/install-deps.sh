@@ -29,7 +29,8 @@ packages=(
   libglfw3-dev libepoxy-dev libegl-dev libgl1-mesa-dri   # tidal-render: window, GL loader, EGL
   xvfb xauth xdotool                       # tests: tidal-render's window on a virtual display, keys sent to it
   ffmpeg                                   # tidal-render --offscreen: the frames as a video too
-  cyclonedds-dev cyclonedds-tools          # tidal-bridge (DDS, ROS 2 naming); ddsperf in its bench
+  cyclonedds-dev cyclonedds-tools          # tidal-bridge (DDS, ROS 2 naming); idlc and ddsperf in its tests and bench
+  libssl-dev                               # tidal-bridge: SHA-256 of ROS 2 type hashes (OpenSSL)
   libopenigtlink-dev                       # the OpenIGTLink server for 3D Slicer
 )
 

@@ -4,6 +4,7 @@
 #include <filesystem>
 
 #include "bus/names.hpp"
+#include "bus/process.hpp"
 #include "bus/segment.hpp"
 
 namespace tidal::bus {
@@ -24,6 +25,7 @@ TopicInfo inspect_segment(const std::string& path) {
   const ProcessId publisher = h.publisher.load();
   info.publisher_pid = static_cast<pid_t>(publisher.pid);
   info.publisher = describe(publisher);
+  info.publisher_here = publisher.pid_namespace == self_process().pid_namespace;
   info.publisher_alive = segment->publisher_alive();
   info.retired = h.retired.load() != 0;
   const std::uint64_t latest = h.latest.load();

@@ -16,6 +16,7 @@ struct TopicInfo {
   std::uint64_t schema_hash = 0;
   pid_t publisher_pid = 0;              // in the publisher's own PID namespace
   std::string publisher;                // "process 1234", naming another PID namespace if it is one
+  bool publisher_here = false;          // publisher_pid names a process of our PID namespace
   bool publisher_alive = false;         // the kernel still holds its lock
   bool retired = false;                 // its publisher left; readers attach anew by name
   std::uint64_t published = 0;          // sequence number of the newest sample

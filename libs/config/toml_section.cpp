@@ -146,6 +146,20 @@ std::vector<std::int64_t> Section::integers(std::string_view key, std::size_t co
   return values;
 }
 
+std::vector<std::string> Section::texts(std::string_view key, std::string_view example) const {
+  const toml::node* node = table_.get(key);
+  if (!node) return {};
+  const toml::array* array = node->as_array();
+  std::vector<std::string> values;
+  if (array)
+    for (const toml::node& element : *array)
+      if (element.is_string() && !element.value<std::string_view>()->empty())
+        values.emplace_back(*element.value<std::string_view>());
+  if (!array || values.size() != array->size())
+    fail(key, fmt::format("must be an array of non-empty strings, e.g. {} = {}", key, example));
+  return values;
+}
+
 std::vector<double> Section::numbers(std::string_view key, std::size_t count, double min,
                                      double max, std::string_view example) const {
   const toml::node* node = table_.get(key);

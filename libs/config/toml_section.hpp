@@ -64,6 +64,8 @@ class Section {
   // An array of `count` integers, each in [min, max].
   std::vector<std::int64_t> integers(std::string_view key, std::size_t count, std::int64_t min,
                                      std::int64_t max, std::string_view example) const;
+  // An array of non-empty strings (host names, addresses); empty when the key is missing.
+  std::vector<std::string> texts(std::string_view key, std::string_view example) const;
   // An array of `count` numbers, each in [min, max] (a point, a 3×3 matrix row-major).
   std::vector<double> numbers(std::string_view key, std::size_t count, double min, double max,
                               std::string_view example) const;

@@ -97,3 +97,13 @@ if(TIDAL_HAVE_GL)
     LIBS tidal_bus tidal_msg tidal_volume tidal_motion
     RUNS TIDAL_RENDER_EXE=tidal-render TIDAL_HAPTICS_EXE=tidal-haptics)
 endif()
+# tidal-bridge (TIDAL_DDS) across network namespaces: a plain Cyclone DDS reader set up as
+# ROS 2 sets one up (dds/ros2_reader.cpp, its types from dds/tidal_msgs.idl by Cyclone's idlc).
+if(TIDAL_HAVE_DDS)
+  enable_language(C)  # idlc writes C
+  idlc_generate(TARGET tidal_test_idl FILES ${CMAKE_CURRENT_SOURCE_DIR}/dds/tidal_msgs.idl
+                NO_TYPE_INFO DEFAULT_EXTENSIBILITY final)
+  add_executable(ros2_reader dds/ros2_reader.cpp)
+  target_link_libraries(ros2_reader PRIVATE tidal_test_idl CycloneDDS::ddsc nlohmann_json::nlohmann_json)
+  set_target_properties(ros2_reader PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+endif()
