@@ -10,7 +10,10 @@ set(unit_part_files
   GL render_camera.cpp
   GL render_transfer.cpp
   GL render_reference.cpp
-  GL render_skip_grid.cpp)
+  GL render_skip_grid.cpp
+  DDS bridge_config.cpp
+  DDS bridge_ros2_types.cpp
+  DDS bridge_cdr_sertype.cpp)
 while(unit_part_files)
   list(POP_FRONT unit_part_files part source)
   if(NOT TIDAL_HAVE_${part})
@@ -28,6 +31,9 @@ target_link_libraries(unit_tests PRIVATE seccomp tidal_base tidal_bus tidal_msg 
                                          GTest::gtest_main GTest::gmock)
 if(TIDAL_HAVE_GL)
   target_link_libraries(unit_tests PRIVATE tidal_render_core)
+endif()
+if(TIDAL_HAVE_DDS)
+  target_link_libraries(unit_tests PRIVATE tidal_bridge_service)
 endif()
 tidal_part_definitions(unit_tests MODBUS HID V4L2 DICOM)  # for the tests of what a build lacks
 gtest_discover_tests(unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
