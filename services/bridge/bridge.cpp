@@ -105,7 +105,8 @@ struct Bridge::Topic {
   std::unique_ptr<bus::RawSubscriber> subscriber;  // out
   std::unique_ptr<bus::RawPublisher> publisher;    // in
   TopicCounters counters;
-  std::thread thread;  // out
+  std::uint32_t matched = 0;  // DDS readers (out) or writers (in) last reported
+  std::thread thread;         // out
 };
 
 Bridge::Bridge(const BridgeConfig& config) : config_(config) {
@@ -215,26 +216,51 @@ void Bridge::take_in(Topic& topic) {
   }
 }
 
-void Bridge::run(const std::atomic<bool>& stop, std::chrono::nanoseconds wake_every) {
-  const dds_entity_t waitset = dds_create_waitset(participant_);
-  std::vector<Topic*> incoming;
-  for (auto& topic : topics_) {
-    if (topic->spec.direction == Direction::Out) {
-      topic->thread = std::thread(
-          [this, &stop, wake_every, t = topic.get()] { forward_out(*t, stop, wake_every); });
-    } else {
-      dds_set_status_mask(topic->endpoint, DDS_DATA_AVAILABLE_STATUS);
-      dds_waitset_attach(waitset, topic->endpoint, static_cast<dds_attach_t>(incoming.size()));
-      incoming.push_back(topic.get());
-      take_in(*topic);  // what came before the waitset existed
-    }
+void Bridge::report_matches(Topic& topic) {
+  std::uint32_t matched = 0;
+  if (topic.spec.direction == Direction::Out) {
+    dds_publication_matched_status_t status{};
+    if (dds_get_publication_matched_status(topic.endpoint, &status) != DDS_RETCODE_OK) return;
+    matched = status.current_count;
+  } else {
+    dds_subscription_matched_status_t status{};
+    if (dds_get_subscription_matched_status(topic.endpoint, &status) != DDS_RETCODE_OK) return;
+    matched = status.current_count;
   }
-  std::vector<dds_attach_t> triggered(incoming.size() + 1);
+  if (matched == topic.matched) return;
+  topic.matched = matched;
+  fmt::print("tidal-bridge: {} {}: {} DDS {}\n",
+             topic.spec.direction == Direction::Out ? "out" : "in", topic.spec.topic, matched,
+             topic.spec.direction == Direction::Out ? "readers" : "writers");
+  std::fflush(stdout);
+}
+
+void Bridge::run(const std::atomic<bool>& stop, std::chrono::nanoseconds wake_every) {
+  // Readers wake this thread for data and both kinds for (un)matching peers, which it reports.
+  const dds_entity_t waitset = dds_create_waitset(participant_);
+  for (std::size_t i = 0; i < topics_.size(); ++i) {
+    Topic& topic = *topics_[i];
+    if (topic.spec.direction == Direction::Out) {
+      dds_set_status_mask(topic.endpoint, DDS_PUBLICATION_MATCHED_STATUS);
+      topic.thread =
+          std::thread([this, &stop, wake_every, &topic] { forward_out(topic, stop, wake_every); });
+    } else {
+      dds_set_status_mask(topic.endpoint,
+                          DDS_DATA_AVAILABLE_STATUS | DDS_SUBSCRIPTION_MATCHED_STATUS);
+    }
+    dds_waitset_attach(waitset, topic.endpoint, static_cast<dds_attach_t>(i));
+    report_matches(topic);
+    if (topic.spec.direction == Direction::In) take_in(topic);  // what came before the waitset
+  }
+  std::vector<dds_attach_t> triggered(topics_.size());
   while (!stop.load(std::memory_order_relaxed)) {
     const dds_return_t n =
         dds_waitset_wait(waitset, triggered.data(), triggered.size(), wake_every.count());
-    for (dds_return_t i = 0; i < n && std::size_t(i) < triggered.size(); ++i)
-      take_in(*incoming.at(std::size_t(triggered[std::size_t(i)])));
+    for (dds_return_t i = 0; i < n && std::size_t(i) < triggered.size(); ++i) {
+      Topic& topic = *topics_.at(std::size_t(triggered[std::size_t(i)]));
+      report_matches(topic);
+      if (topic.spec.direction == Direction::In) take_in(topic);
+    }
   }
   for (auto& topic : topics_)
     if (topic->thread.joinable()) topic->thread.join();

@@ -5,6 +5,8 @@
 //   Bridge bridge(load_config("host-a.toml"));   // DDS participant, readers and writers
 //   bridge.run(stop);                            // until `stop` is set
 //
+// The thread that calls run() also prints a line whenever the number of DDS readers of an out
+// topic, or writers of an in topic, changes ("tidal-bridge: out /model/info: 2 DDS readers").
 // Out: one thread per topic reads every bus sample in order (futex wait, no polling), encodes
 // it and writes it to its DDS writer; the bus's own publisher never waits for the bridge.
 // In: the thread that calls run() takes every DDS sample as it comes (a DDS waitset), decodes
@@ -63,6 +65,7 @@ class Bridge {
   struct Topic;
   void forward_out(Topic& topic, const std::atomic<bool>& stop, std::chrono::nanoseconds wake);
   void take_in(Topic& topic);
+  void report_matches(Topic& topic);
 
   BridgeConfig config_;
   dds_entity_t participant_ = 0;

@@ -106,4 +106,14 @@ if(TIDAL_HAVE_DDS)
   add_executable(ros2_reader dds/ros2_reader.cpp)
   target_link_libraries(ros2_reader PRIVATE tidal_test_idl CycloneDDS::ddsc nlohmann_json::nlohmann_json)
   set_target_properties(ros2_reader PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  # Two hosts in namespaces: every surrogate sample to the plain reader and to host B's model
+  # (fields bit for bit), discovery, the latched info, kill -9 and link down, 5 % loss, loops.
+  tidal_integration_test(bridge_host_tests bridge_hosts.cpp
+    LIBS tidal_bridge_service tidal_log tidal_volume tidal_bus tidal_msg nlohmann_json::nlohmann_json
+    RUNS TIDAL_EXE=tidal TIDAL_MODEL_EXE=tidal-model TIDAL_SPIROMETRY_EXE=tidal-spirometry
+         TIDAL_BRIDGE_EXE=tidal-bridge TIDAL_ROS2_READER_EXE=ros2_reader ALONE)
+  find_program(NODE_EXECUTABLE NAMES node nodejs)
+  target_compile_definitions(bridge_host_tests PRIVATE
+    TIDAL_NODE_EXE="${NODE_EXECUTABLE}"
+    TIDAL_DDS_SAMPLES_MJS="${PROJECT_SOURCE_DIR}/tests/conformance/dds_samples.mjs")
 endif()

@@ -3,10 +3,11 @@
 // "tidal_msgs::msg::dds_::<T>_" from IDL (tidal_msgs.idl, no XTypes type information), the
 // rmw QoS of the profile, the type hash in USER_DATA. It knows nothing of Tidal's code.
 //
-//   ros2_reader read TOPIC TYPE QOS DEPTH TYPEHASH   one JSON line per sample on stdout:
-//       {"seq": N, "cdr_hex": "…", "value": {…}} with the bytes as received (header included)
-//       and Cyclone's own decoding of them; "ready" first, "matched" once a writer matched,
-//       "done received=N lost=M" after SIGINT/SIGTERM. QOS: reliable, latched or stream.
+//   ros2_reader read TOPIC TYPE QOS DEPTH TYPEHASH FILE   one JSON line per sample in FILE:
+//       {"seq": N, "source_ns": T, "cdr_hex": "…", "value": {…}} with the bytes as received
+//       (header included) and Cyclone's own decoding of them; on stdout "ready" first,
+//       "matched" once a writer matched, "done received=N lost=M" after SIGINT or SIGTERM.
+//       QOS: reliable, latched or stream.
 //   ros2_reader discover SECONDS                       one JSON line per DDS publication seen:
 //       {"topic", "type", "reliability", "durability", "history", "depth", "user_data"}
 //
@@ -110,7 +111,12 @@ std::string hex(const std::vector<unsigned char>& bytes) {
 }
 
 int read(const std::string& topic_name, const std::string& type, const std::string& kind, int depth,
-         const std::string& typehash) {
+         const std::string& typehash, const std::string& file) {
+  std::FILE* out = std::fopen(file.c_str(), "w");
+  if (!out) {
+    std::fprintf(stderr, "ros2_reader: cannot write %s\n", file.c_str());
+    return 1;
+  }
   const dds_topic_descriptor_t* descriptor = type == "SurrogateSample"
                                                  ? &tidal_msgs_msg_dds__SurrogateSample__desc
                                                  : &tidal_msgs_msg_dds__ModelInfo__desc;
@@ -151,7 +157,8 @@ int read(const std::string& topic_name, const std::string& type, const std::stri
             {"source_ns", info.source_timestamp},
             {"cdr_hex", hex(bytes)},
             {"value", value}};
-        say(line.dump());
+        std::fprintf(out, "%s\n", line.dump().c_str());
+        std::fflush(out);
         ++received;
       }
       ddsi_serdata_unref(sample);
@@ -161,6 +168,7 @@ int read(const std::string& topic_name, const std::string& type, const std::stri
   dds_get_sample_lost_status(reader, &lost);
   say("done received=" + std::to_string(received) + " lost=" + std::to_string(lost.total_count));
   dds_delete(p);
+  std::fclose(out);
   return 0;
 }
 
@@ -227,11 +235,11 @@ int main(int argc, char** argv) {
   std::signal(SIGINT, [](int) { stop = true; });
   std::signal(SIGTERM, [](int) { stop = true; });
   const std::vector<std::string> args(argv + 1, argv + argc);
-  if (args.size() == 6 && args[0] == "read")
-    return read(args[1], args[2], args[3], std::atoi(args[4].c_str()), args[5]);
+  if (args.size() == 7 && args[0] == "read")
+    return read(args[1], args[2], args[3], std::atoi(args[4].c_str()), args[5], args[6]);
   if (args.size() == 2 && args[0] == "discover") return discover(std::atof(args[1].c_str()));
   std::fprintf(stderr,
-               "usage: ros2_reader read TOPIC TYPE reliable|latched|stream DEPTH TYPEHASH\n"
+               "usage: ros2_reader read TOPIC TYPE reliable|latched|stream DEPTH TYPEHASH FILE\n"
                "       ros2_reader discover SECONDS\n");
   return 2;
 }
