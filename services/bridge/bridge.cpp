@@ -229,9 +229,9 @@ void Bridge::report_matches(Topic& topic) {
   }
   if (matched == topic.matched) return;
   topic.matched = matched;
-  fmt::print("tidal-bridge: {} {}: {} DDS {}\n",
-             topic.spec.direction == Direction::Out ? "out" : "in", topic.spec.topic, matched,
-             topic.spec.direction == Direction::Out ? "readers" : "writers");
+  const bool out = topic.spec.direction == Direction::Out;
+  fmt::print("tidal-bridge: {} {}: {} DDS {}{}\n", out ? "out" : "in", topic.spec.topic, matched,
+             out ? "reader" : "writer", matched == 1 ? "" : "s");
   std::fflush(stdout);
 }
 

@@ -6,7 +6,7 @@
 //   bridge.run(stop);                            // until `stop` is set
 //
 // The thread that calls run() also prints a line whenever the number of DDS readers of an out
-// topic, or writers of an in topic, changes ("tidal-bridge: out /model/info: 2 DDS readers").
+// topic, or writers of an in topic, changes ("tidal-bridge: in /model/info: 1 DDS writer").
 // Out: one thread per topic reads every bus sample in order (futex wait, no polling), encodes
 // it and writes it to its DDS writer; the bus's own publisher never waits for the bridge.
 // In: the thread that calls run() takes every DDS sample as it comes (a DDS waitset), decodes

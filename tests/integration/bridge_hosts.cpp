@@ -370,7 +370,7 @@ TEST_F(TwoHosts, CarryEverySurrogateSampleAsTheBusBytesAndHostBsFieldsEqualHostA
   Process& bridge_a = start_bridge(a_, "bridge A", config_a);
   ASSERT_TRUE(bridge_a.wait_for("tidal-bridge: out /breathing/surrogate: 2 DDS readers"))
       << bridge_a.said;
-  ASSERT_TRUE(bridge_b.wait_for("tidal-bridge: in /breathing/surrogate: 1 DDS writers"))
+  ASSERT_TRUE(bridge_b.wait_for("tidal-bridge: in /breathing/surrogate: 1 DDS writer"))
       << bridge_b.said;
   ASSERT_TRUE(reader.wait_for("matched")) << reader.said;
 
@@ -434,6 +434,245 @@ TEST_F(TwoHosts, CarryEverySurrogateSampleAsTheBusBytesAndHostBsFieldsEqualHostA
       "%llu surrogate samples in %d s: all reached the plain DDS reader and host B; %zu "
       "fields equal\n",
       static_cast<unsigned long long>(published), seconds, fields_b.size());
+}
+
+TEST_F(TwoHosts, ShowRos2NamesTypesAndQosInDiscoveryAndLatchModelInfoForLateJoiners) {
+  write_patient();
+  const std::string config_a =
+      write_bridge("a.toml", a_,
+                   std::string(kSurrogateOut) +
+                       "[[out]]\ntopic = \"/model/info\"\ntype = \"ModelInfo\"\n"
+                       "[[out]]\ntopic = \"/haptics/needle\"\ntype = \"NeedleState\"\n");
+  Process& model_a = start_model(a_);
+  Process& bridge_a = start_bridge(a_, "bridge A", config_a);
+
+  // What `ros2 topic info -v` reads: the DDS publications and their QoS, seen from host B.
+  Process& discovery = start(b_, "ros2_reader discover", {TIDAL_ROS2_READER_EXE, "discover", "4"},
+                             "", {"CYCLONEDDS_URI=" + cyclone_uri(b_)});
+  discovery.said += discovery.child->read_all(20s);
+  EXPECT_EQ(discovery.child->wait(), 0);
+  std::map<std::string, nlohmann::json> publications;
+  std::istringstream lines(discovery.said);
+  for (std::string line; std::getline(lines, line);)
+    if (line.starts_with("{")) {
+      const nlohmann::json publication = nlohmann::json::parse(line);
+      publications[publication["topic"].get<std::string>()] = publication;
+    }
+  struct Expected {
+    std::string topic;
+    const msg::Descriptor& type;
+    std::string reliability, durability;
+    int depth;
+  };
+  for (const Expected& want :
+       {Expected{"rt/breathing/surrogate", msg::SurrogateSample::descriptor(), "reliable",
+                 "volatile", 50},
+        Expected{"rt/model/info", msg::ModelInfo::descriptor(), "reliable", "transient_local", 1},
+        Expected{"rt/haptics/needle", msg::NeedleState::descriptor(), "best_effort", "volatile",
+                 5}}) {
+    ASSERT_TRUE(publications.contains(want.topic)) << want.topic << " not seen:\n"
+                                                   << discovery.said;
+    const nlohmann::json& seen = publications[want.topic];
+    EXPECT_EQ(seen["type"], services::bridge::dds_type_name(want.type)) << want.topic;
+    EXPECT_EQ(seen["reliability"], want.reliability) << want.topic;
+    EXPECT_EQ(seen["durability"], want.durability) << want.topic;
+    EXPECT_EQ(seen["history"], "keep_last") << want.topic;
+    EXPECT_EQ(seen["depth"], want.depth) << want.topic;
+    EXPECT_EQ(seen["user_data"], "typehash=" + type_hash(want.type) + ";") << want.topic;
+  }
+  EXPECT_EQ(publications["rt/breathing/surrogate"]["type"],
+            "tidal_msgs::msg::dds_::SurrogateSample_");
+
+  // A reader that joins seconds after /model/info was published gets it as soon as it matches.
+  std::this_thread::sleep_for(1s);
+  Process& late = start_reader(b_, "rt/model/info", "ModelInfo", "latched", 1, "info.jsonl");
+  ASSERT_TRUE(late.wait_for("matched", 10s)) << late.said;
+  const auto matched = Clock::now();
+  while (json_lines(path("info.jsonl")).empty() && Clock::now() - matched < 5s)
+    std::this_thread::sleep_for(10ms);
+  const double after_match_s = std::chrono::duration<double>(Clock::now() - matched).count();
+  stop(late);
+  const std::vector<nlohmann::json> infos = json_lines(path("info.jsonl"));
+  ASSERT_EQ(infos.size(), 1u) << late.said;
+  auto info_a = subscribe<msg::ModelInfo>(a_, "/model/info");
+  const bus::Sample<msg::ModelInfo> latest = info_a->latest();
+  ASSERT_TRUE(latest);
+  EXPECT_TRUE(same_bytes_padded(infos[0]["cdr_hex"].get<std::string>(), msg::encode_cdr(*latest)));
+  EXPECT_EQ(infos[0]["value"]["patient"], std::string(latest->patient.view()));
+  expect_foxglove_decodes("info.jsonl", msg::ModelInfo::descriptor());
+  std::printf("the late reader had /model/info %.3f s after it matched\n", after_match_s);
+  stop(bridge_a);
+  stop(model_a);
+}
+
+TEST_F(TwoHosts, ResumeOnHostBWithinTwoSecondsAfterKillAndLinkDownWithoutBlockingHostA) {
+  write_spirometer(50);
+  const std::string config_a = write_bridge("a.toml", a_, std::string(kSurrogateOut));
+  const std::string config_b = write_bridge("b.toml", b_, std::string(kSurrogateIn));
+  Process& record_a = start_recorder(a_, "a.mcap", {"/breathing/surrogate"});
+  Process& spirometry = start_spirometry(a_);
+  Process& bridge_a = start_bridge(a_, "bridge A", config_a);
+  auto on_b = subscribe<msg::SurrogateSample>(b_, "/breathing/surrogate");
+  // The newest header.seq above `above` on host B's bus within `timeout`, and when it came.
+  auto next_on_b = [&](std::uint64_t above, std::chrono::milliseconds timeout)
+      -> std::optional<std::pair<std::uint64_t, Clock::time_point>> {
+    const auto deadline = Clock::now() + timeout;
+    while (Clock::now() < deadline) {
+      on_b->wait(20ms);
+      if (const auto sample = on_b->latest(); sample && sample->header.seq > above)
+        return std::pair{sample->header.seq, Clock::now()};
+    }
+    return std::nullopt;
+  };
+
+  Process* bridge_b = &start_bridge(b_, "bridge B", config_b);
+  const auto first = next_on_b(0, 20s);
+  ASSERT_TRUE(first) << "nothing reached host B:\n" << bridge_a.said << bridge_b->said;
+
+  // kill -9 of host B's bridge; host A goes on; a new bridge B takes the bus topic over.
+  bridge_b->child->signal(SIGKILL);
+  bridge_b->child->wait();
+  const auto before_kill = next_on_b(0, 100ms);
+  std::this_thread::sleep_for(2s);
+  bridge_b = &start_bridge(b_, "bridge B again", config_b);
+  const auto restarted = Clock::now();
+  const auto after_kill = next_on_b(before_kill ? before_kill->first : first->first, 10s);
+  ASSERT_TRUE(after_kill) << "host B did not resume after its bridge was restarted";
+  const double resumed_kill_s =
+      std::chrono::duration<double>(after_kill->second - restarted).count();
+  EXPECT_LE(resumed_kill_s, 2.0);
+
+  // The link down for 5 s.
+  ip({"-n", b_.ns, "link", "set", b_.link, "down"});
+  const auto down_seq = next_on_b(0, 100ms);
+  const std::uint64_t last_before = down_seq ? down_seq->first : after_kill->first;
+  std::this_thread::sleep_for(5s);
+  ip({"-n", b_.ns, "link", "set", b_.link, "up"});
+  const auto up = Clock::now();
+  const auto after_link = next_on_b(last_before, 10s);
+  ASSERT_TRUE(after_link) << "host B did not resume after the link came back";
+  const double resumed_link_s = std::chrono::duration<double>(after_link->second - up).count();
+  EXPECT_LE(resumed_link_s, 2.0);
+  std::this_thread::sleep_for(1s);
+
+  stop(spirometry);
+  stop(*bridge_b);
+  stop(bridge_a);
+  stop(record_a);
+  // Host A never waited for B: its bus has every sample in order, its bridge read every one.
+  const std::vector<Logged> on_a =
+      logged<msg::SurrogateSample>(path("a.mcap"), "/breathing/surrogate");
+  const std::uint64_t published =
+      spirometry.number_before("samples", "tidal-spirometry: stopped").value_or(0);
+  ASSERT_EQ(on_a.size(), published);
+  for (std::size_t i = 0; i < on_a.size(); ++i) ASSERT_EQ(on_a[i].seq, i + 1);
+  EXPECT_EQ(bridge_a.number_before("missed on the bus", "tidal-bridge: stopped: out"), 0u)
+      << bridge_a.said;
+  EXPECT_EQ(bridge_a.number_before("written to DDS", "tidal-bridge: stopped: out"), published);
+  std::printf(
+      "host B resumed %.3f s after its bridge was restarted (kill -9) and %.3f s after the link "
+      "came back; host A published %llu samples without a gap\n",
+      resumed_kill_s, resumed_link_s, static_cast<unsigned long long>(published));
+}
+
+TEST_F(TwoHosts, LoseNoReliableSampleAtFivePercentInjectedLoss) {
+  write_spirometer(100);
+  // Cyclone's own loss injection: each bridge drops 50 of every 1000 packets it sends.
+  write("loss.xml",
+        "<CycloneDDS><Domain Id=\"any\"><Internal><Test><XmitLossiness>50</XmitLossiness>"
+        "</Test></Internal></Domain></CycloneDDS>");
+  const std::string needle_out = "[[out]]\ntopic = \"/test/needle\"\ntype = \"NeedleState\"\n";
+  const std::string needle_in = "[[in]]\ntopic = \"/test/needle\"\ntype = \"NeedleState\"\n";
+  const std::string config_a = write_bridge("a.toml", a_, std::string(kSurrogateOut) + needle_out,
+                                            "cyclone_config = \"loss.xml\"");
+  const std::string config_b = write_bridge("b.toml", b_, std::string(kSurrogateIn) + needle_in,
+                                            "cyclone_config = \"loss.xml\"");
+  Process& bridge_b = start_bridge(b_, "bridge B", config_b);
+  Process& record_b = start_recorder(b_, "b.mcap", {"/breathing/surrogate", "/test/needle"});
+  Process& bridge_a = start_bridge(a_, "bridge A", config_a);
+  ASSERT_TRUE(bridge_a.wait_for("tidal-bridge: out /breathing/surrogate: 1 DDS reader", 20s))
+      << bridge_a.said;
+  ASSERT_TRUE(bridge_b.wait_for("tidal-bridge: in /breathing/surrogate: 1 DDS writer", 20s))
+      << bridge_b.said;
+  Process& spirometry = start_spirometry(a_);
+  // A best-effort stream beside it, published from here on host A's bus: its losses show that
+  // packets are being dropped.
+  ::setenv("TIDAL_DOMAIN", a_.domain.c_str(), 1);
+  auto needle = std::make_unique<bus::Publisher<msg::NeedleState>>("/test/needle");
+  ::unsetenv("TIDAL_DOMAIN");
+  constexpr int kNeedles = 2000;
+  for (int i = 1; i <= kNeedles; ++i) {
+    msg::NeedleState state;
+    state.header.seq = std::uint64_t(i);
+    needle->publish(state);
+    std::this_thread::sleep_for(4ms);
+  }
+  stop(spirometry);
+  std::this_thread::sleep_for(3s);  // the last retransmissions
+  stop(bridge_a);
+  stop(bridge_b);
+  stop(record_b);
+  needle.reset();
+  const std::uint64_t published =
+      spirometry.number_before("samples", "tidal-spirometry: stopped").value_or(0);
+  const std::vector<Logged> on_b =
+      logged<msg::SurrogateSample>(path("b.mcap"), "/breathing/surrogate");
+  ASSERT_EQ(on_b.size(), published) << bridge_b.said;
+  for (std::size_t i = 0; i < on_b.size(); ++i) ASSERT_EQ(on_b[i].seq, i + 1);
+  const std::size_t needles = logged<msg::NeedleState>(path("b.mcap"), "/test/needle").size();
+  EXPECT_LT(needles, std::size_t(kNeedles)) << "no best-effort sample was lost: was loss injected?";
+  EXPECT_GT(needles, std::size_t(kNeedles) * 8 / 10);
+  EXPECT_EQ(bridge_b.number_before("lost on DDS", "tidal-bridge: stopped: in rt/breathing"), 0u)
+      << bridge_b.said;
+  std::printf(
+      "at 5 %% injected loss: %llu of %llu reliable surrogate samples, %zu of %d best-effort "
+      "needle samples\n",
+      static_cast<unsigned long long>(on_b.size()), static_cast<unsigned long long>(published),
+      needles, kNeedles);
+}
+
+TEST_F(TwoHosts, NeverBridgeBackOutWhatAnotherBridgeBroughtIn) {
+  write_spirometer(50);
+  const std::string config_a = write_bridge("a.toml", a_, std::string(kSurrogateOut));
+  const std::string config_b = write_bridge("b.toml", b_, std::string(kSurrogateIn));
+  const std::string config_back = write_bridge("back.toml", b_, std::string(kSurrogateOut));
+  Process& spirometry = start_spirometry(a_);
+  Process& bridge_a = start_bridge(a_, "bridge A", config_a);
+  Process& bridge_b = start_bridge(b_, "bridge B", config_b);
+  auto on_b = subscribe<msg::SurrogateSample>(b_, "/breathing/surrogate");
+  for (int i = 0; i < 500 && !on_b->latest(); ++i) on_b->wait(20ms);
+  ASSERT_TRUE(on_b->latest()) << bridge_b.said;
+  // A second bridge on host B told to send /breathing/surrogate out: it would go round.
+  Process& back = start_bridge(b_, "bridge back", config_back);
+  EXPECT_TRUE(back.wait_for(
+      "tidal-bridge: out /breathing/surrogate: not bridged while tidal-bridge (process ", 10s))
+      << back.said;
+  std::this_thread::sleep_for(2s);
+  stop(back);
+  stop(spirometry);
+  stop(bridge_b);
+  stop(bridge_a);
+  EXPECT_EQ(back.number_before("written to DDS", "tidal-bridge: stopped: out"), 0u) << back.said;
+  EXPECT_GT(back.number_before("not bridged back", "tidal-bridge: stopped: out").value_or(0), 0u)
+      << back.said;
+}
+
+TEST(TidalBridge, ExitsTwoOnBadUsageAndOneOnAFileItCannotUse) {
+  const testing::Result no_flag = testing::run({TIDAL_BRIDGE_EXE});
+  EXPECT_EQ(no_flag.exit_code, 2) << no_flag.output;
+  EXPECT_TRUE(testing::contains(no_flag.output, "--config")) << no_flag.output;
+
+  const std::filesystem::path file =
+      std::filesystem::temp_directory_path() / fmt::format("tidal-bridge-{}.toml", ::getpid());
+  std::ofstream(file) << "[[out]]\ntopic = \"/model/field\"\ntype = \"MotionField\"\n";
+  const testing::Result field = testing::run({TIDAL_BRIDGE_EXE, "--config", file.string()});
+  std::filesystem::remove(file);
+  EXPECT_EQ(field.exit_code, 1) << field.output;
+  EXPECT_TRUE(testing::contains(field.output, file.string() +
+                                                  ":3:8: [[out]] key \"type\" is "
+                                                  "MotionField, which is never bridged"))
+      << field.output;
+  EXPECT_TRUE(testing::contains(field.output, "bridge /breathing/surrogate")) << field.output;
 }
 
 }  // namespace
