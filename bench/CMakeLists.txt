@@ -196,3 +196,25 @@ tidal_bench_rows_test(haptic_loop haptic_loop
   ROWS alone/normal/haptics alone/normal/floor model/normal/haptics model/normal/floor
        station/normal/haptics station/normal/floor
   TIMEOUT 180)
+
+# bridge_bench: bus → tidal-bridge → DDS → tidal-bridge → bus across two network namespaces,
+# beside a plain Cyclone writer and reader in the same run, and each half alone (TIDAL_DDS).
+if(TIDAL_HAVE_DDS)
+  add_executable(bridge_bench bridge/main.cpp)
+  target_include_directories(bridge_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests)  # support/child_process.hpp
+  target_link_libraries(bridge_bench PRIVATE tidal_bridge_service tidal_bus tidal_msg tidal_base
+                                             fmt::fmt)
+  target_compile_definitions(bridge_bench PRIVATE TIDAL_BRIDGE_EXE="$<TARGET_FILE:tidal-bridge>")
+  add_dependencies(bridge_bench tidal-bridge)  # it runs build/bin/tidal-bridge
+  # Smoke test: `--quick --json` exits 0 with the four paths' rows, p50 ≤ p99 ≤ max; no timing is
+  # checked.
+  tidal_bench_rows_test(bridge bridge_bench
+    ARGS --quick --json
+    KEYS path:STRING hosts:STRING scheduling:STRING samples:NUMBER p50_us:NUMBER p99_us:NUMBER
+         max_us:NUMBER
+    POSITIVE samples p50_us
+    ORDERED p50_us,p99_us,max_us
+    ROW_ID path
+    ROWS cyclone bridge_out bridge_in bridges
+    TIMEOUT 180)
+endif()

@@ -5,6 +5,7 @@
 
 #include <cstdlib>
 #include <fstream>
+#include <mutex>
 #include <optional>
 #include <thread>
 
@@ -104,6 +105,7 @@ struct Bridge::Topic {
   const ddsi_sertype* type = nullptr;
   std::unique_ptr<bus::RawSubscriber> subscriber;  // out
   std::unique_ptr<bus::RawPublisher> publisher;    // in
+  std::mutex publishing;  // in: hands the publisher from one Cyclone thread to the next
   TopicCounters counters;
   std::uint32_t matched = 0;  // DDS readers (out) or writers (in) last reported
   std::thread thread;         // out
@@ -127,8 +129,16 @@ Bridge::Bridge(const BridgeConfig& config) : config_(config) {
         topic->endpoint = dds_create_writer(participant_, dds_topic.topic, qos.get(), nullptr);
         topic->subscriber = std::make_unique<bus::RawSubscriber>(spec.topic, spec.type);
       } else {
-        topic->endpoint = dds_create_reader(participant_, dds_topic.topic, qos.get(), nullptr);
+        // Samples go onto the bus in Cyclone's thread that delivers them: no wake-up between.
         topic->publisher = std::make_unique<bus::RawPublisher>(spec.topic, *spec.type);
+        dds_listener_t* listener = dds_create_listener(topic.get());
+        dds_lset_data_available(listener, [](dds_entity_t, void* arg) {
+          Topic& in = *static_cast<Topic*>(arg);
+          const std::lock_guard lock(in.publishing);
+          take_in(in);
+        });
+        topic->endpoint = dds_create_reader(participant_, dds_topic.topic, qos.get(), listener);
+        dds_delete_listener(listener);
       }
       if (topic->endpoint < 0)
         throw BridgeError(fmt::format("{}: cannot create the DDS {} of {}: {}", spec.topic,
@@ -194,7 +204,7 @@ void Bridge::forward_out(Topic& topic, const std::atomic<bool>& stop,
   }
 }
 
-void Bridge::take_in(Topic& topic) {
+void Bridge::take_in(Topic& topic) {  // static: Cyclone's listener calls it
   ddsi_serdata* taken = nullptr;
   dds_sample_info_t info;
   while (dds_takecdr(topic.endpoint, &taken, 1, &info, DDS_ANY_STATE) == 1) {
@@ -236,7 +246,7 @@ void Bridge::report_matches(Topic& topic) {
 }
 
 void Bridge::run(const std::atomic<bool>& stop, std::chrono::nanoseconds wake_every) {
-  // Readers wake this thread for data and both kinds for (un)matching peers, which it reports.
+  // Readers and writers wake this thread when peers match or go, which it reports.
   const dds_entity_t waitset = dds_create_waitset(participant_);
   for (std::size_t i = 0; i < topics_.size(); ++i) {
     Topic& topic = *topics_[i];
@@ -245,12 +255,10 @@ void Bridge::run(const std::atomic<bool>& stop, std::chrono::nanoseconds wake_ev
       topic.thread =
           std::thread([this, &stop, wake_every, &topic] { forward_out(topic, stop, wake_every); });
     } else {
-      dds_set_status_mask(topic.endpoint,
-                          DDS_DATA_AVAILABLE_STATUS | DDS_SUBSCRIPTION_MATCHED_STATUS);
+      dds_set_status_mask(topic.endpoint, DDS_SUBSCRIPTION_MATCHED_STATUS);
     }
     dds_waitset_attach(waitset, topic.endpoint, static_cast<dds_attach_t>(i));
     report_matches(topic);
-    if (topic.spec.direction == Direction::In) take_in(topic);  // what came before the waitset
   }
   std::vector<dds_attach_t> triggered(topics_.size());
   while (!stop.load(std::memory_order_relaxed)) {
@@ -259,7 +267,6 @@ void Bridge::run(const std::atomic<bool>& stop, std::chrono::nanoseconds wake_ev
     for (dds_return_t i = 0; i < n && std::size_t(i) < triggered.size(); ++i) {
       Topic& topic = *topics_.at(std::size_t(triggered[std::size_t(i)]));
       report_matches(topic);
-      if (topic.spec.direction == Direction::In) take_in(topic);
     }
   }
   for (auto& topic : topics_)

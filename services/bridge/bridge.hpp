@@ -5,13 +5,13 @@
 //   Bridge bridge(load_config("host-a.toml"));   // DDS participant, readers and writers
 //   bridge.run(stop);                            // until `stop` is set
 //
-// The thread that calls run() also prints a line whenever the number of DDS readers of an out
+// The thread that calls run() prints a line whenever the number of DDS readers of an out
 // topic, or writers of an in topic, changes ("tidal-bridge: in /model/info: 1 DDS writer").
 // Out: one thread per topic reads every bus sample in order (futex wait, no polling), encodes
 // it and writes it to its DDS writer; the bus's own publisher never waits for the bridge.
-// In: the thread that calls run() takes every DDS sample as it comes (a DDS waitset), decodes
-// it into a loaned bus slot and publishes it; samples that do not decode are counted, never
-// published.
+// In: Cyclone's own thread that delivers a DDS sample decodes it into a loaned bus slot and
+// publishes it (a listener: no thread wakes up in between); samples that do not decode are
+// counted, never published.
 // Construction throws BridgeError (DDS) or bus::Error (a bus topic); run() never throws.
 #pragma once
 
@@ -64,7 +64,7 @@ class Bridge {
  private:
   struct Topic;
   void forward_out(Topic& topic, const std::atomic<bool>& stop, std::chrono::nanoseconds wake);
-  void take_in(Topic& topic);
+  static void take_in(Topic& topic);
   void report_matches(Topic& topic);
 
   BridgeConfig config_;
