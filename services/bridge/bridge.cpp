@@ -3,6 +3,7 @@
 #include <dds/ddsi/ddsi_serdata.h>
 #include <fmt/format.h>
 
+#include <cstdint>
 #include <cstdlib>
 #include <fstream>
 #include <mutex>
@@ -95,6 +96,16 @@ std::optional<pid_t> bridge_publishing(const std::string& bus_topic) {
   if (name == "tidal-bridge") return info.publisher_pid;
   return std::nullopt;
 }
+
+// What happened to one topic's samples so far. Out: `forwarded` were written to DDS; in:
+// `forwarded` were published on the bus.
+struct TopicCounters {
+  std::atomic<std::uint64_t> forwarded{0};
+  std::atomic<std::uint64_t> failed{0};   // out: DDS refused the write; in: the CDR did not decode
+  std::atomic<std::uint64_t> no_slot{0};  // in: bus readers held every slot
+  std::atomic<std::uint64_t> looped{0};   // out: held back while another tidal-bridge published
+                                          // the topic on the bus from DDS
+};
 
 }  // namespace
 
@@ -295,10 +306,6 @@ std::vector<std::string> Bridge::summary() const {
     }
   }
   return lines;
-}
-
-const TopicCounters& Bridge::counters(std::size_t index) const {
-  return topics_.at(index)->counters;
 }
 
 }  // namespace tidal::services::bridge

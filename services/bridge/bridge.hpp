@@ -19,7 +19,6 @@
 
 #include <atomic>
 #include <chrono>
-#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -32,16 +31,6 @@ namespace tidal::services::bridge {
 // The DDS side could not be set up: the message says what and what to do.
 struct BridgeError : Error {
   using Error::Error;
-};
-
-// What happened to one topic's samples so far. Out: `forwarded` were written to DDS; in:
-// `forwarded` were published on the bus.
-struct TopicCounters {
-  std::atomic<std::uint64_t> forwarded{0};
-  std::atomic<std::uint64_t> failed{0};   // out: DDS refused the write; in: the CDR did not decode
-  std::atomic<std::uint64_t> no_slot{0};  // in: bus readers held every slot
-  std::atomic<std::uint64_t> looped{0};   // out: not written, since another tidal-bridge
-                                          // published them on the bus from DDS
 };
 
 class Bridge {
@@ -58,8 +47,6 @@ class Bridge {
   // One line per topic, after run() returned: "out /breathing/surrogate → rt/breathing/surrogate:
   // 3000 written to DDS, …", and for topics in, the samples DDS reported lost.
   std::vector<std::string> summary() const;
-  // Counters of topic `index` in the configuration's order; any thread.
-  const TopicCounters& counters(std::size_t index) const;
 
  private:
   struct Topic;

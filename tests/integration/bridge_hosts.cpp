@@ -673,6 +673,19 @@ TEST(TidalBridge, ExitsTwoOnBadUsageAndOneOnAFileItCannotUse) {
                                                   "MotionField, which is never bridged"))
       << field.output;
   EXPECT_TRUE(testing::contains(field.output, "bridge /breathing/surrogate")) << field.output;
+
+  // Cyclone's own configuration, refused by Cyclone: the bridge says where to look.
+  const std::filesystem::path xml = file.string() + ".xml";
+  std::ofstream(xml) << "<CycloneDDS><Domain><NoSuchThing>1</NoSuchThing></Domain></CycloneDDS>";
+  std::ofstream(file) << "[dds]\ncyclone_config = \"" << xml.filename().string()
+                      << "\"\n[[out]]\ntopic = \"/a\"\ntype = \"Clock\"\n";
+  const testing::Result xml_refused = testing::run({TIDAL_BRIDGE_EXE, "--config", file.string()});
+  std::filesystem::remove(file);
+  std::filesystem::remove(xml);
+  EXPECT_EQ(xml_refused.exit_code, 1) << xml_refused.output;
+  EXPECT_TRUE(testing::contains(xml_refused.output,
+                                file.string() + ": [dds] Cyclone DDS refused its configuration"))
+      << xml_refused.output;
 }
 
 }  // namespace
