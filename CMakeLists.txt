@@ -81,6 +81,18 @@ if(TIDAL_HAVE_IGTL)
   target_link_libraries(TidalOpenIGTLink INTERFACE ${TIDAL_IGTL_LIBRARY})
 endif()
 
+# Cyclone DDS's CMake package (cyclonedds-dev) and its idlc (cyclonedds-tools, for the tests'
+# plain DDS reader); SHA-256 for ROS 2 type hashes from OpenSSL (libssl-dev).
+tidal_part(DDS "tidal-bridge: topics to and from other hosts and ROS 2 over DDS (Cyclone DDS)")
+if(TIDAL_LOOK_DDS)
+  find_package(CycloneDDS CONFIG QUIET)
+  find_package(OpenSSL QUIET)
+  find_program(TIDAL_IDLC idlc)
+  tidal_missing(dds_missing CycloneDDS_FOUND cyclonedds-dev OPENSSL_FOUND libssl-dev
+                TIDAL_IDLC cyclonedds-tools)
+endif()
+tidal_part_found(DDS "${dds_missing}")
+
 tidal_part(DICOM "DICOM series import, `tidal import dicom` (GDCM)")
 if(TIDAL_LOOK_DICOM)
   find_package(GDCM QUIET)
@@ -143,6 +155,9 @@ if(TIDAL_HAVE_GL)
 endif()
 if(TIDAL_HAVE_IGTL)
   add_subdirectory(services/igtlink)  # tidal-igtlink: the needle to 3D Slicer (OpenIGTLink)
+endif()
+if(TIDAL_HAVE_DDS)
+  add_subdirectory(services/bridge)  # tidal-bridge: topics to other hosts and ROS 2 (DDS)
 endif()
 if(TIDAL_HAVE_MODBUS)
   add_subdirectory(tools/device_emulator) # tidal-device-emulator: a Modbus breathing device

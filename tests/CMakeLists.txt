@@ -14,7 +14,10 @@ set(unit_part_files
   GL render_skip_grid.cpp
   IGTL igtlink_messages.cpp
   IGTL igtlink_client.cpp
-  IGTL igtlink_config.cpp)
+  IGTL igtlink_config.cpp
+  DDS bridge_config.cpp
+  DDS bridge_ros2_types.cpp
+  DDS bridge_cdr_sertype.cpp)
 while(unit_part_files)
   list(POP_FRONT unit_part_files part source)
   if(NOT TIDAL_HAVE_${part})
@@ -35,6 +38,9 @@ if(TIDAL_HAVE_GL)
 endif()
 if(TIDAL_HAVE_IGTL)
   target_link_libraries(unit_tests PRIVATE tidal_igtlink_service)
+endif()
+if(TIDAL_HAVE_DDS)
+  target_link_libraries(unit_tests PRIVATE tidal_bridge_service)
 endif()
 tidal_part_definitions(unit_tests MODBUS HID V4L2 DICOM)  # for the tests of what a build lacks
 gtest_discover_tests(unit_tests PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)

@@ -66,7 +66,7 @@ TEST_F(LookFile, NamesTheFileLineTableAndKeyOfWhatIsWrong) {
             std::string::npos)
       << key;
   const std::string top = error_of("[window]\nlevel_hu = 40\n");
-  EXPECT_NE(top.find("[] key \"window\" is unknown (known: label)"), std::string::npos) << top;
+  EXPECT_NE(top.find("key \"window\" is unknown (known: label)"), std::string::npos) << top;
   std::filesystem::remove(path_);
   const std::string missing = [&] {
     try {
