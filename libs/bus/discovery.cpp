@@ -25,7 +25,9 @@ TopicInfo inspect_segment(const std::string& path) {
   const ProcessId publisher = h.publisher.load();
   info.publisher_pid = static_cast<pid_t>(publisher.pid);
   info.publisher = describe(publisher);
-  info.publisher_here = publisher.pid_namespace == self_process().pid_namespace;
+  const std::uint64_t ours = self_process().pid_namespace;  // 0: unreadable, taken as ours
+  info.publisher_here =
+      publisher.pid_namespace == 0 || ours == 0 || publisher.pid_namespace == ours;
   info.publisher_alive = segment->publisher_alive();
   info.retired = h.retired.load() != 0;
   const std::uint64_t latest = h.latest.load();
