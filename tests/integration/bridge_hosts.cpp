@@ -511,8 +511,8 @@ TEST_F(TwoHosts, ResumeOnHostBWithinTwoSecondsAfterKillAndLinkDownWithoutBlockin
   const std::string config_a = write_bridge("a.toml", a_, std::string(kSurrogateOut));
   const std::string config_b = write_bridge("b.toml", b_, std::string(kSurrogateIn));
   Process& record_a = start_recorder(a_, "a.mcap", {"/breathing/surrogate"});
+  Process& bridge_a = start_bridge(a_, "bridge A", config_a);  // before the first sample
   Process& spirometry = start_spirometry(a_);
-  Process& bridge_a = start_bridge(a_, "bridge A", config_a);
   auto on_b = subscribe<msg::SurrogateSample>(b_, "/breathing/surrogate");
   // The newest header.seq above `above` on host B's bus within `timeout`, and when it came.
   auto next_on_b = [&](std::uint64_t above, std::chrono::milliseconds timeout)
